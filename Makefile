@@ -1,0 +1,48 @@
+# space_id developer entry points. Everything runs from the project-local venv `.venv`,
+# which `make venv` creates and keeps in sync with the pinned requirements.
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+RUFF := $(VENV)/bin/ruff
+# Re-run pip only when one of these changes.
+STAMP := $(VENV)/.stamp
+VENV_INPUTS := requirements.txt constraints.txt setup.py setup.cfg package.xml pyproject.toml
+
+export PIP_DISABLE_PIP_VERSION_CHECK := 1
+
+.PHONY: venv test demo bench lint format clean distclean
+
+venv: $(STAMP)
+
+$(STAMP): $(VENV_INPUTS)
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -r requirements.txt -c constraints.txt
+	# Editable install of this package; PIP_CONSTRAINT also pins the isolated build env
+	# (setuptools, wheel). Console scripts land in $(VENV)/bin.
+	PIP_CONSTRAINT=$(CURDIR)/constraints.txt $(PY) -m pip install --no-deps -e .
+	touch $@
+
+test: venv
+	$(RUFF) check . && $(PY) -m pytest -q
+
+demo: venv
+	$(VENV)/bin/space-id demo
+
+bench: venv
+	$(PY) benchmarks/run_all.py
+
+lint: venv
+	$(RUFF) check .
+	$(RUFF) format --check .
+
+format: venv
+	$(RUFF) check --fix .
+	$(RUFF) format .
+
+clean:
+	rm -rf build install log .pytest_cache .ruff_cache .hypothesis *.egg-info
+	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +
+
+distclean: clean
+	rm -rf $(VENV)

@@ -1,0 +1,91 @@
+"""`space-id`: the command line of DESIGN.md (run, demo, estimate, experiment, validate)."""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from space_id_common.paths import scenario_path
+from space_id_common.scenario import Scenario, ScenarioError, load_scenario
+
+
+class CliError(Exception):
+    """A user-facing failure: one line on stderr and a non-zero exit, no traceback."""
+
+
+def _load(path: str) -> Scenario:
+    return load_scenario(scenario_path(path))
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from space_id_common.placement import initial_target_state
+    from space_id_common.robot import load_robot_model
+
+    scenario = _load(args.scenario)
+    robot = load_robot_model()
+    q_target, twist = initial_target_state(scenario, robot, robot.start_configuration())
+    summary = {
+        'name': scenario.name,
+        'duration': scenario.duration,
+        'steps': scenario.steps,
+        'substeps': scenario.substeps,
+        'noise': scenario.noise,
+        'target_mass': scenario.target.mass,
+        'target_position': q_target[:3].round(6).tolist(),
+        'target_body_twist': twist.round(6).tolist(),
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for key, value in summary.items():
+            print(f'{key:18s} {value}')
+    return 0
+
+
+def _cmd_experiment(args: argparse.Namespace) -> int:
+    out = Path(args.out) if args.out else None
+    if args.name == 'two-ball':
+        from space_id_bringup.experiments.two_ball import format_table, run_two_ball
+
+        result = run_two_ball(out, duration=args.duration or 60.0)
+        print(json.dumps(result) if args.json else format_table(result))
+        return 0
+    raise CliError(f'experiment {args.name!r} is not available yet')
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='space-id',
+        description='Inertia identification of a tumbling target by a space robot.')
+    sub = parser.add_subparsers(dest='command', required=True)
+
+    validate = sub.add_parser('validate', help='check a scenario file and show the start')
+    validate.add_argument('scenario', help='scenario YAML (path, or name under config/)')
+    validate.add_argument('--json', action='store_true', help='print one JSON object')
+    validate.set_defaults(func=_cmd_validate)
+
+    experiment = sub.add_parser('experiment', help='reproduce a paper experiment')
+    experiment.add_argument('name', choices=['two-ball', 'stiffness', 'targets',
+                                             'calibration'])
+    experiment.add_argument('--out', help='folder for plots (PNG)')
+    experiment.add_argument('--json', action='store_true', help='print one JSON object')
+    experiment.add_argument('--duration', type=float, help='simulated seconds per case')
+    experiment.set_defaults(func=_cmd_experiment)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; user errors become one line on stderr and exit status 2."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ScenarioError, CliError) as exc:
+        print(f'space-id: error: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('space-id: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

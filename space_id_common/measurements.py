@@ -1,0 +1,48 @@
+"""What crosses the graph between nodes, as plain data: the content of the ROS messages.
+
+The in-process loop passes these objects directly; the nodes convert them to and from the
+standard messages of DESIGN.md, so both paths carry exactly the same numbers.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Everything the sim publishes at one control step (noisy, as a sensor would)."""
+
+    step: int
+    stamp: float  # s, simulation time
+    joint_position: np.ndarray  # (6,) rad
+    joint_velocity: np.ndarray  # (6,) rad/s
+    joint_effort: np.ndarray  # (6,) N m, applied over the period ending at `stamp`
+    base_position: np.ndarray  # (3,) world
+    base_orientation: np.ndarray  # (4,) x, y, z, w
+    base_twist: np.ndarray  # (6,) [v, w] in base_link
+    base_wrench: np.ndarray  # (6,) [f, tau] in base_link about its origin, period ending at stamp
+    target_position: np.ndarray  # (3,) target frame origin, world
+    target_orientation: np.ndarray  # (4,) x, y, z, w
+    target_twist: np.ndarray  # (6,) [v, w] of the target frame, in target axes
+    target_pose_sigma: np.ndarray  # (6,) position m, attitude rad (covariance diagonal sqrt)
+    target_twist_sigma: np.ndarray  # (6,)
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the controller sends back for one step."""
+
+    step: int
+    stamp: float  # the measurement time it answers
+    joint_torque: np.ndarray  # (6,) N m
+    base_wrench: np.ndarray  # (6,) [f, tau] in base_link about its origin
+
+
+@dataclass(frozen=True)
+class TargetTruth:
+    """The simulated target's real inertia, for evaluation only."""
+
+    mass: float
+    com: np.ndarray  # target frame
+    inertia: np.ndarray  # about the CoM, target axes

@@ -1,0 +1,28 @@
+"""Spatial momenta about the world origin in world axes, the quantities the method conserves."""
+
+import numpy as np
+import pinocchio as pin
+
+
+def shift_to_origin(momentum_about_point: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Move the angular part of a [linear, angular] momentum from `point` to the origin."""
+    linear = momentum_about_point[:3]
+    return np.concatenate([linear, momentum_about_point[3:] + np.cross(point, linear)])
+
+
+def robot_momentum(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Robot [linear, angular] momentum about the world origin (centroidal, then shifted)."""
+    centroidal = pin.computeCentroidalMomentum(model, data, q, v)
+    return shift_to_origin(centroidal.vector, data.com[0])
+
+
+def rigid_body_momentum(
+    placement: pin.SE3, inertia: pin.Inertia, body_twist: np.ndarray
+) -> np.ndarray:
+    """[linear, angular] momentum about the world origin of a body with the given body twist."""
+    return placement.act(inertia * pin.Motion(body_twist)).vector
+
+
+def wrench_about_origin(placement: pin.SE3, body_wrench: np.ndarray) -> np.ndarray:
+    """A wrench given in a body frame about its origin, re-expressed about the world origin."""
+    return placement.act(pin.Force(body_wrench)).vector

@@ -1,0 +1,111 @@
+"""The space robot as pinocchio sees it: free-flyer base, six arm joints, collision spheres."""
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from space_id_common.paths import config_dir
+
+ARM_JOINTS = ('joint1', 'joint2', 'joint3', 'joint4', 'joint5', 'joint6')
+FINGERTIPS = ('fingertip_1', 'fingertip_2', 'fingertip_3', 'fingertip_4')
+TOOL_FRAME = 'tool'
+BASE_FRAME = 'base_link'
+LAST_BODY_JOINT = 'joint6'
+
+# Start pose: elbow up, wrist centre 2.4 m in front of the shoulder on the base x axis, tool
+# pointing along +x. Folding the elbow to 0.9 m gives the 1.5 m of travel DESIGN.md asks for.
+_ELBOW_HALF_ANGLE = float(np.arccos(0.8))
+START_JOINTS = np.array(
+    [0.0, -_ELBOW_HALF_ANGLE, 2.0 * _ELBOW_HALF_ANGLE, 0.0, -_ELBOW_HALF_ANGLE, 0.0]
+)
+
+
+def urdf_path() -> Path:
+    """Return the packaged URDF of the space robot."""
+    return config_dir() / 'space_robot.urdf'
+
+
+@dataclass(frozen=True)
+class CollisionSpheres:
+    """Contact spheres of the robot grouped for vectorised evaluation."""
+
+    joint: np.ndarray  # (n,) pinocchio joint index carrying each sphere
+    center: np.ndarray  # (n, 3) centre in that joint's frame
+    radius: np.ndarray  # (n,)
+    is_fingertip: np.ndarray  # (n,) bool
+    names: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """Pinocchio model of the robot plus the indices every core needs."""
+
+    model: pin.Model
+    spheres: CollisionSpheres
+    arm_joint_ids: tuple[int, ...]
+    arm_v_index: np.ndarray  # indices of the arm joints in v
+    arm_q_index: np.ndarray  # indices of the arm joints in q
+    tool_frame: int
+    base_frame: int
+    fingertip_frames: tuple[int, ...]
+    last_body_joint: int
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return ARM_JOINTS
+
+    def start_configuration(self, joints: np.ndarray | None = None) -> np.ndarray:
+        """Full configuration: base at the world origin, identity attitude, arm at `joints`."""
+        q = pin.neutral(self.model)
+        q[self.arm_q_index] = START_JOINTS if joints is None else joints
+        return q
+
+    def last_body_inertia(self) -> pin.Inertia:
+        """Spatial inertia of the last body (B6) in its joint frame: the controller's M_e."""
+        return self.model.inertias[self.last_body_joint].copy()
+
+
+def load_robot_model(path: Path | None = None) -> RobotModel:
+    """Build the robot model from the URDF, free-flyer root, zero gravity (orbital free fall)."""
+    return _load(str(path or urdf_path()))
+
+
+@lru_cache(maxsize=4)
+def _load(path: str) -> RobotModel:
+    model = pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())
+    model.gravity = pin.Motion.Zero()
+    geometry = pin.buildGeomFromUrdf(model, path, pin.GeometryType.COLLISION)
+    joints, centers, radii, tips, names = [], [], [], [], []
+    for obj in geometry.geometryObjects:
+        if not hasattr(obj.geometry, 'radius') or type(obj.geometry).__name__ != 'Sphere':
+            raise ValueError(f'{path}: collision {obj.name} is not a sphere')
+        joint = obj.parentJoint
+        # placement is relative to the parent joint frame
+        joints.append(joint)
+        centers.append(obj.placement.translation.copy())
+        radii.append(float(obj.geometry.radius))
+        frame_name = model.frames[obj.parentFrame].name
+        tips.append(frame_name in FINGERTIPS)
+        names.append(obj.name)
+    spheres = CollisionSpheres(
+        np.array(joints), np.array(centers), np.array(radii), np.array(tips), tuple(names)
+    )
+    if spheres.is_fingertip.sum() != len(FINGERTIPS):
+        raise ValueError(f'{path}: expected one collision sphere per fingertip')
+    arm_ids = tuple(model.getJointId(name) for name in ARM_JOINTS)
+    if any(j >= model.njoints for j in arm_ids):
+        raise ValueError(f'{path}: missing arm joints {ARM_JOINTS}')
+    return RobotModel(
+        model=model,
+        spheres=spheres,
+        arm_joint_ids=arm_ids,
+        arm_v_index=np.array([model.idx_vs[j] for j in arm_ids]),
+        arm_q_index=np.array([model.idx_qs[j] for j in arm_ids]),
+        tool_frame=model.getFrameId(TOOL_FRAME),
+        base_frame=model.getFrameId(BASE_FRAME),
+        fingertip_frames=tuple(model.getFrameId(name) for name in FINGERTIPS),
+        last_body_joint=model.getJointId(LAST_BODY_JOINT),
+    )

@@ -1,0 +1,239 @@
+"""Scenario files: the schema of DESIGN.md, validated so that bad input names its key."""
+
+import math
+import re
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from space_id_common.noise import PRESETS
+
+
+class _Loader(yaml.SafeLoader):
+    """YAML 1.2 floats: PyYAML alone reads `1.0e6` (no exponent sign) as a string."""
+
+
+_Loader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:\d+\.?\d*|\.\d+)[eE][-+]?\d+$'),
+    list('-+0123456789.'),
+)
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message names the key and the value."""
+
+
+@dataclass(frozen=True)
+class TargetSpec:
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray  # about the CoM, target axes
+    size: np.ndarray = field(default_factory=lambda: np.ones(3))
+    gap: float = 0.05
+    position: np.ndarray | None = None
+    orientation: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 0.0, 1.0]))
+    linear_velocity: np.ndarray = field(default_factory=lambda: np.array([-0.1, 0.0, 0.0]))
+    angular_velocity: np.ndarray = field(default_factory=lambda: np.array([0.15, 0.04, 0.04]))
+
+
+@dataclass(frozen=True)
+class ContactSpec:
+    stiffness: float = 1.0e6
+    damping: float = 100.0
+    exponent: float = 1.5
+    friction: float = 0.3
+    slip_speed: float = 1.0e-3
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    damping: float = 100.0
+    stiffness: float = 0.0
+    kp: float = 100.0
+    kd: float = 20.0
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    rows: str = 'all'
+
+
+@dataclass(frozen=True)
+class Scenario:
+    target: TargetSpec
+    name: str = 'scenario'
+    duration: float = 60.0
+    physics_dt: float = 0.0005
+    control_dt: float = 0.005
+    seed: int = 1
+    noise: str = 'nominal'
+    contact: ContactSpec = field(default_factory=ContactSpec)
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
+    estimator: EstimatorSpec = field(default_factory=EstimatorSpec)
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control period."""
+        return int(round(self.control_dt / self.physics_dt))
+
+    @property
+    def steps(self) -> int:
+        """Control periods in the run."""
+        return int(round(self.duration / self.control_dt))
+
+
+_TOP_KEYS = {'name', 'duration', 'physics_dt', 'control_dt', 'seed', 'noise', 'target',
+             'contact', 'controller', 'estimator'}
+_SECTIONS = {'target': TargetSpec, 'contact': ContactSpec, 'controller': ControllerSpec,
+             'estimator': EstimatorSpec}
+_REQUIRED_TARGET = ('mass', 'com', 'inertia')
+
+
+def _fail(key: str, value: Any, why: str) -> ScenarioError:
+    return ScenarioError(f'{key}: {why} (got {value!r})')
+
+
+def _number(value: Any, key: str, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise _fail(key, value, 'must be a number')
+    if not math.isfinite(value):
+        raise _fail(key, value, 'must be finite')
+    if positive and value <= 0:
+        raise _fail(key, value, 'must be > 0')
+    if nonneg and value < 0:
+        raise _fail(key, value, 'must be >= 0')
+    return float(value)
+
+
+def _array(value: Any, key: str, shape: tuple[int, ...]) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise _fail(key, value, f'must be a numeric array of shape {list(shape)}') from None
+    if arr.shape != shape:
+        raise _fail(key, value, f'must have shape {list(shape)}')
+    if not np.all(np.isfinite(arr)):
+        raise _fail(key, value, 'must be finite')
+    return arr
+
+
+def _check_keys(section: dict, allowed: set[str], prefix: str) -> None:
+    unknown = sorted(set(section) - allowed)
+    if unknown:
+        raise _fail(f'{prefix}{unknown[0]}', section[unknown[0]],
+                    f'unknown key; allowed: {", ".join(sorted(allowed))}')
+
+
+def _target(raw: dict) -> TargetSpec:
+    for key in _REQUIRED_TARGET:
+        if key not in raw:
+            raise ScenarioError(f'target.{key}: required key is missing')
+    mass = _number(raw['mass'], 'target.mass', positive=True)
+    size = _array(raw.get('size', [1.0, 1.0, 1.0]), 'target.size', (3,))
+    if np.any(size <= 0):
+        raise _fail('target.size', raw.get('size'), 'every edge length must be > 0')
+    com = _array(raw['com'], 'target.com', (3,))
+    if np.any(com < 0) or np.any(com > size):
+        raise _fail('target.com', raw['com'], f'must lie inside the box [0, {size.tolist()}]')
+    inertia = _array(raw['inertia'], 'target.inertia', (3, 3))
+    if not np.allclose(inertia, inertia.T, rtol=0, atol=1e-9 * max(1.0, np.abs(inertia).max())):
+        raise _fail('target.inertia', raw['inertia'], 'must be symmetric')
+    principal = np.linalg.eigvalsh(inertia)
+    if principal[0] <= 0:
+        raise _fail('target.inertia', raw['inertia'], 'must be positive definite')
+    a, b, c = principal
+    if a + b < c * (1 - 1e-9):
+        raise _fail('target.inertia', raw['inertia'],
+                    f'principal moments {principal.round(6).tolist()} violate the triangle '
+                    'inequality (no rigid body has them)')
+    gap = _number(raw.get('gap', 0.05), 'target.gap')
+    position = raw.get('position')
+    if position is not None:
+        position = _array(position, 'target.position', (3,))
+    orientation = _array(raw.get('orientation', [0, 0, 0, 1]), 'target.orientation', (4,))
+    norm = np.linalg.norm(orientation)
+    if abs(norm - 1.0) > 1e-6:
+        raise _fail('target.orientation', raw.get('orientation'),
+                    f'must be a unit quaternion x, y, z, w (norm {norm:.6g})')
+    return TargetSpec(
+        mass=mass, com=com, inertia=0.5 * (inertia + inertia.T), size=size, gap=gap,
+        position=position, orientation=orientation / norm,
+        linear_velocity=_array(raw.get('linear_velocity', [-0.1, 0, 0]),
+                               'target.linear_velocity', (3,)),
+        angular_velocity=_array(raw.get('angular_velocity', [0.15, 0.04, 0.04]),
+                                'target.angular_velocity', (3,)),
+    )
+
+
+def _simple_section(raw: dict, cls: type, prefix: str, rules: dict[str, dict]) -> Any:
+    values = {}
+    for key, value in raw.items():
+        values[key] = _number(value, f'{prefix}.{key}', **rules.get(key, {}))
+    return cls(**values)
+
+
+def parse_scenario(data: Any, *, name: str = 'scenario') -> Scenario:
+    """Validate a scenario mapping (as loaded from YAML) and return the typed scenario."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f'scenario: must be a mapping of keys to values (got {data!r})')
+    _check_keys(data, _TOP_KEYS, '')
+    for section, cls in _SECTIONS.items():
+        if section in data:
+            if not isinstance(data[section], dict):
+                raise _fail(section, data[section], 'must be a mapping')
+            _check_keys(data[section], {f.name for f in fields(cls)}, f'{section}.')
+    if 'target' not in data:
+        raise ScenarioError('target: required section is missing')
+    target = _target(data['target'])
+    contact = _simple_section(data.get('contact', {}), ContactSpec, 'contact', {
+        'stiffness': {'positive': True}, 'damping': {'nonneg': True},
+        'exponent': {'positive': True}, 'friction': {'nonneg': True},
+        'slip_speed': {'positive': True}})
+    controller = _simple_section(data.get('controller', {}), ControllerSpec, 'controller', {
+        'damping': {'positive': True}, 'stiffness': {'nonneg': True},
+        'kp': {'positive': True}, 'kd': {'positive': True}})
+    rows = data.get('estimator', {}).get('rows', 'all')
+    if rows not in ('all', 'contact_only'):
+        raise _fail('estimator.rows', rows, "must be 'all' or 'contact_only'")
+    scenario_name = data.get('name', name)
+    if not isinstance(scenario_name, str) or not scenario_name:
+        raise _fail('name', scenario_name, 'must be a non-empty string')
+    duration = _number(data.get('duration', 60.0), 'duration', positive=True)
+    physics_dt = _number(data.get('physics_dt', 0.0005), 'physics_dt', positive=True)
+    control_dt = _number(data.get('control_dt', 0.005), 'control_dt', positive=True)
+    ratio = control_dt / physics_dt
+    if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+        raise _fail('control_dt', data.get('control_dt'),
+                    f'must be a whole multiple of physics_dt = {physics_dt}')
+    seed = data.get('seed', 1)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise _fail('seed', seed, 'must be a non-negative integer')
+    noise = data.get('noise', 'nominal')
+    if noise not in PRESETS:
+        raise _fail('noise', noise, f'must be one of {", ".join(PRESETS)}')
+    return Scenario(
+        target=target, name=scenario_name, duration=duration, physics_dt=physics_dt,
+        control_dt=control_dt, seed=seed, noise=noise, contact=contact,
+        controller=controller, estimator=EstimatorSpec(rows=rows),
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario YAML file; every failure is a ScenarioError."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError(f'{path}: cannot read scenario file ({exc.strerror})') from None
+    try:
+        data = yaml.load(text, Loader=_Loader)  # noqa: S506 - SafeLoader subclass
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f'{path}: not valid YAML ({exc})') from None
+    try:
+        return parse_scenario(data, name=path.stem)
+    except ScenarioError as exc:
+        raise ScenarioError(f'{path}: {exc}') from None

@@ -1,0 +1,27 @@
+"""Hunt-Crossley normal force and regularised Coulomb friction (DESIGN.md, paper Sec. 2.2)."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ContactLaw:
+    """Material constants of the fingertip-target contact."""
+
+    stiffness: float = 1.0e6  # N/m^n
+    damping: float = 100.0  # N s/m^(n+1)
+    exponent: float = 1.5
+    friction: float = 0.3
+    slip_speed: float = 1.0e-3  # m/s: below it, friction is proportional to slip
+
+    def normal_force(self, depth: np.ndarray, depth_rate: np.ndarray) -> np.ndarray:
+        """F_n = max(0, K d^n + D d^n d'), zero where there is no penetration."""
+        dn = np.power(np.maximum(depth, 0.0), self.exponent)
+        return np.maximum(0.0, dn * (self.stiffness + self.damping * depth_rate))
+
+    def friction_force(self, normal_force: np.ndarray, slip: np.ndarray) -> np.ndarray:
+        """Friction opposing the tangential slip velocity, |F_t| <= mu F_n."""
+        speed = np.sqrt(np.einsum('ij,ij->i', slip, slip))
+        scale = self.friction * normal_force / np.maximum(speed, self.slip_speed)
+        return -scale[:, None] * slip

@@ -1,0 +1,69 @@
+"""Measurement model: true state plus the seeded white noise of a preset."""
+
+import numpy as np
+import pinocchio as pin
+
+from space_id_common.measurements import Measurement
+from space_id_common.noise import NoisePreset
+
+
+def _perturb_attitude(quaternion_xyzw: np.ndarray, rotation_noise: np.ndarray) -> np.ndarray:
+    """Rotate a unit quaternion by a small rotation vector given in the body frame."""
+    if not rotation_noise.any():
+        return quaternion_xyzw.copy()
+    rotation = pin.Quaternion(quaternion_xyzw).matrix() @ pin.exp3(rotation_noise)
+    quaternion = pin.Quaternion(rotation).normalized()
+    return quaternion.coeffs().copy()
+
+
+class SensorModel:
+    """Draws the noise of one preset from a seeded generator in a fixed order."""
+
+    def __init__(self, preset: NoisePreset, seed: int) -> None:
+        self.preset = preset
+        self.rng = np.random.Generator(np.random.PCG64(seed))
+        p = preset
+        self._sigma = np.concatenate([
+            np.full(6, p.joint_position), np.full(6, p.joint_velocity),
+            np.full(3, p.base_position), np.full(3, p.base_attitude),
+            np.full(3, p.base_linear_velocity), np.full(3, p.base_angular_velocity),
+            np.full(3, p.base_force), np.full(3, p.base_torque),
+            np.full(3, p.target_position), np.full(3, p.target_attitude),
+            np.full(3, p.target_linear_velocity), np.full(3, p.target_angular_velocity),
+        ])
+        self.target_pose_sigma = np.array([p.target_position] * 3 + [p.target_attitude] * 3)
+        self.target_twist_sigma = np.array(
+            [p.target_linear_velocity] * 3 + [p.target_angular_velocity] * 3)
+
+    def measure(
+        self,
+        step: int,
+        stamp: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        arm_torque: np.ndarray,
+        base_wrench: np.ndarray,
+        q_target: np.ndarray,
+        v_target: np.ndarray,
+        arm_q_index: np.ndarray,
+        arm_v_index: np.ndarray,
+    ) -> Measurement:
+        """One noisy measurement of the true state (robot q, v; target q, body twist)."""
+        e = self.rng.standard_normal(self._sigma.size) * self._sigma
+        wrench = (1.0 + self.preset.wrench_scale_bias) * base_wrench + e[30:36]
+        return Measurement(
+            step=step,
+            stamp=stamp,
+            joint_position=q[arm_q_index] + e[0:6],
+            joint_velocity=v[arm_v_index] + e[6:12],
+            joint_effort=np.array(arm_torque, float),
+            base_position=q[:3] + e[12:15],
+            base_orientation=_perturb_attitude(q[3:7], e[15:18]),
+            base_twist=v[:6] + e[18:24],
+            base_wrench=wrench,
+            target_position=q_target[:3] + e[36:39],
+            target_orientation=_perturb_attitude(q_target[3:7], e[39:42]),
+            target_twist=v_target + e[42:48],
+            target_pose_sigma=self.target_pose_sigma,
+            target_twist_sigma=self.target_twist_sigma,
+        )

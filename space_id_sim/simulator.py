@@ -1,0 +1,124 @@
+"""The simulator core: scenario in, measurements out, commands applied with zero-order hold."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from space_id_common.measurements import Command, Measurement, TargetTruth
+from space_id_common.noise import PRESETS
+from space_id_common.placement import initial_target_state
+from space_id_common.robot import RobotModel, load_robot_model
+from space_id_common.scenario import Scenario
+from space_id_common.target import target_inertia
+from space_id_sim.contact import ContactLaw
+from space_id_sim.sensors import SensorModel
+from space_id_sim.world import ContactSample, World
+
+SEPARATION_DISTANCE = 1e-3  # m: DESIGN.md's separation threshold
+
+
+@dataclass
+class ContactMonitor:
+    """Counts impacts and separations from the fingertip-target signed distance.
+
+    An impact is the distance reaching <= 0 while apart; a separation is the distance rising
+    above +1 mm after it has been <= 0 (DESIGN.md).
+    """
+
+    impacts: int = 0
+    separations: int = 0
+    in_contact: bool = False
+    min_distance: float = np.inf
+    first_contact_time: float | None = None
+    impact_times: list[float] = field(default_factory=list)
+    separation_times: list[float] = field(default_factory=list)
+
+    def update(self, distance: float, time: float) -> None:
+        self.min_distance = min(self.min_distance, distance)
+        if not self.in_contact and distance <= 0.0:
+            self.in_contact = True
+            self.impacts += 1
+            self.impact_times.append(time)
+            if self.first_contact_time is None:
+                self.first_contact_time = time
+        elif self.in_contact and distance > SEPARATION_DISTANCE:
+            self.in_contact = False
+            self.separations += 1
+            self.separation_times.append(time)
+
+    def separations_after(self, time: float) -> int:
+        """Separations strictly after `time`."""
+        return sum(1 for t in self.separation_times if t > time)
+
+
+class Simulator:
+    """Robot + target world driven at the control period by commands, measured with noise."""
+
+    def __init__(self, scenario: Scenario, robot: RobotModel | None = None,
+                 integrator: str = 'midpoint') -> None:
+        self.scenario = scenario
+        self.robot = robot or load_robot_model()
+        spec = scenario.target
+        self.truth = TargetTruth(spec.mass, spec.com.copy(), spec.inertia.copy())
+        c = scenario.contact
+        self.world = World(
+            self.robot,
+            target_inertia(spec.mass, spec.com, spec.inertia),
+            spec.size,
+            ContactLaw(c.stiffness, c.damping, c.exponent, c.friction, c.slip_speed),
+            integrator,
+        )
+        q0 = self.robot.start_configuration()
+        q_target, v_target = initial_target_state(scenario, self.robot, q0)
+        self.world.set_state(q0, np.zeros(self.robot.model.nv), q_target, v_target)
+        self.sensors = SensorModel(PRESETS[scenario.noise], scenario.seed)
+        self.monitor = ContactMonitor()
+        self.step_index = 0
+        self.joint_torque = np.zeros(len(self.robot.arm_v_index))
+        self.base_wrench = np.zeros(6)
+        self._applied_torque = np.zeros_like(self.joint_torque)
+        self._applied_wrench = np.zeros(6)
+        self.last_contact: ContactSample = self.world.advance_contact_only()
+        self.monitor.update(self.last_contact.fingertip_distance, 0.0)
+
+    @property
+    def time(self) -> float:
+        return self.step_index * self.scenario.control_dt
+
+    @property
+    def done(self) -> bool:
+        return self.step_index >= self.scenario.steps
+
+    def measure(self) -> Measurement:
+        """Noisy measurements of step k (what the sim publishes before waiting for commands)."""
+        w = self.world
+        return self.sensors.measure(
+            self.step_index, self.time, w.q, w.v, self._applied_torque, self._applied_wrench,
+            w.q_target, w.v_target, self.robot.arm_q_index, self.robot.arm_v_index)
+
+    def apply(self, command: Command) -> None:
+        """Hold this command over the next control period."""
+        self.joint_torque = np.array(command.joint_torque, float)
+        self.base_wrench = np.array(command.base_wrench, float)
+
+    def advance(self) -> None:
+        """Integrate one control period with the held command."""
+        tau = np.concatenate([self.base_wrench, np.zeros(self.robot.model.nv - 6)])
+        tau[self.robot.arm_v_index] = self.joint_torque
+        dt = self.scenario.physics_dt
+        t0 = self.time
+        samples = self.world.advance(tau, dt, self.scenario.substeps)
+        for i, sample in enumerate(samples):
+            self.monitor.update(sample.fingertip_distance, t0 + i * dt)
+        self.step_index += 1
+        self.last_contact = self.world.advance_contact_only()
+        self.monitor.update(self.last_contact.fingertip_distance, self.time)
+        self._applied_torque = self.joint_torque.copy()
+        self._applied_wrench = self.base_wrench.copy()
+
+    def target_placement(self) -> pin.SE3:
+        return self.world.target_placement()
+
+    def momenta(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.world.momenta()

@@ -1,0 +1,26 @@
+"""Session-wide test configuration for space_id.
+
+DDS isolation happens at import time, before any test module imports rclpy: every pytest
+session gets its own random ROS domain and discovery limited to this host, so concurrent
+test runs (or a developer's live graph) never see each other. Set SPACE_ID_KEEP_DOMAIN to
+keep the caller's ROS_DOMAIN_ID.
+"""
+
+import os
+import random
+from pathlib import Path
+
+import pytest
+
+if not os.environ.get('SPACE_ID_KEEP_DOMAIN'):
+    os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 101))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('MPLBACKEND', 'Agg')
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope='session')
+def repo_root() -> Path:
+    """Absolute path of the repository root (the directory holding package.xml)."""
+    return REPO_ROOT

@@ -1,0 +1,146 @@
+"""Packaging checks: package.xml is sane and `colcon build` installs the ament_python layout."""
+
+import importlib
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = 'space_id'
+# Top-level entries of the work tree that are never part of the package sources.
+NOT_SOURCES = {'.venv', 'build', 'install', 'log', '.git', 'runs'}
+# Generated clutter that may appear anywhere in the tree.
+CLUTTER = {'__pycache__', '.pytest_cache', '.ruff_cache', '.hypothesis', '.mypy_cache'}
+COLCON_TIMEOUT_S = 300
+
+
+def _package_xml() -> ET.Element:
+    return ET.parse(REPO_ROOT / 'package.xml').getroot()
+
+
+def _module_for_dependency(key: str) -> str:
+    """Map a package.xml dependency key to a Python module that proves it is installed."""
+    if key.startswith('python3-'):
+        name = key.removeprefix('python3-')
+        return {'yaml': 'yaml'}.get(name, name)
+    if key.endswith('_srvs'):
+        return key + '.srv'
+    if key.endswith(('_msgs', '_interfaces')):
+        return key + '.msg'
+    return key
+
+
+EXEC_DEPENDS = [dep.text.strip() for dep in _package_xml().iter('exec_depend')]
+
+
+def test_package_xml_manifest():
+    root = _package_xml()
+    assert root.tag == 'package'
+    assert root.get('format') == '3'
+    assert root.findtext('name') == PACKAGE
+    assert root.findtext('version') == '0.1.0'
+    assert root.findtext('license') == 'Apache-2.0'
+    assert root.find('maintainer').get('email')
+    assert root.findtext('export/build_type') == 'ament_python'
+    assert 'rclpy' in EXEC_DEPENDS
+    assert len(EXEC_DEPENDS) == len(set(EXEC_DEPENDS)), 'duplicate exec_depend'
+
+
+def test_resource_marker_exists():
+    assert (REPO_ROOT / 'resource' / PACKAGE).is_file()
+
+
+@pytest.mark.parametrize('dependency', EXEC_DEPENDS)
+def test_exec_depend_importable(dependency):
+    module = importlib.import_module(_module_for_dependency(dependency))
+    if dependency.endswith(('_msgs', '_srvs', '_interfaces')):
+        # Load the C type support too: this is what rclpy needs to publish the types.
+        interfaces = [
+            getattr(module, name)
+            for name in dir(module)
+            if not name.startswith('_') and isinstance(getattr(module, name), type)
+        ]
+        assert interfaces, f'{module.__name__} defines no interfaces'
+        metaclass = type(interfaces[0])
+        if dependency.endswith('_srvs'):
+            metaclass = type(interfaces[0].Request)
+        metaclass.__import_type_support__()
+
+
+def _ignore_non_sources(directory: str, names: list[str]) -> set[str]:
+    ignored = {n for n in names if n in CLUTTER or n.endswith('.egg-info')}
+    if Path(directory).resolve() == REPO_ROOT:
+        ignored |= NOT_SOURCES.intersection(names)
+    return ignored
+
+
+@pytest.mark.slow
+def test_colcon_build_installs_ament_layout(tmp_path):
+    colcon = Path(sys.executable).parent / 'colcon'
+    assert colcon.is_file(), f'colcon not installed next to {sys.executable} (run `make venv`)'
+
+    source = tmp_path / 'src' / PACKAGE
+    shutil.copytree(REPO_ROOT, source, ignore=_ignore_non_sources, symlinks=True)
+    build, install, log = tmp_path / 'build', tmp_path / 'install', tmp_path / 'log'
+    (tmp_path / 'colcon_home').mkdir()
+    env = dict(os.environ, COLCON_HOME=str(tmp_path / 'colcon_home'))  # ignore user defaults
+    command = [
+        str(colcon), '--log-base', str(log),
+        'build',
+        '--base-paths', str(source),
+        '--build-base', str(build),
+        '--install-base', str(install),
+        '--event-handlers', 'console_cohesion+', 'desktop_notification-', 'status-',
+    ]  # fmt: skip
+    result = subprocess.run(
+        command,
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=COLCON_TIMEOUT_S,
+        check=False,
+    )
+    output = f'$ {" ".join(command)}\n--- stdout\n{result.stdout}\n--- stderr\n{result.stderr}'
+    if result.returncode != 0:
+        print(output)
+        pytest.fail(f'colcon build failed with exit code {result.returncode}:\n{output}')
+
+    prefix = install / PACKAGE
+    executable = prefix / 'lib' / PACKAGE / 'space-id'
+    share = prefix / 'share' / PACKAGE
+    missing = []
+    if not (executable.is_file() and os.access(executable, os.X_OK)):
+        missing.append(f'executable {executable}')
+    marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
+    for path in (marker, share / 'package.xml'):
+        if not path.is_file():
+            missing.append(str(path))
+    if not (share / 'config').is_dir():
+        missing.append(f'directory {share / "config"}')
+    # Every config file is installed at the same relative path (subfolders preserved).
+    for path in sorted((source / 'config').rglob('*')):
+        installed = share / path.relative_to(source)
+        if path.is_file() and not _is_clutter(path) and not installed.is_file():
+            missing.append(str(installed))
+    site_packages = list(prefix.glob('lib/python3*/site-packages'))
+    if len(site_packages) != 1:
+        missing.append(f'{prefix}/lib/python3.*/site-packages')
+    else:
+        for top in ('space_id_common', 'space_id_bringup'):
+            if not (site_packages[0] / top / '__init__.py').is_file():
+                missing.append(str(site_packages[0] / top))
+        for excluded in ('test', 'benchmarks'):
+            assert not (site_packages[0] / excluded).exists(), f'{excluded}/ must not be installed'
+    if missing:
+        print(output)
+        pytest.fail('colcon install is missing:\n  ' + '\n  '.join(missing))
+
+
+def _is_clutter(path: Path) -> bool:
+    return any(part in CLUTTER or part.endswith('.egg-info') for part in path.parts)
