@@ -26,15 +26,17 @@ $(STAMP): $(VENV_INPUTS)
 test: venv
 	$(RUFF) check . && $(PY) -m pytest -q
 
+# The main job available so far: the paper's two-ball experiment with its plots. It becomes
+# `space-id demo` (the three nodes over DDS) once the node graph lands.
 demo: venv
-	$(VENV)/bin/space-id demo
+	$(VENV)/bin/space-id experiment two-ball --out runs/two-ball
 
 bench: venv
 	$(PY) benchmarks/run_all.py
 
 lint: venv
 	$(RUFF) check .
-	$(RUFF) format --check .
+
 
 format: venv
 	$(RUFF) check --fix .

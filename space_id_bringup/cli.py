@@ -17,13 +17,21 @@ def _load(path: str) -> Scenario:
     return load_scenario(scenario_path(path))
 
 
-def _cmd_validate(args: argparse.Namespace) -> int:
+def _start(path: str, scenario: Scenario, robot) -> tuple:
+    """Initial target state; a start inside the robot is reported against the file."""
     from space_id_common.placement import initial_target_state
+
+    try:
+        return initial_target_state(scenario, robot, robot.start_configuration())
+    except ScenarioError as exc:
+        raise ScenarioError(f'{scenario_path(path)}: {exc}') from None
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
     from space_id_common.robot import load_robot_model
 
     scenario = _load(args.scenario)
-    robot = load_robot_model()
-    q_target, twist = initial_target_state(scenario, robot, robot.start_configuration())
+    q_target, twist = _start(args.scenario, scenario, load_robot_model())
     summary = {
         'name': scenario.name,
         'duration': scenario.duration,

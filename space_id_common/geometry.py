@@ -29,9 +29,9 @@ def sphere_box_proximity(
     clamped = np.minimum(np.maximum(centers, 0.0), size)
     offset = centers - clamped
     gap = np.sqrt(np.einsum('ij,ij->i', offset, offset))
-    inside = gap <= 1e-12
-    if not inside.any():  # the common case, kept cheap: the simulator calls this every step
+    if gap.min() > 1e-12:  # no centre inside: the common case, kept cheap (called every step)
         return SphereBoxProximity(gap - radii, offset / gap[:, None], clamped)
+    inside = gap <= 1e-12
     normal = np.empty_like(centers)
     outside = ~inside
     normal[outside] = offset[outside] / gap[outside, None]

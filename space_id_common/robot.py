@@ -13,7 +13,6 @@ ARM_JOINTS = ('joint1', 'joint2', 'joint3', 'joint4', 'joint5', 'joint6')
 FINGERTIPS = ('fingertip_1', 'fingertip_2', 'fingertip_3', 'fingertip_4')
 TOOL_FRAME = 'tool'
 BASE_FRAME = 'base_link'
-LAST_BODY_JOINT = 'joint6'
 
 # Start pose: elbow up, wrist centre 2.4 m in front of the shoulder on the base x axis, tool
 # pointing along +x. Folding the elbow to 0.9 m gives the 1.5 m of travel DESIGN.md asks for.
@@ -55,12 +54,13 @@ class RobotModel:
 
     @property
     def joint_names(self) -> tuple[str, ...]:
-        return ARM_JOINTS
+        return tuple(self.model.names[j] for j in self.arm_joint_ids)
 
     def start_configuration(self, joints: np.ndarray | None = None) -> np.ndarray:
         """Full configuration: base at the world origin, identity attitude, arm at `joints`."""
         q = pin.neutral(self.model)
-        q[self.arm_q_index] = START_JOINTS if joints is None else joints
+        if len(self.arm_q_index):
+            q[self.arm_q_index] = START_JOINTS if joints is None else joints
         return q
 
     def last_body_inertia(self) -> pin.Inertia:
@@ -68,16 +68,27 @@ class RobotModel:
         return self.model.inertias[self.last_body_joint].copy()
 
 
-def load_robot_model(path: Path | None = None) -> RobotModel:
-    """Build the robot model from the URDF, free-flyer root, zero gravity (orbital free fall)."""
-    return _load(str(path or urdf_path()))
+def load_robot_model(path: Path | None = None, *, lock_arm: bool = False) -> RobotModel:
+    """Build the robot model from the URDF, free-flyer root, zero gravity (orbital free fall).
+
+    `lock_arm` freezes every arm joint at the start pose (pinocchio's reduced model): the
+    robot is then one rigid body, as when its joints are braked.
+    """
+    return _load(str(path or urdf_path()), lock_arm)
 
 
 @lru_cache(maxsize=4)
-def _load(path: str) -> RobotModel:
+def _load(path: str, lock_arm: bool) -> RobotModel:
     model = pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())
-    model.gravity = pin.Motion.Zero()
     geometry = pin.buildGeomFromUrdf(model, path, pin.GeometryType.COLLISION)
+    arm_names = ARM_JOINTS
+    if lock_arm:
+        q_ref = pin.neutral(model)
+        q_ref[[model.idx_qs[model.getJointId(n)] for n in ARM_JOINTS]] = START_JOINTS
+        locked = [model.getJointId(n) for n in ARM_JOINTS]
+        model, geometry = pin.buildReducedModel(model, geometry, locked, q_ref)
+        arm_names = ()
+    model.gravity = pin.Motion.Zero()
     joints, centers, radii, tips, names = [], [], [], [], []
     for obj in geometry.geometryObjects:
         if not hasattr(obj.geometry, 'radius') or type(obj.geometry).__name__ != 'Sphere':
@@ -95,17 +106,18 @@ def _load(path: str) -> RobotModel:
     )
     if spheres.is_fingertip.sum() != len(FINGERTIPS):
         raise ValueError(f'{path}: expected one collision sphere per fingertip')
-    arm_ids = tuple(model.getJointId(name) for name in ARM_JOINTS)
+    arm_ids = tuple(model.getJointId(name) for name in arm_names)
     if any(j >= model.njoints for j in arm_ids):
-        raise ValueError(f'{path}: missing arm joints {ARM_JOINTS}')
+        raise ValueError(f'{path}: missing arm joints {arm_names}')
+    tool_frame = model.getFrameId(TOOL_FRAME)
     return RobotModel(
         model=model,
         spheres=spheres,
         arm_joint_ids=arm_ids,
-        arm_v_index=np.array([model.idx_vs[j] for j in arm_ids]),
-        arm_q_index=np.array([model.idx_qs[j] for j in arm_ids]),
-        tool_frame=model.getFrameId(TOOL_FRAME),
+        arm_v_index=np.array([model.idx_vs[j] for j in arm_ids], dtype=int),
+        arm_q_index=np.array([model.idx_qs[j] for j in arm_ids], dtype=int),
+        tool_frame=tool_frame,
         base_frame=model.getFrameId(BASE_FRAME),
         fingertip_frames=tuple(model.getFrameId(name) for name in FINGERTIPS),
-        last_body_joint=model.getJointId(LAST_BODY_JOINT),
+        last_body_joint=model.frames[tool_frame].parentJoint,
     )

@@ -1,6 +1,7 @@
 """Scenario files: the schema of DESIGN.md, validated so that bad input names its key."""
 
 import math
+import numbers
 import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -97,34 +98,64 @@ def _fail(key: str, value: Any, why: str) -> ScenarioError:
     return ScenarioError(f'{key}: {why} (got {value!r})')
 
 
-def _number(value: Any, key: str, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise _fail(key, value, 'must be a number')
-    if not math.isfinite(value):
+def _is_number(value: Any) -> bool:
+    """A real number; booleans (YAML `true`) and numeric strings (`'1.0'`) are not."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def _to_float(value: Any, key: str) -> float:
+    try:
+        result = float(value)
+    except OverflowError:  # an integer beyond the float range
+        raise _fail(key, value, 'must be finite') from None
+    if not math.isfinite(result):
         raise _fail(key, value, 'must be finite')
-    if positive and value <= 0:
+    return result
+
+
+def _number(value: Any, key: str, *, positive: bool = False, nonneg: bool = False) -> float:
+    if not _is_number(value):
+        raise _fail(key, value, 'must be a number')
+    result = _to_float(value, key)
+    if positive and result <= 0:
         raise _fail(key, value, 'must be > 0')
-    if nonneg and value < 0:
+    if nonneg and result < 0:
         raise _fail(key, value, 'must be >= 0')
-    return float(value)
+    return result
+
+
+def _shape(value: Any) -> tuple[int, ...] | None:
+    """Shape of nested lists (a scalar is ()); None when ragged."""
+    if not isinstance(value, list | tuple):
+        return ()
+    shapes = {_shape(item) for item in value}
+    if len(shapes) > 1 or None in shapes:
+        return None
+    return (len(value), *(shapes.pop() if shapes else ()))
+
+
+def _leaves(value: Any) -> list:
+    if isinstance(value, list | tuple):
+        return [leaf for item in value for leaf in _leaves(item)]
+    return [value]
 
 
 def _array(value: Any, key: str, shape: tuple[int, ...]) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise _fail(key, value, f'must be a numeric array of shape {list(shape)}') from None
-    if arr.shape != shape:
-        raise _fail(key, value, f'must have shape {list(shape)}')
-    if not np.all(np.isfinite(arr)):
-        raise _fail(key, value, 'must be finite')
-    return arr
+    nested = value.tolist() if isinstance(value, np.ndarray) else value
+    if _shape(nested) != shape:
+        raise _fail(key, value, f'must be a list of numbers of shape {list(shape)}')
+    leaves = _leaves(nested)
+    if not all(_is_number(leaf) for leaf in leaves):
+        raise _fail(key, value, 'must contain only numbers')
+    return np.array([_to_float(leaf, key) for leaf in leaves]).reshape(shape)
 
 
 def _check_keys(section: dict, allowed: set[str], prefix: str) -> None:
-    unknown = sorted(set(section) - allowed)
+    unknown = sorted(set(section) - allowed, key=repr)  # keys need not all be strings
     if unknown:
-        raise _fail(f'{prefix}{unknown[0]}', section[unknown[0]],
+        first = unknown[0]
+        name = first if isinstance(first, str) and first.isidentifier() else repr(first)
+        raise _fail(f'{prefix}{name}', section[first],
                     f'unknown key; allowed: {", ".join(sorted(allowed))}')
 
 
@@ -145,7 +176,7 @@ def _target(raw: dict) -> TargetSpec:
     principal = np.linalg.eigvalsh(inertia)
     if principal[0] <= 0:
         raise _fail('target.inertia', raw['inertia'], 'must be positive definite')
-    a, b, c = principal
+    a, b, c = principal / principal[2]  # scaled: no overflow for huge moments
     if a + b < c * (1 - 1e-9):
         raise _fail('target.inertia', raw['inertia'],
                     f'principal moments {principal.round(6).tolist()} violate the triangle '
@@ -160,7 +191,7 @@ def _target(raw: dict) -> TargetSpec:
         raise _fail('target.orientation', raw.get('orientation'),
                     f'must be a unit quaternion x, y, z, w (norm {norm:.6g})')
     return TargetSpec(
-        mass=mass, com=com, inertia=0.5 * (inertia + inertia.T), size=size, gap=gap,
+        mass=mass, com=com, inertia=0.5 * inertia + 0.5 * inertia.T, size=size, gap=gap,
         position=position, orientation=orientation / norm,
         linear_velocity=_array(raw.get('linear_velocity', [-0.1, 0, 0]),
                                'target.linear_velocity', (3,)),
@@ -197,7 +228,7 @@ def parse_scenario(data: Any, *, name: str = 'scenario') -> Scenario:
         'damping': {'positive': True}, 'stiffness': {'nonneg': True},
         'kp': {'positive': True}, 'kd': {'positive': True}})
     rows = data.get('estimator', {}).get('rows', 'all')
-    if rows not in ('all', 'contact_only'):
+    if not isinstance(rows, str) or rows not in ('all', 'contact_only'):
         raise _fail('estimator.rows', rows, "must be 'all' or 'contact_only'")
     scenario_name = data.get('name', name)
     if not isinstance(scenario_name, str) or not scenario_name:
@@ -207,13 +238,22 @@ def parse_scenario(data: Any, *, name: str = 'scenario') -> Scenario:
     control_dt = _number(data.get('control_dt', 0.005), 'control_dt', positive=True)
     ratio = control_dt / physics_dt
     if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
-        raise _fail('control_dt', data.get('control_dt'),
+        raise _fail('control_dt', data.get('control_dt', control_dt),
                     f'must be a whole multiple of physics_dt = {physics_dt}')
+    steps = duration / control_dt
+    if steps < 1 - 1e-9:
+        raise _fail('duration', data.get('duration', duration),
+                    f'must be at least one control period (control_dt = {control_dt})')
+    if not math.isfinite(steps):
+        raise _fail('duration', data.get('duration', duration),
+                    f'is too many control periods (control_dt = {control_dt}) to count')
     seed = data.get('seed', 1)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if (isinstance(seed, bool | np.bool_) or not isinstance(seed, numbers.Integral)
+            or seed < 0):
         raise _fail('seed', seed, 'must be a non-negative integer')
+    seed = int(seed)
     noise = data.get('noise', 'nominal')
-    if noise not in PRESETS:
+    if not isinstance(noise, str) or noise not in PRESETS:
         raise _fail('noise', noise, f'must be one of {", ".join(PRESETS)}')
     return Scenario(
         target=target, name=scenario_name, duration=duration, physics_dt=physics_dt,
@@ -229,10 +269,13 @@ def load_scenario(path: str | Path) -> Scenario:
         text = path.read_text()
     except OSError as exc:
         raise ScenarioError(f'{path}: cannot read scenario file ({exc.strerror})') from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f'{path}: cannot read scenario file (not UTF-8 text)') from None
     try:
         data = yaml.load(text, Loader=_Loader)  # noqa: S506 - SafeLoader subclass
     except yaml.YAMLError as exc:
-        raise ScenarioError(f'{path}: not valid YAML ({exc})') from None
+        detail = ' '.join(str(exc).split())  # PyYAML's message spans several lines
+        raise ScenarioError(f'{path}: not valid YAML ({detail})') from None
     try:
         return parse_scenario(data, name=path.stem)
     except ScenarioError as exc:

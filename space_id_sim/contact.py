@@ -17,11 +17,10 @@ class ContactLaw:
 
     def normal_force(self, depth: np.ndarray, depth_rate: np.ndarray) -> np.ndarray:
         """F_n = max(0, K d^n + D d^n d'), zero where there is no penetration."""
-        dn = np.power(np.maximum(depth, 0.0), self.exponent)
+        dn = np.maximum(depth, 0.0) ** self.exponent
         return np.maximum(0.0, dn * (self.stiffness + self.damping * depth_rate))
 
     def friction_force(self, normal_force: np.ndarray, slip: np.ndarray) -> np.ndarray:
         """Friction opposing the tangential slip velocity, |F_t| <= mu F_n."""
         speed = np.sqrt(np.einsum('ij,ij->i', slip, slip))
-        scale = self.friction * normal_force / np.maximum(speed, self.slip_speed)
-        return -scale[:, None] * slip
+        return slip * (-self.friction * normal_force / np.maximum(speed, self.slip_speed))[:, None]

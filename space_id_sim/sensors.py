@@ -50,7 +50,7 @@ class SensorModel:
     ) -> Measurement:
         """One noisy measurement of the true state (robot q, v; target q, body twist)."""
         e = self.rng.standard_normal(self._sigma.size) * self._sigma
-        wrench = (1.0 + self.preset.wrench_scale_bias) * base_wrench + e[30:36]
+        wrench = (1.0 + self.preset.wrench_scale_bias) * base_wrench + e[24:30]
         return Measurement(
             step=step,
             stamp=stamp,
@@ -61,9 +61,9 @@ class SensorModel:
             base_orientation=_perturb_attitude(q[3:7], e[15:18]),
             base_twist=v[:6] + e[18:24],
             base_wrench=wrench,
-            target_position=q_target[:3] + e[36:39],
-            target_orientation=_perturb_attitude(q_target[3:7], e[39:42]),
-            target_twist=v_target + e[42:48],
+            target_position=q_target[:3] + e[30:33],
+            target_orientation=_perturb_attitude(q_target[3:7], e[33:36]),
+            target_twist=v_target + e[36:42],
             target_pose_sigma=self.target_pose_sigma,
             target_twist_sigma=self.target_twist_sigma,
         )

@@ -110,7 +110,8 @@ class Simulator:
         t0 = self.time
         samples = self.world.advance(tau, dt, self.scenario.substeps)
         for i, sample in enumerate(samples):
-            self.monitor.update(sample.fingertip_distance, t0 + i * dt)
+            self.monitor.update(sample.fingertip_distance,
+                                t0 + (i + self.world.sample_offset) * dt)
         self.step_index += 1
         self.last_contact = self.world.advance_contact_only()
         self.monitor.update(self.last_contact.fingertip_distance, self.time)

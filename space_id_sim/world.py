@@ -20,6 +20,18 @@ from space_id_sim.contact import ContactLaw
 # for that period (a body would need > 10 m/s to close it within 5 ms).
 BROADPHASE_MARGIN = 0.05
 INTEGRATORS = ('midpoint', 'rk4')
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
+_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
+
+
+_NO_POINTS = np.zeros((0, 3))
+_NO_DEPTH = np.zeros(0)
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (n, 3) arrays (np.cross costs ~15 us on tiny arrays)."""
+    return np.einsum('ijk,nj,nk->ni', _LEVI_CIVITA, a, b)
 
 
 @dataclass(frozen=True)
@@ -27,19 +39,52 @@ class ContactSample:
     """Contact at one evaluation of the dynamics."""
 
     fingertip_distance: float  # min signed distance fingertips-target (negative: penetration)
-    min_distance: float  # min over every evaluated robot sphere
-    active: int  # spheres in contact
-    max_depth: float
-    force: np.ndarray  # total contact force on the robot, world axes
-    torque: np.ndarray  # total contact torque on the robot about the world origin
-    points: np.ndarray  # (k, 3) contact points, world
-    forces: np.ndarray  # (k, 3) force on the robot at each point, world
+    distances: np.ndarray  # signed distance of every evaluated robot sphere
+    local_points: np.ndarray  # (k, 3) contact points, target frame
+    local_forces: np.ndarray  # (k, 3) force on the robot at each point, target axes
+    depths: np.ndarray  # (k,) penetration at each contact
+    target: pin.SE3 | None = None  # target placement at the evaluation
+
+    @property
+    def points(self) -> np.ndarray:
+        """Contact points, world."""
+        if self.target is None:
+            return _NO_POINTS
+        return self.local_points @ self.target.rotation.T + self.target.translation
+
+    @property
+    def forces(self) -> np.ndarray:
+        """Force on the robot at each contact point, world axes."""
+        if self.target is None:
+            return _NO_POINTS
+        return self.local_forces @ self.target.rotation.T
+
+    @property
+    def active(self) -> int:
+        """Spheres in contact."""
+        return len(self.depths)
+
+    @property
+    def min_distance(self) -> float:
+        return float(self.distances.min())
+
+    @property
+    def max_depth(self) -> float:
+        return float(self.depths.max()) if len(self.depths) else 0.0
+
+    @property
+    def force(self) -> np.ndarray:
+        """Total contact force on the robot, world axes."""
+        return self.forces.sum(0)
+
+    @property
+    def torque(self) -> np.ndarray:
+        """Total contact torque on the robot about the world origin, world axes."""
+        return _cross_rows(self.points, self.forces).sum(0)
 
     @staticmethod
-    def none(fingertip_distance: float, min_distance: float) -> 'ContactSample':
-        empty = np.zeros((0, 3))
-        return ContactSample(fingertip_distance, min_distance, 0, 0.0, np.zeros(3), np.zeros(3),
-                             empty, empty)
+    def none(fingertip_distance: float, distances: np.ndarray) -> 'ContactSample':
+        return ContactSample(fingertip_distance, distances, _NO_POINTS, _NO_POINTS, _NO_DEPTH)
 
 
 class World:
@@ -64,6 +109,8 @@ class World:
         self.size = np.asarray(target_size, float)
         self.law = law
         self.integrator = integrator
+        # where within a physics step the returned contact sample was evaluated
+        self.sample_offset = 0.5 if integrator == 'midpoint' else 0.0
         self.q = pin.neutral(self.model)
         self.v = np.zeros(self.model.nv)
         self.q_target = pin.neutral(self.target_model)
@@ -115,7 +162,10 @@ class World:
                         for j, a, b in zip(joints, bounds[:-1], bounds[1:], strict=True)]
         self._order = order
         self._radius = spheres.radius[order]
-        self._tip = spheres.is_fingertip[order]
+        tip = np.flatnonzero(spheres.is_fingertip[order])
+        contiguous = len(tip) and tip[-1] - tip[0] + 1 == len(tip)
+        # a slice is cheaper than a mask in the per-step path
+        self._tip = slice(tip[0], tip[-1] + 1) if contiguous else tip
         self._owner = np.repeat(np.arange(len(joints)), np.diff(bounds))
 
     def _broadphase(self) -> None:
@@ -129,69 +179,68 @@ class World:
         self._select(np.flatnonzero(keep))
 
     def _proximity(self, q_target: np.ndarray):
-        """Proximity of the selected spheres to the target; needs forward kinematics first."""
-        placements = [self.data.oMi[joint] for joint, _, _ in self._groups]
-        self._placements = placements
-        centers = [local @ m.rotation.T + m.translation
-                   for m, (_, local, _) in zip(placements, self._groups, strict=True)]
-        centers = centers[0] if len(centers) == 1 else np.concatenate(centers)
+        """Proximity of the selected spheres to the target; needs forward kinematics first.
+
+        Works in the target (box) frame: each sphere-carrying joint's placement relative to
+        the target is computed once, and every sphere centre follows from it.
+        """
         target = pin.XYZQUATToSE3(q_target)
         self._target = target
-        local = (centers - target.translation) @ target.rotation
-        return sphere_box_proximity(local, self._radius, self.size)
+        relative = [target.actInv(self.data.oMi[joint]) for joint, _, _ in self._groups]
+        self._relative = relative
+        centers = [local @ m.rotation.T + m.translation
+                   for m, (_, local, _) in zip(relative, self._groups, strict=True)]
+        centers = centers[0] if len(centers) == 1 else np.concatenate(centers)
+        return sphere_box_proximity(centers, self._radius, self.size)
+
     def _contact(self, q, v, q_target, v_target) -> ContactSample:
-        """Contact forces at a state; leaves them in the external-force vectors for aba."""
+        """Contact forces at a state; leaves them in the external-force vectors for aba.
+
+        Everything is computed in the target frame, about its origin: relative twist of each
+        robot body, contact-point velocities, forces, and the net wrench on each side.
+        """
         pin.forwardKinematics(self.model, self.data, q, v)
         prox = self._proximity(q_target)
         tip_distance = float(prox.distance[self._tip].min())
-        for joint, _, _ in self._groups:
-            self._fext[joint] = self._zero
-        hit = prox.distance < 0.0
-        if not hit.any():
+        if prox.distance.min() >= 0.0:
+            for joint, _, _ in self._groups:
+                self._fext[joint] = self._zero
             self._fext_target[1] = self._zero
-            return ContactSample.none(tip_distance, float(prox.distance.min()))
-        rt, pt = self._target.rotation, self._target.translation
-        normal = prox.normal[hit] @ rt.T
-        point = prox.point[hit] @ rt.T + pt
+            return ContactSample.none(tip_distance, prox.distance)
+        hit = prox.distance < 0.0
+        normal = prox.normal[hit]
+        point = prox.point[hit]
         depth = -prox.distance[hit]
-        owner = self._owner[hit]
-        # velocity of the robot's material point at each contact point, world axes
-        robot_velocity = np.empty_like(point)
-        groups = []
+        target_twist = pin.Motion(v_target)
+        single = len(self._groups) == 1
+        owner = None if single else self._owner[hit]
+        velocity = np.empty_like(point)
         for k, (joint, _, _) in enumerate(self._groups):
-            mine = owner == k
-            if not mine.any():
-                continue
-            placement = self._placements[k]
-            rotation = placement.rotation
-            twist = self.data.v[joint]
-            lever = point[mine] - placement.translation
-            robot_velocity[mine] = rotation @ twist.linear + np.cross(rotation @ twist.angular,
-                                                                        lever)
-            groups.append((joint, mine, rotation, lever))
-        target_velocity = rt @ v_target[:3] + np.cross(rt @ v_target[3:], point - pt)
-        relative = robot_velocity - target_velocity
-        approach = np.einsum('ij,ij->i', relative, normal)
+            # twist of the robot body relative to the target, in target coordinates
+            twist = self._relative[k].act(self.data.v[joint]) - target_twist
+            spin = pin.skew(twist.angular)
+            if single:
+                velocity = twist.linear + point @ spin.T
+            else:
+                mine = owner == k
+                velocity[mine] = twist.linear + point[mine] @ spin.T
+        approach = np.einsum('ij,ij->i', velocity, normal)
         normal_force = self.law.normal_force(depth, -approach)
-        slip = relative - approach[:, None] * normal
+        slip = velocity - approach[:, None] * normal
         force = normal_force[:, None] * normal + self.law.friction_force(normal_force, slip)
-        for joint, mine, rotation, lever in groups:
-            f = force[mine]
-            self._fext[joint] = pin.Force(np.concatenate(
-                [f.sum(0) @ rotation, np.cross(lever, f).sum(0) @ rotation]))
-        total = force.sum(0)
-        about_target = np.cross(point - pt, force).sum(0)
-        self._fext_target[1] = pin.Force(np.concatenate([-total @ rt, -about_target @ rt]))
-        return ContactSample(
-            fingertip_distance=tip_distance,
-            min_distance=float(prox.distance.min()),
-            active=int(depth.size),
-            max_depth=float(depth.max()),
-            force=total,
-            torque=np.cross(point, force).sum(0),
-            points=point,
-            forces=force,
-        )
+        moment = _cross_rows(point, force)
+        for k, (joint, _, _) in enumerate(self._groups):
+            if single:
+                wrench = pin.Force(force.sum(0), moment.sum(0))
+            else:
+                mine = owner == k
+                wrench = pin.Force(force[mine].sum(0), moment[mine].sum(0))
+            self._fext[joint] = self._relative[k].actInv(wrench)
+            if single:
+                self._fext_target[1] = -wrench
+        if not single:
+            self._fext_target[1] = pin.Force(-force.sum(0), -moment.sum(0))
+        return ContactSample(tip_distance, prox.distance, point, force, depth, self._target)
 
     # -------------------------------------------------------------- dynamics
     def _accelerations(self, q, v, q_target, v_target, tau):
@@ -207,16 +256,22 @@ class World:
 
     def step(self, tau: np.ndarray, dt: float) -> ContactSample:
         """One physics step with generalized robot forces `tau` held; returns the contact
-        evaluated at the start of the step."""
+        evaluated within the step (at its midpoint, or its start for rk4)."""
         q, v, qt, vt = self.q, self.v, self.q_target, self.v_target
-        a1, at1, sample = self._accelerations(q, v, qt, vt, tau)
         if self.integrator == 'midpoint':
+            # Explicit midpoint. The first stage only sets the midpoint velocity, so it may
+            # use the contact forces of the previous midpoint (an O(dt) error there keeps the
+            # scheme second order); the contact is evaluated once per step, at the midpoint.
+            a1 = pin.aba(self.model, self.data, q, v, tau, self._fext)
+            at1 = pin.aba(self.target_model, self.target_data, qt, vt, self._zero_target_tau,
+                          self._fext_target)
             v2, vt2 = v + 0.5 * dt * a1, vt + 0.5 * dt * at1
             q2, qt2 = self._advance(q, v, qt, vt, v, vt, 0.5 * dt)
-            a2, at2, _ = self._accelerations(q2, v2, qt2, vt2, tau)
+            a2, at2, sample = self._accelerations(q2, v2, qt2, vt2, tau)
             self.q, self.q_target = self._advance(q, v, qt, vt, v2, vt2, dt)
             self.v, self.v_target = v + dt * a2, vt + dt * at2
         else:
+            a1, at1, sample = self._accelerations(q, v, qt, vt, tau)
             v2, vt2 = v + 0.5 * dt * a1, vt + 0.5 * dt * at1
             q2, qt2 = self._advance(q, v, qt, vt, v, vt, 0.5 * dt)
             a2, at2, _ = self._accelerations(q2, v2, qt2, vt2, tau)

@@ -44,6 +44,8 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from space_id_sim.contact import ContactLaw
+
 # Paper Sec. 3.1 / DESIGN.md defaults.
 ROBOT_MASS = 10.0  # kg, B1
 TARGET_MASS = 1000.0  # kg, B2
@@ -174,12 +176,11 @@ def hunt_crossley_force(
 ) -> np.ndarray | float:
     """Hunt–Crossley normal force ``max(0, K δ^n + D δ^n δ̇)``; zero for δ <= 0.
 
+    The simulator's own contact law, so the experiment and the multibody world agree.
     Works on scalars (returns a float) and arrays (returns an array, broadcast).
-    Penetration ``delta`` in m (positive = overlap), ``delta_dot`` its rate in m/s.
     """
-    d = np.maximum(np.asarray(delta, dtype=float), 0.0)
-    dn = d**exponent
-    force = np.maximum(stiffness * dn + damping * dn * np.asarray(delta_dot, dtype=float), 0.0)
+    law = ContactLaw(stiffness=stiffness, damping=damping, exponent=exponent)
+    force = law.normal_force(np.asarray(delta, dtype=float), np.asarray(delta_dot, dtype=float))
     return float(force) if force.ndim == 0 else force
 
 

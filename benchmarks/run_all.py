@@ -1,0 +1,27 @@
+"""`make bench`: every benchmark, each printing ratios measured within its own run."""
+
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import bench_physics  # noqa: E402
+
+BENCHMARKS = {
+    'physics': bench_physics.main,
+}
+
+
+def main() -> int:
+    results = {}
+    for name, run in BENCHMARKS.items():
+        print(f'== {name}', flush=True)
+        results[name] = run()
+    if '--json' in sys.argv:
+        print(json.dumps(results))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
