@@ -58,7 +58,7 @@ def time_bare(sim: Simulator, state: tuple, steps: int) -> float:
     return time.perf_counter() - start
 
 
-def run(repeats: int = 7, steps: int = 40) -> dict:
+def run(repeats: int = 15, steps: int = 40) -> dict:
     scenario = replace(load_scenario(config_dir() / 'scenarios/paper_cube.yaml'), noise='none')
     sim = Simulator(scenario)
     state = contact_state(sim)

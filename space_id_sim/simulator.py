@@ -118,6 +118,16 @@ class Simulator:
         self._applied_torque = self.joint_torque.copy()
         self._applied_wrench = self.base_wrench.copy()
 
+    def contact_wrench_tool(self) -> np.ndarray:
+        """True total contact wrench on the robot at the end of the last period: [f, tau] in
+        the `tool` frame, about its origin (what /sim/contact publishes)."""
+        model, data = self.world.model, self.world.data
+        pin.framesForwardKinematics(model, data, self.world.q)
+        tool = data.oMf[self.robot.tool_frame]
+        sample = self.last_contact
+        about_origin = pin.Force(sample.force, sample.torque)
+        return tool.actInv(about_origin).vector
+
     def target_placement(self) -> pin.SE3:
         return self.world.target_placement()
 

@@ -29,12 +29,12 @@ _NO_POINTS = np.zeros((0, 3))
 _NO_DEPTH = np.zeros(0)
 
 
-def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (n, 3) arrays (np.cross costs ~15 us on tiny arrays)."""
-    return np.einsum('ijk,nj,nk->ni', _LEVI_CIVITA, a, b)
+def _moment(points: np.ndarray, forces: np.ndarray) -> np.ndarray:
+    """Total moment about the origin of forces applied at points: sum of p x f."""
+    return np.einsum('ijk,nj,nk->i', _LEVI_CIVITA, points, forces)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ContactSample:
     """Contact at one evaluation of the dynamics."""
 
@@ -80,7 +80,7 @@ class ContactSample:
     @property
     def torque(self) -> np.ndarray:
         """Total contact torque on the robot about the world origin, world axes."""
-        return _cross_rows(self.points, self.forces).sum(0)
+        return _moment(self.points, self.forces)
 
     @staticmethod
     def none(fingertip_distance: float, distances: np.ndarray) -> 'ContactSample':
@@ -158,7 +158,9 @@ class World:
         order = indices[np.argsort(spheres.joint[indices], kind='stable')]
         joints, starts = np.unique(spheres.joint[order], return_index=True)
         bounds = list(starts) + [len(order)]
-        self._groups = [(int(j), spheres.center[order[a:b]], slice(a, b))
+        # sphere centres in homogeneous joint-frame coordinates, (k, 4), per joint
+        homogeneous = np.hstack([spheres.center, np.ones((len(spheres.radius), 1))])
+        self._groups = [(int(j), homogeneous[order[a:b]], slice(a, b))
                         for j, a, b in zip(joints, bounds[:-1], bounds[1:], strict=True)]
         self._order = order
         self._radius = spheres.radius[order]
@@ -186,11 +188,16 @@ class World:
         """
         target = pin.XYZQUATToSE3(q_target)
         self._target = target
-        relative = [target.actInv(self.data.oMi[joint]) for joint, _, _ in self._groups]
-        self._relative = relative
-        centers = [local @ m.rotation.T + m.translation
-                   for m, (_, local, _) in zip(relative, self._groups, strict=True)]
-        centers = centers[0] if len(centers) == 1 else np.concatenate(centers)
+        if len(self._groups) == 1:  # the usual case: only gripper spheres near the target
+            joint, local, _ = self._groups[0]
+            m = target.actInv(self.data.oMi[joint])
+            self._relative = [m]
+            centers = (local @ m.homogeneous[:3].T)
+        else:
+            relative = [target.actInv(self.data.oMi[joint]) for joint, _, _ in self._groups]
+            self._relative = relative
+            centers = np.concatenate([local @ m.homogeneous[:3].T for m, (_, local, _)
+                                      in zip(relative, self._groups, strict=True)])
         return sphere_box_proximity(centers, self._radius, self.size)
 
     def _contact(self, q, v, q_target, v_target) -> ContactSample:
@@ -224,22 +231,17 @@ class World:
             else:
                 mine = owner == k
                 velocity[mine] = twist.linear + point[mine] @ spin.T
-        approach = np.einsum('ij,ij->i', velocity, normal)
-        normal_force = self.law.normal_force(depth, -approach)
-        slip = velocity - approach[:, None] * normal
-        force = normal_force[:, None] * normal + self.law.friction_force(normal_force, slip)
-        moment = _cross_rows(point, force)
-        for k, (joint, _, _) in enumerate(self._groups):
-            if single:
-                wrench = pin.Force(force.sum(0), moment.sum(0))
-            else:
+        force = self.law.forces(depth, velocity, normal)
+        if single:
+            wrench = pin.Force(force.sum(0), _moment(point, force))
+            self._fext[self._groups[0][0]] = self._relative[0].actInv(wrench)
+            self._fext_target[1] = -wrench
+        else:
+            for k, (joint, _, _) in enumerate(self._groups):
                 mine = owner == k
-                wrench = pin.Force(force[mine].sum(0), moment[mine].sum(0))
-            self._fext[joint] = self._relative[k].actInv(wrench)
-            if single:
-                self._fext_target[1] = -wrench
-        if not single:
-            self._fext_target[1] = pin.Force(-force.sum(0), -moment.sum(0))
+                wrench = pin.Force(force[mine].sum(0), _moment(point[mine], force[mine]))
+                self._fext[joint] = self._relative[k].actInv(wrench)
+            self._fext_target[1] = pin.Force(-force.sum(0), -_moment(point, force))
         return ContactSample(tip_distance, prox.distance, point, force, depth, self._target)
 
     # -------------------------------------------------------------- dynamics
