@@ -24,7 +24,7 @@ $(STAMP): $(VENV_INPUTS)
 	touch $@
 
 test: venv
-	$(RUFF) check . && $(PY) -m pytest -q
+	$(RUFF) check . && $(PY) -m pytest -q -n 2
 
 # The main job available so far: the paper's two-ball experiment with its plots. It becomes
 # `space-id demo` (the three nodes over DDS) once the node graph lands.

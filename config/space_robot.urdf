@@ -18,7 +18,7 @@
     <child link="link1"/>
     <origin xyz="1 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.8" upper="2.8" effort="400" velocity="1.0"/>
+    <limit lower="-2.8" upper="2.8" effort="600" velocity="1.0"/>
   </joint>
   <link name="link1">
     <inertial>
@@ -52,7 +52,7 @@
     <child link="link2"/>
     <origin xyz="0.3 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.8" upper="2.8" effort="400" velocity="1.0"/>
+    <limit lower="-2.8" upper="2.8" effort="600" velocity="1.0"/>
   </joint>
   <link name="link2">
     <inertial>
@@ -150,7 +150,7 @@
     <child link="link3"/>
     <origin xyz="1.5 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.8" upper="2.8" effort="400" velocity="1.0"/>
+    <limit lower="-2.8" upper="2.8" effort="600" velocity="1.0"/>
   </joint>
   <link name="link3">
     <inertial>

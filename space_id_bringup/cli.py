@@ -7,6 +7,7 @@ from pathlib import Path
 
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import Scenario, ScenarioError, load_scenario
+from space_id_control.kinematics import ArmLimitError
 
 
 class CliError(Exception):
@@ -50,6 +51,38 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from space_id_bringup.closed_loop import run_closed_loop
+    from space_id_bringup.plots import plot_runs
+    from space_id_common.robot import load_robot_model
+
+    scenario = _load(args.scenario)
+    robot = load_robot_model()
+    _start(args.scenario, scenario, robot)
+    result = run_closed_loop(scenario, robot, progress=not args.json)
+    report = {'scenario': scenario.name, 'contact': result.contact,
+              'controller': result.controller, 'timing': result.timing}
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        report['plots'] = plot_runs(out, {scenario.name: result.history})
+        (out / 'results.json').write_text(json.dumps(report, indent=2) + '\n')
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(_table(report))
+    return 0
+
+
+def _table(report: dict) -> str:
+    rows = [('scenario', report['scenario'])]
+    rows += [(f'contact.{k}', v) for k, v in report['contact'].items()]
+    rows += [(f'controller.{k}', v) for k, v in report['controller'].items()]
+    rows += [(f'timing.{k}', v) for k, v in report['timing'].items()]
+    return '\n'.join(f'{key:38s} {value:.6g}' if isinstance(value, float)
+                     else f'{key:38s} {value}' for key, value in rows)
+
+
 def _cmd_experiment(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     if args.name == 'two-ball':
@@ -57,6 +90,12 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
 
         result = run_two_ball(out, duration=args.duration or 60.0)
         print(json.dumps(result) if args.json else format_table(result))
+        return 0
+    if args.name == 'stiffness':
+        from space_id_bringup.experiments.stiffness import format_table, run_stiffness
+
+        report = run_stiffness(out, duration=args.duration, progress=not args.json)
+        print(json.dumps(report) if args.json else format_table(report))
         return 0
     raise CliError(f'experiment {args.name!r} is not available yet')
 
@@ -71,6 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
     validate.add_argument('scenario', help='scenario YAML (path, or name under config/)')
     validate.add_argument('--json', action='store_true', help='print one JSON object')
     validate.set_defaults(func=_cmd_validate)
+
+    run = sub.add_parser('run', help='in-process closed loop of a scenario')
+    run.add_argument('scenario', help='scenario YAML (path, or name under config/)')
+    run.add_argument('--out', help='folder for results.json and plots (PNG)')
+    run.add_argument('--json', action='store_true', help='print one JSON object')
+    run.set_defaults(func=_cmd_run)
 
     experiment = sub.add_parser('experiment', help='reproduce a paper experiment')
     experiment.add_argument('name', choices=['two-ball', 'stiffness', 'targets',
@@ -90,6 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, CliError) as exc:
         print(f'space-id: error: {exc}', file=sys.stderr)
         return 2
+    except ArmLimitError as exc:
+        print(f'space-id: run stopped: {exc}', file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         print('space-id: interrupted', file=sys.stderr)
         return 130

@@ -81,6 +81,7 @@ class Simulator:
         self._applied_wrench = np.zeros(6)
         self.last_contact: ContactSample = self.world.advance_contact_only()
         self.monitor.update(self.last_contact.fingertip_distance, 0.0)
+        self.period_min_distance = self.last_contact.fingertip_distance
 
     @property
     def time(self) -> float:
@@ -109,12 +110,12 @@ class Simulator:
         dt = self.scenario.physics_dt
         t0 = self.time
         samples = self.world.advance(tau, dt, self.scenario.substeps)
+        self.period_min_distance = min(s.fingertip_distance for s in samples)
         for i, sample in enumerate(samples):
             self.monitor.update(sample.fingertip_distance,
                                 t0 + (i + self.world.sample_offset) * dt)
         self.step_index += 1
-        self.last_contact = self.world.advance_contact_only()
-        self.monitor.update(self.last_contact.fingertip_distance, self.time)
+        self.last_contact = samples[-1]
         self._applied_torque = self.joint_torque.copy()
         self._applied_wrench = self.base_wrench.copy()
 

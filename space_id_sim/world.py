@@ -124,6 +124,8 @@ class World:
             self._fext.append(pin.Force.Zero())
         self._fext_target = pin.StdVec_Force()
         self._fext_target.extend([pin.Force.Zero(), pin.Force.Zero()])
+        self._selections: dict[bytes, tuple] = {}
+        self._all_spheres = np.arange(len(spheres.radius))
         self._select(np.flatnonzero(spheres.is_fingertip))
 
     # ------------------------------------------------------------------ state
@@ -154,25 +156,31 @@ class World:
     # --------------------------------------------------------------- contact
     def _select(self, indices: np.ndarray) -> None:
         """Choose which robot spheres the contact evaluation checks, grouped by joint."""
+        key = indices.tobytes()
+        cached = self._selections.get(key)
+        if cached is None:
+            cached = self._selections[key] = self._grouping(indices)
+        self._groups, self._order, self._radius, self._tip, self._owner = cached
+
+    def _grouping(self, indices: np.ndarray) -> tuple:
         spheres = self.robot.spheres
         order = indices[np.argsort(spheres.joint[indices], kind='stable')]
         joints, starts = np.unique(spheres.joint[order], return_index=True)
         bounds = list(starts) + [len(order)]
         # sphere centres in homogeneous joint-frame coordinates, (k, 4), per joint
         homogeneous = np.hstack([spheres.center, np.ones((len(spheres.radius), 1))])
-        self._groups = [(int(j), homogeneous[order[a:b]], slice(a, b))
-                        for j, a, b in zip(joints, bounds[:-1], bounds[1:], strict=True)]
-        self._order = order
-        self._radius = spheres.radius[order]
+        groups = [(int(j), homogeneous[order[a:b]], slice(a, b))
+                  for j, a, b in zip(joints, bounds[:-1], bounds[1:], strict=True)]
         tip = np.flatnonzero(spheres.is_fingertip[order])
         contiguous = len(tip) and tip[-1] - tip[0] + 1 == len(tip)
         # a slice is cheaper than a mask in the per-step path
-        self._tip = slice(tip[0], tip[-1] + 1) if contiguous else tip
-        self._owner = np.repeat(np.arange(len(joints)), np.diff(bounds))
+        tips = slice(tip[0], tip[-1] + 1) if contiguous else tip
+        owner = np.repeat(np.arange(len(joints)), np.diff(bounds))
+        return groups, order, spheres.radius[order], tips, owner
 
     def _broadphase(self) -> None:
         """Keep the fingertips and every sphere within the margin of the target."""
-        self._select(np.arange(len(self.robot.spheres.radius)))
+        self._select(self._all_spheres)
         pin.forwardKinematics(self.model, self.data, self.q)
         distance = self._proximity(self.q_target).distance
         near = self._order[distance < BROADPHASE_MARGIN]

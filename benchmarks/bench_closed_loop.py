@@ -1,0 +1,62 @@
+"""Closed-loop real-time factor (sim + controller) beside the sim-only rate, same run.
+
+The sim-only pass replays the closed loop's own command sequence open loop, so both passes
+integrate the same contact history and the difference is the controller's cost.
+Target (issue 3): closed-loop real-time factor >= 20 on this 2-core machine.
+"""
+
+import time
+from dataclasses import replace
+
+from space_id_bringup.closed_loop import controller_config
+from space_id_common.paths import config_dir
+from space_id_common.robot import load_robot_model
+from space_id_common.scenario import load_scenario
+from space_id_control.controller import ContactController
+from space_id_sim.simulator import Simulator
+
+TARGET_RTF = 20.0
+
+
+def run(duration: float = 10.0) -> dict:
+    scenario = replace(load_scenario(config_dir() / 'scenarios/paper_cube.yaml'),
+                       duration=duration)
+    robot = load_robot_model()
+    sim = Simulator(scenario, robot)
+    controller = ContactController(robot, controller_config(scenario), scenario.control_dt)
+    commands = []
+    start = time.perf_counter()
+    while not sim.done:
+        command = controller.update(sim.measure())
+        commands.append(command)
+        sim.apply(command)
+        sim.advance()
+    closed = time.perf_counter() - start
+    replay = Simulator(scenario, robot)
+    start = time.perf_counter()
+    for command in commands:
+        replay.measure()
+        replay.apply(command)
+        replay.advance()
+    open_loop = time.perf_counter() - start
+    return {
+        'closed_loop_rtf': duration / closed,
+        'sim_only_rtf': duration / open_loop,
+        'controller_share': 1.0 - open_loop / closed,
+        'target_rtf': TARGET_RTF,
+        'sim_seconds': duration,
+    }
+
+
+def main() -> dict:
+    r = run()
+    verdict = 'met' if r['closed_loop_rtf'] >= TARGET_RTF else 'MISSED'
+    print(f"closed loop (sim + controller), paper_cube {r['sim_seconds']:.0f} s: real-time "
+          f"factor {r['closed_loop_rtf']:.2f}; sim only (same commands): "
+          f"{r['sim_only_rtf']:.2f}; controller share of the loop "
+          f"{100 * r['controller_share']:.0f} % (target >= {TARGET_RTF:.0f}: {verdict})")
+    return r
+
+
+if __name__ == '__main__':
+    main()

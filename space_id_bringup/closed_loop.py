@@ -1,0 +1,155 @@
+"""In-process closed loop: simulator, controller (and estimator) stepped at the control period.
+
+The cores exchange the same plain-data measurements and commands the ROS messages carry,
+with no DDS in between, so a run here and a run of the node graph give the same numbers.
+"""
+
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from space_id_common.robot import RobotModel, load_robot_model
+from space_id_common.scenario import Scenario
+from space_id_control.controller import ContactController, ControllerConfig
+from space_id_sim.simulator import Simulator
+
+SETTLE_WINDOW = 5.0  # s after the first contact: separations later than this count
+
+
+@dataclass
+class History:
+    """Time series at the control rate, for plots and metrics (truth and commands)."""
+
+    t: list = field(default_factory=list)
+    distance: list = field(default_factory=list)  # min fingertip distance over the period
+    target_position: list = field(default_factory=list)  # frame origin, world
+    target_velocity: list = field(default_factory=list)  # frame origin, world
+    target_attitude: list = field(default_factory=list)  # rotation vector, world
+    target_angular_velocity: list = field(default_factory=list)  # world axes
+    base_force: list = field(default_factory=list)  # commanded, base_link
+    base_torque: list = field(default_factory=list)
+    base_position_error: list = field(default_factory=list)
+    base_attitude_error: list = field(default_factory=list)  # rad
+    phase: list = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {key: np.asarray(value) for key, value in self.__dict__.items()}
+
+
+@dataclass
+class LoopResult:
+    scenario: Scenario
+    history: dict
+    contact: dict
+    controller: dict
+    timing: dict
+    estimate: dict | None = None
+
+
+def controller_config(scenario: Scenario) -> ControllerConfig:
+    """The scenario's controller section as the controller core's configuration."""
+    c = scenario.controller
+    return ControllerConfig(damping=c.damping, stiffness=c.stiffness, kp=c.kp, kd=c.kd)
+
+
+class Progress:
+    """A single self-overwriting line of simulated time on a terminal (nothing otherwise)."""
+
+    def __init__(self, total: float, label: str, stream=sys.stderr) -> None:
+        self.total, self.label, self.stream = total, label, stream
+        self.enabled = stream.isatty()
+        self._last = 0.0
+
+    def update(self, sim_time: float, extra: str = '') -> None:
+        now = time.monotonic()
+        if not self.enabled or now - self._last < 0.2:
+            return
+        self._last = now
+        self.stream.write(f'\r{self.label}: t = {sim_time:6.2f} / {self.total:.2f} s {extra}   ')
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.stream.write('\n')
+            self.stream.flush()
+
+
+def _record(history: History, sim: Simulator, command, status, hold: pin.SE3) -> None:
+    w = sim.world
+    placement = w.target_placement()
+    rotation = placement.rotation
+    history.t.append(sim.time)
+    history.distance.append(sim.period_min_distance)
+    history.target_position.append(placement.translation.copy())
+    history.target_velocity.append(rotation @ w.v_target[:3])
+    history.target_attitude.append(pin.log3(rotation))
+    history.target_angular_velocity.append(rotation @ w.v_target[3:])
+    history.base_force.append(command.base_wrench[:3].copy())
+    history.base_torque.append(command.base_wrench[3:].copy())
+    base = pin.XYZQUATToSE3(w.q[:7])
+    history.base_position_error.append(float(np.linalg.norm(base.translation
+                                                            - hold.translation)))
+    history.base_attitude_error.append(float(np.linalg.norm(pin.log3(hold.rotation.T
+                                                                     @ base.rotation))))
+    history.phase.append(status.phase)
+
+
+def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
+                    config: ControllerConfig | None = None, estimator=None,
+                    progress: bool = True) -> LoopResult:
+    """Run the scenario to its end; raises ArmLimitError if the arm cannot follow."""
+    robot = robot or load_robot_model()
+    sim = Simulator(scenario, robot)
+    controller = ContactController(robot, config or controller_config(scenario),
+                                   scenario.control_dt)
+    history = History()
+    hold = pin.XYZQUATToSE3(sim.world.q[:7])
+    bar = Progress(scenario.duration, scenario.name) if progress else None
+    start = time.perf_counter()
+    try:
+        while not sim.done:
+            measurement = sim.measure()
+            command = controller.update(measurement)
+            if estimator is not None:
+                estimator.ingest(measurement)
+            sim.apply(command)
+            sim.advance()
+            _record(history, sim, command, controller.status, hold)
+            if bar:
+                bar.update(sim.time, controller.status.phase)
+    finally:
+        if bar:
+            bar.close()
+    wall = time.perf_counter() - start
+    monitor = sim.monitor
+    settle = (monitor.first_contact_time + SETTLE_WINDOW
+              if monitor.first_contact_time is not None else None)
+    arrays = history.arrays()
+    status = controller.status
+    contact = {
+        'impacts': monitor.impacts,
+        'separations': monitor.separations,
+        'separations_after_settle': (monitor.separations_after(settle)
+                                     if settle is not None else 0),
+        'separations_after_last_impact': (monitor.separations_after(monitor.impact_times[-1])
+                                          if monitor.impact_times else 0),
+        'min_distance': float(monitor.min_distance),
+        'first_contact_time': monitor.first_contact_time,
+        'last_impact_time': monitor.impact_times[-1] if monitor.impact_times else None,
+        'in_contact_at_end': monitor.in_contact,
+        'settle_time': settle,
+    }
+    ctrl = {
+        'phase': status.phase,
+        'first_contact_time': status.first_contact_time,
+        'saturations': status.saturations,
+        'max_base_position_error': float(arrays['base_position_error'].max()),
+        'max_base_attitude_error_deg': float(np.degrees(arrays['base_attitude_error'].max())),
+        'max_base_force': float(np.linalg.norm(arrays['base_force'], axis=1).max()),
+        'max_base_torque': float(np.linalg.norm(arrays['base_torque'], axis=1).max()),
+    }
+    timing = {'sim_s': sim.time, 'wall_s': wall, 'real_time_factor': sim.time / wall}
+    return LoopResult(scenario, arrays, contact, ctrl, timing)

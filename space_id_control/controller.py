@@ -1,0 +1,217 @@
+"""The damping contact controller: phases, admittance, inverse kinematics, computed torque.
+
+Only kinematic feedback is used (joint and base measurements): no force sensor. Until the
+first contact is seen the robot holds its start pose; from then on the tip follows the
+mass-damper of the paper (Sec. 3.2) and the base is held at its initial pose, which is
+what produces the base control wrench.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from space_id_common.measurements import Command, Measurement
+from space_id_common.robot import RobotModel
+from space_id_control.admittance import AdmittanceLaw
+from space_id_control.computed_torque import computed_torque
+from space_id_control.kinematics import ArmLimitError, check_arm, damped_pseudo_inverse
+
+PHASES = ('approach', 'contact', 'maintain')
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Gains, limits and phase thresholds; defaults are DESIGN.md's."""
+
+    damping: float = 100.0  # D_e, N s/m and N m s/rad
+    stiffness: float = 0.0  # K_e; > 0 only for the conventional-impedance comparison
+    kp: float = 100.0  # computed-torque position gain, 1/s^2
+    kd: float = 20.0  # computed-torque velocity gain, 1/s
+    preload: float = 1.0  # N along the approach axis once in contact (0: the paper's law)
+    follow_tangential: bool = True  # damp tangential tip velocity relative to the target face
+    follow_phases: tuple[str, ...] = ('contact', 'maintain')  # phases in which the tip follows
+    follow_gain: float = 1.0  # fraction of the face's sliding speed the tip follows
+    follow_filter: float = 1.5  # s, low-pass time constant of the tangential reference
+    align_phases: tuple[str, ...] = ('approach', 'contact', 'maintain')
+    align_rate: float = 0.3  # 1/s, turn of the approach axis toward the facing face normal
+    soft_hold: bool = True  # hold the start pose with the admittance itself (yields at once)
+    joint_torque_limit: tuple[float, ...] | None = None  # N m per joint; None: the URDF's
+    base_force_limit: float = 400.0  # N, norm
+    base_torque_limit: float = 1000.0  # N m, norm
+    contact_speed: float = 0.01  # m/s tip speed while holding that marks the first contact
+    impact_speed: float = 0.01  # m/s unexpected tip velocity change that marks an impact
+    maintain_after: float = 1.0  # s without impacts before the phase is `maintain`
+    joint_margin: float = 0.05  # rad before a joint limit that ends the run
+    min_singular: float = 0.05  # smallest tool-Jacobian singular value that ends the run
+
+
+@dataclass
+class ControllerStatus:
+    """What the controller reports with each command (diagnostics)."""
+
+    phase: str = 'approach'
+    first_contact_time: float | None = None
+    last_impact_time: float | None = None
+    impacts_seen: int = 0
+    saturations: int = 0
+    saturated: bool = False
+    smallest_singular: float = np.inf
+    tip_speed: float = 0.0
+    stamp: float = 0.0
+    saturated_channels: list[str] = field(default_factory=list)
+
+
+class ContactController:
+    """Maps each measurement to arm torques and a base wrench for the next period."""
+
+    def __init__(self, robot: RobotModel, config: ControllerConfig, period: float) -> None:
+        self.robot = robot
+        self.config = config
+        self.period = float(period)
+        self.model = robot.model
+        self.data = self.model.createData()
+        self._drift_data = self.model.createData()
+        tool_in_joint = self.model.frames[robot.tool_frame].placement
+        mass = robot.last_body_inertia().se3Action(tool_in_joint.inverse()).matrix()
+        # K_e: `stiffness` N/m on translation, and the same natural frequency in every
+        # direction (K_e = k M_e / m_e): a scalar k on the 0.3 kg m^2 roll inertia would ring at
+        # 450 rad/s, far beyond what a 5 ms computed-torque loop can track.
+        stiffness = config.stiffness / mass[0, 0] * mass
+        self.admittance = AdmittanceLaw(mass, config.damping * np.eye(6), stiffness,
+                                        self.period)
+        self._preload = np.zeros(6)
+        self._preload[0] = config.preload  # the tool's x axis is the approach axis
+        self._reference = np.zeros(6)
+        limits = config.joint_torque_limit
+        self.torque_limit = (self.model.effortLimit[robot.arm_v_index] if limits is None
+                             else np.asarray(limits, float))
+        self.lower = self.model.lowerPositionLimit[robot.arm_q_index]
+        self.upper = self.model.upperPositionLimit[robot.arm_q_index]
+        self.status = ControllerStatus()
+        self._hold: np.ndarray | None = None
+        self._anchor: pin.SE3 | None = None
+        self._predicted_twist = np.zeros(6)
+        self._zero_v = np.zeros(self.model.nv)
+
+    # ---------------------------------------------------------------- helpers
+    def _state(self, m: Measurement) -> tuple[np.ndarray, np.ndarray]:
+        q = np.concatenate([m.base_position, m.base_orientation, m.joint_position])
+        v = np.concatenate([m.base_twist, m.joint_velocity])
+        return q, v
+
+    def _update_phase(self, twist: np.ndarray, stamp: float) -> None:
+        status, cfg = self.status, self.config
+        if status.phase == 'approach':
+            if np.linalg.norm(twist[:3]) > cfg.contact_speed:
+                status.phase = 'contact'
+                status.first_contact_time = stamp
+                status.last_impact_time = stamp
+                status.impacts_seen = 1
+            return
+        if np.linalg.norm(twist[:3] - self._predicted_twist[:3]) > cfg.impact_speed:
+            if status.phase == 'maintain' or stamp - status.last_impact_time > 2 * self.period:
+                status.impacts_seen += 1
+            status.last_impact_time = stamp
+            status.phase = 'contact'
+        elif stamp - status.last_impact_time >= cfg.maintain_after:
+            status.phase = 'maintain'
+
+    def _saturate(self, tau: np.ndarray) -> np.ndarray:
+        cfg, status = self.config, self.status
+        channels = []
+        arm = tau[6:]
+        over = np.abs(arm) > self.torque_limit
+        if over.any():
+            channels += [self.robot.joint_names[i] for i in np.flatnonzero(over)]
+            tau[6:] = np.clip(arm, -self.torque_limit, self.torque_limit)
+        for name, part, limit in (('base_force', slice(0, 3), cfg.base_force_limit),
+                                  ('base_torque', slice(3, 6), cfg.base_torque_limit)):
+            norm = float(np.linalg.norm(tau[part]))
+            if norm > limit:
+                channels.append(name)
+                tau[part] *= limit / norm
+        status.saturated = bool(channels)
+        status.saturated_channels = channels
+        status.saturations += int(bool(channels))
+        return tau
+
+    def _tangential_reference(self, m: Measurement, tool: pin.SE3) -> np.ndarray:
+        """Reference twist of the tip (tool frame) from relative navigation: the target's
+        material point at the tool origin, without the approach-axis translation and spin,
+        plus a slow turn that aligns the approach axis with the facing face's normal. The tip
+        damps against this sideways and in tilt, so it follows a face that slides and tilts
+        under it; along the approach axis the paper's absolute damping is kept (that is what
+        takes momentum out of the target); the spin about it is left to friction."""
+        cfg = self.config
+        phase = self.status.phase
+        if not cfg.follow_tangential:
+            return self._reference
+        target = pin.XYZQUATToSE3(np.concatenate([m.target_position, m.target_orientation]))
+        at_tool = tool.actInv(target.act(pin.Motion(m.target_twist))).vector
+        if phase == 'approach':
+            # before contact: turn with the face so that all four fingertips meet it together
+            at_tool[:3] = 0.0
+        else:
+            # follow only part of the sliding, so the tip keeps braking it through friction;
+            # tilt: absolute damping (takes the tumble out), plus the alignment below
+            at_tool[:3] *= cfg.follow_gain if phase in cfg.follow_phases else 0.0
+            at_tool[3:] = 0.0
+        # outward normals of the box faces, in tool axes; the facing one points back at us
+        normals = tool.rotation.T @ target.rotation
+        normals = np.concatenate([normals, -normals], axis=1)
+        facing = -normals[:, np.argmin(normals[0])]  # the direction the approach axis wants
+        if phase in cfg.align_phases:
+            at_tool[3:] += cfg.align_rate * np.cross([1.0, 0.0, 0.0], facing)
+        at_tool[[0, 3]] = 0.0
+        gain = min(1.0, self.period / cfg.follow_filter)
+        self._reference += gain * (at_tool - self._reference)
+        return self._reference
+
+    # ------------------------------------------------------------------ update
+    def update(self, m: Measurement) -> Command:
+        """Command for the period that starts at the measurement's stamp."""
+        model, data, cfg, robot = self.model, self.data, self.config, self.robot
+        q, v = self._state(m)
+        pin.forwardKinematics(model, data, q, v)
+        pin.updateFramePlacements(model, data)
+        tool = data.oMf[robot.tool_frame].copy()
+        twist = pin.getFrameVelocity(model, data, robot.tool_frame, pin.LOCAL).vector
+        jacobian = pin.computeFrameJacobian(model, data, q, robot.tool_frame, pin.LOCAL)
+        arm_jacobian = jacobian[:, robot.arm_v_index]
+        inverse, smallest = damped_pseudo_inverse(arm_jacobian)
+        self.status.smallest_singular = smallest
+        self.status.tip_speed = float(np.linalg.norm(twist[:3]))
+        self.status.stamp = m.stamp
+        check_arm(m.joint_position, self.lower, self.upper, cfg.joint_margin, smallest,
+                  cfg.min_singular, robot.joint_names, m.stamp)
+        if self._hold is None:
+            self._hold = q.copy()
+            self._anchor = tool
+        self._update_phase(twist, m.stamp)
+
+        q_des = self._hold.copy()
+        v_des = np.zeros(model.nv)
+        a_des = np.zeros(model.nv)
+        if self.status.phase != 'approach' or cfg.soft_hold:
+            wrench = cfg.damping * self._tangential_reference(m, tool)
+            if self.status.phase != 'approach':
+                wrench = wrench + self._preload
+            tip = self.admittance.step(tool, twist, self._anchor, wrench)
+            step = pin.log6(tool.actInv(tip.pose)).vector
+            q_des[robot.arm_q_index] = m.joint_position + inverse @ step
+            v_des[robot.arm_v_index] = inverse @ tip.twist
+            pin.forwardKinematics(model, self._drift_data, q, v_des, self._zero_v)
+            drift = pin.getFrameAcceleration(model, self._drift_data, robot.tool_frame,
+                                             pin.LOCAL).vector
+            a_des[robot.arm_v_index] = inverse @ (tip.acceleration - drift)
+            self._predicted_twist = tip.twist
+        else:
+            self._predicted_twist = np.zeros(6)
+        tau = computed_torque(model, data, q, v, q_des, v_des, a_des, cfg.kp, cfg.kd)
+        tau = self._saturate(tau)
+        return Command(m.step, m.stamp, tau[robot.arm_v_index].copy(), tau[:6].copy())
+
+
+__all__ = ['ArmLimitError', 'ContactController', 'ControllerConfig', 'ControllerStatus',
+           'PHASES']

@@ -1,0 +1,37 @@
+"""Differential inverse kinematics of the arm with the base held, and its safety limits."""
+
+import numpy as np
+
+
+class ArmLimitError(RuntimeError):
+    """The arm cannot follow: a joint limit or a singularity is reached."""
+
+
+def damped_pseudo_inverse(jacobian: np.ndarray, threshold: float = 0.05,
+                          damping: float = 0.05) -> tuple[np.ndarray, float]:
+    """Damped least-squares inverse J^T (J J^T + lambda^2 I)^-1 and the smallest singular
+    value; lambda grows from 0 as that value falls below `threshold` (Nakamura-Hanafusa)."""
+    u, s, vt = np.linalg.svd(jacobian, full_matrices=False)
+    smallest = float(s[-1])
+    lam2 = damping**2 * (1.0 - (smallest / threshold) ** 2) if smallest < threshold else 0.0
+    inverse = (vt.T * (s / (s**2 + lam2))) @ u.T
+    return inverse, smallest
+
+
+def check_arm(joints: np.ndarray, lower: np.ndarray, upper: np.ndarray, margin: float,
+              smallest_singular: float, min_singular: float, names: tuple[str, ...],
+              stamp: float) -> None:
+    """Raise ArmLimitError naming the joint (or the singularity) that ends the run."""
+    low = joints < lower + margin
+    high = joints > upper - margin
+    for i in np.flatnonzero(low | high):
+        bound = lower[i] if low[i] else upper[i]
+        raise ArmLimitError(
+            f'{names[i]} at {joints[i]:.3f} rad reached its limit {bound:.3f} rad '
+            f'(margin {margin} rad) at t = {stamp:.3f} s: the target drives the arm out of '
+            'its workspace')
+    if smallest_singular < min_singular:
+        raise ArmLimitError(
+            f'arm near a singularity at t = {stamp:.3f} s (smallest singular value of the '
+            f'tool Jacobian {smallest_singular:.4f} < {min_singular}): the target drives the '
+            'arm out of its workspace')

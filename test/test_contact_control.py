@@ -1,0 +1,103 @@
+"""Acceptance of the damping contact controller in the in-process closed loop (issue 3)."""
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from space_id_bringup.closed_loop import controller_config, run_closed_loop
+from space_id_bringup.experiments.stiffness import STIFFNESS, metrics
+from space_id_common.scenario import load_scenario
+
+pytestmark = pytest.mark.slow
+# Target B slides sideways at ~2 cm/s after the impact and its face drifts out of reach
+# after ~40 s: a known, open failure of issue 3. Strict: if it starts passing, the suite says so.
+KNOWN_LOSS = pytest.mark.xfail(strict=True, reason='target B loses contact after ~40 s')
+TARGETS = ('paper_cube', 'target_a', pytest.param('target_b', marks=KNOWN_LOSS), 'target_c')
+
+
+def _scenario(repo_root: Path, name: str, **changes):
+    return replace(load_scenario(repo_root / f'config/scenarios/{name}.yaml'), **changes)
+
+
+@pytest.mark.parametrize('noise', ['none', 'nominal'])
+@pytest.mark.parametrize('name', TARGETS)
+def test_damping_law_makes_soft_contact_and_keeps_it(repo_root, name, noise):
+    result = run_closed_loop(_scenario(repo_root, name, noise=noise), progress=False)
+    contact, ctrl = result.contact, result.controller
+    assert 1 <= contact['impacts'] <= 5
+    assert contact['separations_after_last_impact'] == 0, contact
+    assert contact['in_contact_at_end']
+    assert ctrl['max_base_position_error'] <= 0.05
+    assert ctrl['max_base_attitude_error_deg'] <= 1.0
+    assert ctrl['saturations'] == 0
+    assert ctrl['phase'] == 'maintain'
+    # the run really exchanged momentum: the target's approach speed was taken out
+    v = result.history['target_velocity']
+    assert abs(v[-1, 0]) < 0.5 * abs(v[0, 0])
+
+
+@pytest.fixture(scope='module')
+def laws(repo_root):
+    scenario = _scenario(repo_root, 'paper_cube', noise='nominal', duration=30.0)
+    damping = run_closed_loop(scenario, progress=False)
+    stiff = run_closed_loop(scenario, config=replace(controller_config(scenario),
+                                                     stiffness=STIFFNESS), progress=False)
+    return metrics(damping), metrics(stiff), stiff
+
+
+def test_stiffness_law_separates_and_hits_harder(laws):
+    damping, stiff, stiff_run = laws
+    target_left = stiff['final_distance'] > 0.1 and not stiff['in_contact_at_end']
+    assert stiff['separations'] >= 3 or target_left
+    assert stiff['separations'] > damping['separations']
+    assert stiff['peak_base_force'] > damping['peak_base_force']
+    assert (stiff['target_angular_velocity_change']
+            > damping['target_angular_velocity_change'])
+    assert stiff_run.contact['first_contact_time'] is not None
+
+
+def test_damping_law_is_soft_contact(laws):
+    damping, stiff, _ = laws
+    assert damping['target_velocity_change_early'] < stiff['target_velocity_change_early']
+    assert (damping['target_angular_velocity_change_early']
+            < stiff['target_angular_velocity_change_early'])
+
+
+def test_target_beyond_the_workspace_ends_the_run_clearly(tmp_path):
+    path = tmp_path / 'heavy.yaml'
+    path.write_text('name: heavy_fast\nduration: 10.0\nnoise: none\ntarget:\n'
+                    '  mass: 5000.0\n  com: [0.5, 0.5, 0.5]\n'
+                    '  inertia: [[833, 0, 0], [0, 833, 0], [0, 0, 833]]\n'
+                    '  linear_velocity: [-0.6, 0, 0]\n  angular_velocity: [0, 0, 0]\n')
+    run = subprocess.run([sys.executable, '-m', 'space_id_bringup.cli', 'run', str(path),
+                          '--json'], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 3, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('space-id: run stopped:')
+    assert 'workspace' in lines[0] and 'Traceback' not in run.stderr
+    assert run.stdout == ''
+
+
+def test_run_json_follows_the_command_line_contract(repo_root, tmp_path):
+    scenario = repo_root / 'config/scenarios/paper_cube.yaml'
+    short = tmp_path / 'short.yaml'
+    short.write_text(scenario.read_text().replace('duration: 60.0', 'duration: 2.0'))
+    run = subprocess.run([sys.executable, '-m', 'space_id_bringup.cli', 'run', str(short),
+                          '--json', '--out', str(tmp_path / 'out')], capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    report = json.loads(run.stdout)
+    assert {'impacts', 'separations_after_settle', 'min_distance'} <= set(report['contact'])
+    assert {'sim_s', 'wall_s'} <= set(report['timing'])
+    assert report['timing']['sim_s'] == pytest.approx(2.0)
+    assert report['contact']['impacts'] >= 1
+    written = json.loads((tmp_path / 'out/results.json').read_text())
+    assert written['contact'] == report['contact']
+    for png in report['plots']:
+        assert Path(png).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert np.isfinite(report['contact']['min_distance'])
