@@ -26,10 +26,10 @@ $(STAMP): $(VENV_INPUTS)
 test: venv
 	$(RUFF) check . && $(PY) -m pytest -q -n 2
 
-# The main job available so far: the paper's two-ball experiment with its plots. It becomes
-# `space-id demo` (the three nodes over DDS) once the node graph lands.
+# The main job available so far: the in-process closed loop on the paper cube, with plots. It
+# becomes `space-id demo` (the three nodes over DDS) once the node graph lands.
 demo: venv
-	$(VENV)/bin/space-id experiment two-ball --out runs/two-ball
+	$(VENV)/bin/space-id run paper_cube --out runs/paper_cube
 
 bench: venv
 	$(PY) benchmarks/run_all.py

@@ -162,7 +162,8 @@ class ContactController:
         normals = np.concatenate([normals, -normals], axis=1)
         facing = -normals[:, np.argmin(normals[0])]  # the direction the approach axis wants
         if phase in cfg.align_phases:
-            at_tool[3:] += cfg.align_rate * np.cross([1.0, 0.0, 0.0], facing)
+            # x_tool cross facing, written out (np.cross costs ~40 us on 3-vectors)
+            at_tool[3:] += cfg.align_rate * np.array([0.0, -facing[2], facing[1]])
         at_tool[[0, 3]] = 0.0
         gain = min(1.0, self.period / cfg.follow_filter)
         self._reference += gain * (at_tool - self._reference)
