@@ -56,209 +56,241 @@
   </joint>
   <link name="link2">
     <inertial>
-      <origin xyz="0.75 0 0" rpy="0 0 0"/>
+      <origin xyz="0.9 0 0" rpy="0 0 0"/>
       <mass value="50"/>
-      <inertia ixx="0.16" ixy="0" ixz="0" iyy="9.455" iyz="0" izz="9.455"/>
+      <inertia ixx="0.16" ixy="0" ixz="0" iyy="13.58" iyz="0" izz="13.58"/>
     </inertial>
     <visual>
-      <origin xyz="0.75 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.08" length="1.5"/></geometry>
+      <origin xyz="0.9 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.08" length="1.8"/></geometry>
     </visual>
     <collision>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.07895 0 0" rpy="0 0 0"/>
+      <origin xyz="0.07826 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.1579 0 0" rpy="0 0 0"/>
+      <origin xyz="0.1565 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.2368 0 0" rpy="0 0 0"/>
+      <origin xyz="0.2348 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.3158 0 0" rpy="0 0 0"/>
+      <origin xyz="0.313 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.3947 0 0" rpy="0 0 0"/>
+      <origin xyz="0.3913 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.4737 0 0" rpy="0 0 0"/>
+      <origin xyz="0.4696 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.5526 0 0" rpy="0 0 0"/>
+      <origin xyz="0.5478 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.6316 0 0" rpy="0 0 0"/>
+      <origin xyz="0.6261 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.7105 0 0" rpy="0 0 0"/>
+      <origin xyz="0.7043 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.7895 0 0" rpy="0 0 0"/>
+      <origin xyz="0.7826 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.8684 0 0" rpy="0 0 0"/>
+      <origin xyz="0.8609 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.9474 0 0" rpy="0 0 0"/>
+      <origin xyz="0.9391 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.026 0 0" rpy="0 0 0"/>
+      <origin xyz="1.017 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.105 0 0" rpy="0 0 0"/>
+      <origin xyz="1.096 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.184 0 0" rpy="0 0 0"/>
+      <origin xyz="1.174 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.263 0 0" rpy="0 0 0"/>
+      <origin xyz="1.252 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.342 0 0" rpy="0 0 0"/>
+      <origin xyz="1.33 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.421 0 0" rpy="0 0 0"/>
+      <origin xyz="1.409 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.5 0 0" rpy="0 0 0"/>
+      <origin xyz="1.487 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="1.565 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="1.643 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="1.722 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="1.8 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.08"/></geometry>
     </collision>
   </link>
   <joint name="joint3" type="revolute">
     <parent link="link2"/>
     <child link="link3"/>
-    <origin xyz="1.5 0 0" rpy="0 0 0"/>
+    <origin xyz="1.8 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-2.8" upper="2.8" effort="600" velocity="1.0"/>
   </joint>
   <link name="link3">
     <inertial>
-      <origin xyz="0.75 0 0" rpy="0 0 0"/>
+      <origin xyz="0.9 0 0" rpy="0 0 0"/>
       <mass value="40"/>
-      <inertia ixx="0.098" ixy="0" ixz="0" iyy="7.549" iyz="0" izz="7.549"/>
+      <inertia ixx="0.098" ixy="0" ixz="0" iyy="10.849" iyz="0" izz="10.849"/>
     </inertial>
     <visual>
-      <origin xyz="0.75 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.07" length="1.5"/></geometry>
+      <origin xyz="0.9 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.07" length="1.8"/></geometry>
     </visual>
     <collision>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.06818 0 0" rpy="0 0 0"/>
+      <origin xyz="0.06923 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.1364 0 0" rpy="0 0 0"/>
+      <origin xyz="0.1385 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.2045 0 0" rpy="0 0 0"/>
+      <origin xyz="0.2077 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.2727 0 0" rpy="0 0 0"/>
+      <origin xyz="0.2769 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.3409 0 0" rpy="0 0 0"/>
+      <origin xyz="0.3462 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.4091 0 0" rpy="0 0 0"/>
+      <origin xyz="0.4154 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.4773 0 0" rpy="0 0 0"/>
+      <origin xyz="0.4846 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.5455 0 0" rpy="0 0 0"/>
+      <origin xyz="0.5538 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.6136 0 0" rpy="0 0 0"/>
+      <origin xyz="0.6231 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.6818 0 0" rpy="0 0 0"/>
+      <origin xyz="0.6923 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.75 0 0" rpy="0 0 0"/>
+      <origin xyz="0.7615 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.8182 0 0" rpy="0 0 0"/>
+      <origin xyz="0.8308 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.8864 0 0" rpy="0 0 0"/>
+      <origin xyz="0.9 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.9545 0 0" rpy="0 0 0"/>
+      <origin xyz="0.9692 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.023 0 0" rpy="0 0 0"/>
+      <origin xyz="1.038 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.091 0 0" rpy="0 0 0"/>
+      <origin xyz="1.108 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.159 0 0" rpy="0 0 0"/>
+      <origin xyz="1.177 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.227 0 0" rpy="0 0 0"/>
+      <origin xyz="1.246 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.295 0 0" rpy="0 0 0"/>
+      <origin xyz="1.315 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.364 0 0" rpy="0 0 0"/>
+      <origin xyz="1.385 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.432 0 0" rpy="0 0 0"/>
+      <origin xyz="1.454 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
     <collision>
-      <origin xyz="1.5 0 0" rpy="0 0 0"/>
+      <origin xyz="1.523 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="1.592 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="1.662 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="1.731 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="1.8 0 0" rpy="0 0 0"/>
       <geometry><sphere radius="0.07"/></geometry>
     </collision>
   </link>
   <joint name="joint4" type="revolute">
     <parent link="link3"/>
     <child link="link4"/>
-    <origin xyz="1.5 0 0" rpy="0 0 0"/>
+    <origin xyz="1.8 0 0" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-2.8" upper="2.8" effort="200" velocity="1.0"/>
   </joint>

@@ -52,7 +52,8 @@ class LoopResult:
 def controller_config(scenario: Scenario) -> ControllerConfig:
     """The scenario's controller section as the controller core's configuration."""
     c = scenario.controller
-    return ControllerConfig(damping=c.damping, stiffness=c.stiffness, kp=c.kp, kd=c.kd)
+    return ControllerConfig(damping=c.damping, stiffness=c.stiffness, kp=c.kp, kd=c.kd,
+                            preload=c.preload)
 
 
 class Progress:

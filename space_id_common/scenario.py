@@ -56,6 +56,7 @@ class ControllerSpec:
     stiffness: float = 0.0
     kp: float = 100.0
     kd: float = 20.0
+    preload: float = 1.0  # N, contact-keeping preload along the approach axis (0: the paper)
 
 
 @dataclass(frozen=True)
@@ -226,7 +227,7 @@ def parse_scenario(data: Any, *, name: str = 'scenario') -> Scenario:
         'slip_speed': {'positive': True}})
     controller = _simple_section(data.get('controller', {}), ControllerSpec, 'controller', {
         'damping': {'positive': True}, 'stiffness': {'nonneg': True},
-        'kp': {'positive': True}, 'kd': {'positive': True}})
+        'kp': {'positive': True}, 'kd': {'positive': True}, 'preload': {'nonneg': True}})
     rows = data.get('estimator', {}).get('rows', 'all')
     if not isinstance(rows, str) or rows not in ('all', 'contact_only'):
         raise _fail('estimator.rows', rows, "must be 'all' or 'contact_only'")

@@ -1,9 +1,10 @@
 """The damping contact controller: phases, admittance, inverse kinematics, computed torque.
 
-Only kinematic feedback is used (joint and base measurements): no force sensor. Until the
-first contact is seen the robot holds its start pose; from then on the tip follows the
-mass-damper of the paper (Sec. 3.2) and the base is held at its initial pose, which is
-what produces the base control wrench.
+Only kinematic feedback is used (joint and base measurements, and the target's pose and
+twist from relative navigation): no force sensor. Until the first contact is seen the robot
+holds its start pose; from then on the tip follows the mass-damper of the paper (Sec. 3.2),
+with the contact-keeping additions the README lists, and the base is held at its initial
+pose, which is what produces the base control wrench.
 """
 
 from dataclasses import dataclass, field
@@ -22,7 +23,8 @@ PHASES = ('approach', 'contact', 'maintain')
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Gains, limits and phase thresholds; defaults are DESIGN.md's."""
+    """Gains, limits and phase thresholds. Gains are DESIGN.md's; `preload`, the following
+    and the alignment are this project's additions (README, "Departures")."""
 
     damping: float = 100.0  # D_e, N s/m and N m s/rad
     stiffness: float = 0.0  # K_e; > 0 only for the conventional-impedance comparison
@@ -153,8 +155,9 @@ class ContactController:
             # before contact: turn with the face so that all four fingertips meet it together
             at_tool[:3] = 0.0
         else:
-            # follow only part of the sliding, so the tip keeps braking it through friction;
-            # tilt: absolute damping (takes the tumble out), plus the alignment below
+            # sideways: follow `follow_gain` of the face's sliding (below 1 the tip brakes the
+            # rest through friction); tilt: absolute damping (takes the tumble out), plus
+            # the alignment below
             at_tool[:3] *= cfg.follow_gain if phase in cfg.follow_phases else 0.0
             at_tool[3:] = 0.0
         # outward normals of the box faces, in tool axes; the facing one points back at us

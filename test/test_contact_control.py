@@ -15,8 +15,8 @@ from space_id_common.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
 # Target B slides sideways at ~2 cm/s after the impact and its face drifts out of reach
-# after ~40 s: a known, open failure of issue 3. Strict: if it starts passing, the suite says so.
-KNOWN_LOSS = pytest.mark.xfail(strict=True, reason='target B loses contact after ~40 s')
+# before 60 s: a known, open failure of issue 3. Strict: if it starts passing, the suite says so.
+KNOWN_LOSS = pytest.mark.xfail(strict=True, reason='target B loses contact before 60 s')
 TARGETS = ('paper_cube', 'target_a', pytest.param('target_b', marks=KNOWN_LOSS), 'target_c')
 
 
