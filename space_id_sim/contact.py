@@ -20,17 +20,12 @@ class ContactLaw:
         dn = np.maximum(depth, 0.0) ** self.exponent
         return np.maximum(0.0, dn * (self.stiffness + self.damping * depth_rate))
 
-    def friction_force(self, normal_force: np.ndarray, slip: np.ndarray) -> np.ndarray:
-        """Friction opposing the tangential slip velocity, |F_t| <= mu F_n."""
-        speed = np.sqrt(np.einsum('ij,ij->i', slip, slip))
-        return slip * (-self.friction * normal_force / np.maximum(speed, self.slip_speed))[:, None]
-
     def forces(self, depth: np.ndarray, velocity: np.ndarray, normal: np.ndarray) -> np.ndarray:
         """Total contact force (normal + friction) on the body whose points move with
         `velocity` relative to the other, at penetrations `depth` > 0 along unit `normal`
         (pointing toward that body). One pass, as the simulator calls it every step."""
         approach = np.einsum('ij,ij->i', velocity, normal)  # -d(depth)/dt
-        fn = np.maximum(depth**self.exponent * (self.stiffness - self.damping * approach), 0.0)
+        fn = self.normal_force(depth, -approach)
         slip = velocity - approach[:, None] * normal
         speed = np.sqrt(np.einsum('ij,ij->i', slip, slip))
         friction = (self.friction * fn / np.maximum(speed, self.slip_speed))[:, None]
