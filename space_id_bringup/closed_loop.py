@@ -27,6 +27,7 @@ class History:
     distance: list = field(default_factory=list)  # min fingertip distance over the period
     target_position: list = field(default_factory=list)  # frame origin, world
     target_velocity: list = field(default_factory=list)  # frame origin, world
+    target_com_velocity: list = field(default_factory=list)  # centre of mass, world
     target_attitude: list = field(default_factory=list)  # rotation vector, world
     target_angular_velocity: list = field(default_factory=list)  # world axes
     base_force: list = field(default_factory=list)  # commanded, base_link
@@ -86,6 +87,9 @@ def _record(history: History, sim: Simulator, command, status, hold: pin.SE3) ->
     history.distance.append(sim.period_min_distance)
     history.target_position.append(placement.translation.copy())
     history.target_velocity.append(rotation @ w.v_target[:3])
+    com = w.target_inertia.lever
+    history.target_com_velocity.append(rotation @ (w.v_target[:3]
+                                                   + np.cross(w.v_target[3:], com)))
     history.target_attitude.append(pin.log3(rotation))
     history.target_angular_velocity.append(rotation @ w.v_target[3:])
     history.base_force.append(command.base_wrench[:3].copy())

@@ -167,7 +167,12 @@ class ContactController:
         if phase in cfg.align_phases:
             # x_tool cross facing, written out (np.cross costs ~40 us on 3-vectors)
             at_tool[3:] += cfg.align_rate * np.array([0.0, -facing[2], facing[1]])
-        at_tool[[0, 3]] = 0.0
+        # along the approach axis: absolute damping, except that a face receding faster than
+        # the preload's terminal speed f0/D_e is chased (else a drifting, tumbling target
+        # escapes); the spin about the axis is left to friction
+        receding = at_tool[0] - cfg.preload / cfg.damping
+        at_tool[0] = max(0.0, receding) if phase in cfg.follow_phases else 0.0
+        at_tool[3] = 0.0
         gain = min(1.0, self.period / cfg.follow_filter)
         self._reference += gain * (at_tool - self._reference)
         return self._reference

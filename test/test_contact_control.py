@@ -14,10 +14,7 @@ from space_id_bringup.experiments.stiffness import STIFFNESS, metrics
 from space_id_common.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
-# Target B slides sideways at ~2 cm/s after the impact and its face drifts out of reach
-# before 60 s: a known, open failure of issue 3. Strict: if it starts passing, the suite says so.
-KNOWN_LOSS = pytest.mark.xfail(strict=True, reason='target B loses contact before 60 s')
-TARGETS = ('paper_cube', 'target_a', pytest.param('target_b', marks=KNOWN_LOSS), 'target_c')
+TARGETS = ('paper_cube', 'target_a', 'target_b', 'target_c')
 
 
 def _scenario(repo_root: Path, name: str, **changes):
@@ -36,9 +33,10 @@ def test_damping_law_makes_soft_contact_and_keeps_it(repo_root, name, noise):
     assert ctrl['max_base_attitude_error_deg'] <= 1.0
     assert ctrl['saturations'] == 0
     assert ctrl['phase'] == 'maintain'
-    # the run really exchanged momentum: the target's approach speed was taken out
-    v = result.history['target_velocity']
-    assert abs(v[-1, 0]) < 0.5 * abs(v[0, 0])
+    # the run really exchanged momentum: the CoM's approach speed (along -x) was taken out
+    v = result.history['target_com_velocity']
+    assert v[0, 0] < -0.05
+    assert v[-1, 0] > 0.5 * v[0, 0]
 
 
 @pytest.fixture(scope='module')
