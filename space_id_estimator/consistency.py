@@ -1,0 +1,57 @@
+"""Physically consistent inertia parameters: the pseudo-inertia must be positive definite.
+
+The linear estimate theta_hat (information matrix A) is projected onto the set of real
+rigid bodies by minimising (theta(phi) - theta_hat)^T A (theta(phi) - theta_hat) over
+pinocchio's log-Cholesky parameters phi, which cover exactly that set.
+"""
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import least_squares
+
+
+def theta_from_log_cholesky(phi: np.ndarray) -> np.ndarray:
+    return pin.LogCholeskyParameters(phi).toDynamicParameters()
+
+
+def is_physical(theta: np.ndarray, tol: float = 0.0) -> bool:
+    """Pseudo-inertia positive definite (m > 0, triangle inequalities, CoM consistent)."""
+    matrix = pin.PseudoInertia.FromDynamicParameters(np.asarray(theta, float)).toMatrix()
+    return bool(np.linalg.eigvalsh(0.5 * (matrix + matrix.T))[0] > tol)
+
+
+def _start(theta: np.ndarray) -> np.ndarray:
+    """A log-Cholesky start near theta: the mass and CoM kept, a small solid sphere."""
+    mass = max(float(theta[0]), 1e-3)
+    com = np.asarray(theta[1:4]) / mass
+    spread = 0.3
+    phi = np.zeros(10)
+    phi[0] = 0.5 * np.log(mass)
+    phi[1:4] = np.log(spread)
+    phi[7:10] = com
+    return phi
+
+
+def project(theta_hat: np.ndarray, information: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Nearest physical parameters to theta_hat in the metric of `information`."""
+    theta_hat = np.asarray(theta_hat, float)
+    try:
+        root = np.linalg.cholesky(information + 1e-12 * np.trace(information) * np.eye(10)).T
+    except np.linalg.LinAlgError:
+        root = np.diag(np.sqrt(np.maximum(np.diag(information), 1e-12)))
+
+    def residual(phi):
+        return root @ (theta_from_log_cholesky(phi) - theta_hat)
+
+    def jacobian(phi):
+        return root @ pin.LogCholeskyParameters(phi).calculateJacobian()
+
+    best = None
+    starts = [_start(theta_hat)]
+    # t = sqrt(m) c / e^alpha ... pinocchio's convention is checked by the solver itself
+    for phi0 in starts:
+        sol = least_squares(residual, phi0, jac=jacobian, method='lm', xtol=1e-14,
+                            ftol=1e-14, gtol=1e-14, max_nfev=2000)
+        if best is None or sol.cost < best.cost:
+            best = sol
+    return theta_from_log_cholesky(best.x), bool(best.success)

@@ -1,0 +1,182 @@
+"""Momentum-conservation estimator of the target's inertia, in information form.
+
+The only external wrench on robot + target is the base control wrench, so at every sample
+k, with momenta and wrenches about a fixed reference point c0 in world axes,
+
+    Y_k theta - H = J_k - h_R,k        (6 equations)
+
+where Y_k theta is the target momentum (regressor.py), h_R,k the robot momentum, J_k the
+base-wrench impulse since the start and H the (unknown, constant) total momentum. Pairs of
+samples are differences of these rows; using H as an unknown pairs every sample with every
+other at no extra cost. Rows are accumulated as A = sum Phi^T W Phi, g = sum Phi^T W y
+(16 unknowns: theta and H), so memory does not grow with run length.
+
+Noise in the target twist makes Y noisy, which biases plain least squares toward zero; its
+expected contribution to A, sum_i sigma_i^2 Y_i^T W Y_i (Y_i the regressor of a unit twist
+component), is known from the relative-navigation covariance and subtracted
+(bias-compensated least squares). The result is then projected onto physical rigid bodies.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from space_id_common.measurements import Measurement
+from space_id_common.momentum import robot_momentum, shift_to_origin
+from space_id_common.robot import RobotModel
+from space_id_estimator.consistency import is_physical, project
+from space_id_estimator.regressor import momentum_regressor, regressor_basis
+
+N_THETA = 10
+N_UNKNOWN = N_THETA + 6
+ROW_SELECTIONS = ('all', 'contact_only')
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    rows: str = 'all'  # all | contact_only
+    bias_compensation: bool = True
+    angular_scale: float = 1.0  # m: weight of angular rows relative to linear ones
+    converged_rel_std: float = 0.05  # every mass/inertia deviation below this fraction
+    max_condition: float = 1e10
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The estimate as theta and as mass / CoM / inertia about the CoM, with uncertainty."""
+
+    stamp: float
+    samples: int
+    theta: np.ndarray  # physically consistent
+    theta_linear: np.ndarray  # the bias-compensated linear solution before projection
+    covariance: np.ndarray  # (10, 10)
+    std: np.ndarray  # (10,)
+    condition: float
+    converged: bool
+    physical: bool
+
+    @property
+    def mass(self) -> float:
+        return float(self.theta[0])
+
+    @property
+    def inertia(self) -> pin.Inertia:
+        return pin.Inertia.FromDynamicParameters(self.theta)
+
+    @property
+    def com(self) -> np.ndarray:
+        return self.inertia.lever.copy()
+
+    @property
+    def inertia_about_com(self) -> np.ndarray:
+        return self.inertia.inertia.copy()
+
+
+class MomentumEstimator:
+    """Accumulates momentum-balance rows from measurements; solves on demand."""
+
+    def __init__(self, robot: RobotModel, config: EstimatorConfig | None = None) -> None:
+        self.robot = robot
+        self.config = config or EstimatorConfig()
+        if self.config.rows not in ROW_SELECTIONS:
+            raise ValueError(f'rows: must be one of {ROW_SELECTIONS} (got {self.config.rows!r})')
+        self.model = robot.model
+        self.data = self.model.createData()
+        scale = self.config.angular_scale
+        self._weight = np.diag([1.0, 1.0, 1.0] + [1.0 / scale**2] * 3)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every row (the reference point is chosen again from the next sample)."""
+        self.information = np.zeros((N_UNKNOWN, N_UNKNOWN))
+        self.vector = np.zeros(N_UNKNOWN)
+        self.bias = np.zeros((N_THETA, N_THETA))
+        self._yy = 0.0
+        self.rows = 0
+        self.samples = 0
+        self._origin: np.ndarray | None = None
+        self._impulse = np.zeros(6)
+        self._last: Measurement | None = None
+        self._last_base: pin.SE3 | None = None
+        self.stamp = 0.0
+
+    def _about_origin(self, wrench_world: np.ndarray) -> np.ndarray:
+        return shift_to_origin(wrench_world, -self._origin)
+
+    def ingest(self, m: Measurement, in_contact: bool = True) -> None:
+        """Add one sample; with rows = contact_only, samples out of contact only advance the
+        impulse (the balance still needs every wrench)."""
+        base = pin.XYZQUATToSE3(np.concatenate([m.base_position, m.base_orientation]))
+        if self._origin is None:
+            self._origin = np.array(m.target_position, float)
+        else:
+            dt = m.stamp - self._last.stamp
+            # the wrench of this sample was held over (last, now]: average its world form
+            # over the base poses at both ends of that period
+            wrench = pin.Force(m.base_wrench)
+            world = 0.5 * (self._last_base.act(wrench).vector + base.act(wrench).vector)
+            self._impulse += dt * self._about_origin(world)
+        self._last, self._last_base, self.stamp = m, base, m.stamp
+        self.samples += 1
+        if self.config.rows == 'contact_only' and not in_contact:
+            return
+        q = np.concatenate([m.base_position, m.base_orientation, m.joint_position])
+        v = np.concatenate([m.base_twist, m.joint_velocity])
+        h_robot = self._about_origin(robot_momentum(self.model, self.data, q, v))
+        target = pin.XYZQUATToSE3(np.concatenate([m.target_position, m.target_orientation]))
+        target.translation = target.translation - self._origin
+        phi = np.zeros((6, N_UNKNOWN))
+        phi[:, :N_THETA] = momentum_regressor(target, m.target_twist)
+        phi[:, N_THETA:] = -np.eye(6)
+        y = self._impulse - h_robot
+        w = self._weight
+        self.information += phi.T @ w @ phi
+        self.vector += phi.T @ w @ y
+        self._yy += float(y @ w @ y)
+        if self.config.bias_compensation and np.any(m.target_twist_sigma):
+            basis = regressor_basis(target)
+            variance = np.asarray(m.target_twist_sigma, float) ** 2
+            self.bias += np.einsum('i,ikp,kl,ilq->pq', variance, basis, w, basis)
+        self.rows += 1
+
+    def solve(self) -> Estimate | None:
+        """Current estimate, or None before enough rows have been seen."""
+        if self.rows < 3:
+            return None
+        a = self.information.copy()
+        a[:N_THETA, :N_THETA] -= self.bias
+        try:
+            x = np.linalg.solve(a, self.vector)
+        except np.linalg.LinAlgError:
+            x = np.linalg.lstsq(a, self.vector, rcond=None)[0]
+        theta_lin = x[:N_THETA]
+        # information about theta alone (H marginalised out): the Schur complement
+        a_tt, a_th, a_hh = a[:N_THETA, :N_THETA], a[:N_THETA, N_THETA:], a[N_THETA:, N_THETA:]
+        info = a_tt - a_th @ np.linalg.solve(a_hh, a_th.T)
+        info = 0.5 * (info + info.T)
+        physical = is_physical(theta_lin)
+        theta = theta_lin if physical else project(theta_lin, info)[0]
+        scale = np.sqrt(np.maximum(np.abs(np.diag(info)), 1e-300))
+        normalised = info / np.outer(scale, scale)
+        eig = np.linalg.eigvalsh(normalised)
+        condition = float(eig[-1] / max(eig[0], 1e-300))
+        dof = max(6 * self.rows - N_UNKNOWN, 1)
+        residual = self._residual(x, a)
+        sigma2 = max(residual / dof, 1e-300)
+        try:
+            covariance = sigma2 * np.linalg.inv(info)
+        except np.linalg.LinAlgError:
+            covariance = np.full((N_THETA, N_THETA), np.inf)
+        std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
+        cfg = self.config
+        rel = std[[0, 4, 6, 9]] / np.maximum(np.abs(theta[[0, 4, 6, 9]]), 1e-12)
+        converged = bool(condition < cfg.max_condition and np.all(rel < cfg.converged_rel_std)
+                         and np.all(np.isfinite(std)))
+        return Estimate(self.stamp, self.samples, theta, theta_lin, covariance, std, condition,
+                        converged, is_physical(theta))
+
+    def _residual(self, x: np.ndarray, a: np.ndarray) -> float:
+        """Weighted residual sum of squares of the accumulated rows at x, from the
+        information form: x^T A x - 2 x^T g + sum y^T W y."""
+        return float(max(x @ a @ x - 2 * x @ self.vector + self._yy, 0.0))
