@@ -5,6 +5,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import Scenario, ScenarioError, load_scenario
 from space_id_control.kinematics import ArmLimitError
@@ -55,12 +57,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from space_id_bringup.closed_loop import run_closed_loop
     from space_id_bringup.plots import plot_runs
     from space_id_common.robot import load_robot_model
+    from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator
 
     scenario = _load(args.scenario)
     robot = load_robot_model()
     _start(args.scenario, scenario, robot)
-    result = run_closed_loop(scenario, robot, progress=not args.json)
-    report = {'scenario': scenario.name, 'contact': result.contact,
+    estimator = MomentumEstimator(robot, EstimatorConfig(rows=scenario.estimator.rows))
+    result = run_closed_loop(scenario, robot, estimator=estimator, progress=not args.json)
+    report = {'scenario': scenario.name, **result.estimate, 'contact': result.contact,
               'controller': result.controller, 'timing': result.timing}
     if args.out:
         out = Path(args.out)
@@ -76,6 +80,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _table(report: dict) -> str:
     rows = [('scenario', report['scenario'])]
+    if report.get('estimate'):
+        est, true = report['estimate'], report['truth']
+        rows += [('mass [kg]  true / estimated', f"{true['mass']:.3f} / {est['mass']:.3f}"),
+                 ('com [m]    true', np.round(true['com'], 4).tolist()),
+                 ('com [m]    estimated', np.round(est['com'], 4).tolist()),
+                 ('inertia about com, true', np.round(true['inertia'], 3).tolist()),
+                 ('inertia about com, estimated', np.round(est['inertia'], 3).tolist()),
+                 ('converged / physical', f"{est['converged']} / {est['physical']}")]
+        rows += [(f'errors.{k}', v) for k, v in report['errors'].items()]
     rows += [(f'contact.{k}', v) for k, v in report['contact'].items()]
     rows += [(f'controller.{k}', v) for k, v in report['controller'].items()]
     rows += [(f'timing.{k}', v) for k, v in report['timing'].items()]

@@ -102,6 +102,27 @@ def _record(history: History, sim: Simulator, command, status, hold: pin.SE3) ->
     history.phase.append(status.phase)
 
 
+def estimate_report(estimate, truth) -> dict:
+    """DESIGN.md's `estimate`, `truth` and `errors` objects."""
+    if estimate is None:
+        return {'estimate': None, 'truth': None, 'errors': None}
+    inertia_true = np.asarray(truth.inertia)
+    est = {'mass': estimate.mass, 'com': estimate.com.tolist(),
+           'inertia': estimate.inertia_about_com.tolist(), 'theta': estimate.theta.tolist(),
+           'std': estimate.std.tolist(), 'condition': estimate.condition,
+           'converged': estimate.converged, 'physical': estimate.physical,
+           'samples': estimate.samples}
+    true = {'mass': truth.mass, 'com': np.asarray(truth.com).tolist(),
+            'inertia': inertia_true.tolist()}
+    errors = {
+        'mass_rel': abs(estimate.mass - truth.mass) / truth.mass,
+        'com_m': float(np.linalg.norm(estimate.com - truth.com)),
+        'inertia_rel_fro': float(np.linalg.norm(estimate.inertia_about_com - inertia_true)
+                                 / np.linalg.norm(inertia_true)),
+    }
+    return {'estimate': est, 'truth': true, 'errors': errors}
+
+
 def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
                     config: ControllerConfig | None = None, estimator=None,
                     progress: bool = True) -> LoopResult:
@@ -119,7 +140,7 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
             measurement = sim.measure()
             command = controller.update(measurement)
             if estimator is not None:
-                estimator.ingest(measurement)
+                estimator.ingest(measurement, controller.status.phase == 'maintain')
             sim.apply(command)
             sim.advance()
             _record(history, sim, command, controller.status, hold)
@@ -157,4 +178,5 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
         'max_base_torque': float(np.linalg.norm(arrays['base_torque'], axis=1).max()),
     }
     timing = {'sim_s': sim.time, 'wall_s': wall, 'real_time_factor': sim.time / wall}
-    return LoopResult(scenario, arrays, contact, ctrl, timing)
+    estimate = estimate_report(estimator.solve(), sim.truth) if estimator is not None else None
+    return LoopResult(scenario, arrays, contact, ctrl, timing, estimate)

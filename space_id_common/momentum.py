@@ -5,9 +5,12 @@ import pinocchio as pin
 
 
 def shift_to_origin(momentum_about_point: np.ndarray, point: np.ndarray) -> np.ndarray:
-    """Move the angular part of a [linear, angular] momentum from `point` to the origin."""
+    """Move the angular part of a [linear, angular] momentum (or wrench) from `point` to the
+    origin: angular + point x linear (pin.skew: np.cross costs ~40 us on 3-vectors)."""
     linear = momentum_about_point[:3]
-    return np.concatenate([linear, momentum_about_point[3:] + np.cross(point, linear)])
+    return np.concatenate([linear, momentum_about_point[3:] + pin.skew(np.asarray(point,
+                                                                                  float))
+                           @ linear])
 
 
 def robot_momentum(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -11,12 +11,14 @@ samples are differences of these rows; using H as an unknown pairs every sample 
 other at no extra cost. Rows are accumulated as A = sum Phi^T W Phi, g = sum Phi^T W y
 (16 unknowns: theta and H), so memory does not grow with run length.
 
-Noise in the target twist makes Y noisy, which biases plain least squares toward zero; its
-expected contribution to A, sum_i sigma_i^2 Y_i^T W Y_i (Y_i the regressor of a unit twist
-component), is known from the relative-navigation covariance and subtracted
-(bias-compensated least squares). The result is then projected onto physical rigid bodies.
+Noise in the target pose and twist makes Y noisy, which biases plain least squares toward
+zero; its expected contribution to A, sum_i sigma_i^2 Y_i^T W Y_i (Y_i the first-order
+change of Y per unit of noise component i), is known from the relative-navigation
+covariance and subtracted (bias-compensated least squares). The result is then projected
+onto physical rigid bodies.
 """
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +28,7 @@ from space_id_common.measurements import Measurement
 from space_id_common.momentum import robot_momentum, shift_to_origin
 from space_id_common.robot import RobotModel
 from space_id_estimator.consistency import is_physical, project
-from space_id_estimator.regressor import momentum_regressor, regressor_basis
+from space_id_estimator.regressor import momentum_regressor, noise_basis
 
 N_THETA = 10
 N_UNKNOWN = N_THETA + 6
@@ -36,6 +38,9 @@ ROW_SELECTIONS = ('all', 'contact_only')
 @dataclass(frozen=True)
 class EstimatorConfig:
     rows: str = 'all'  # all | contact_only
+    # s between the two samples of a pair (DESIGN.md's literal pairs); None (default): every
+    # sample against the common unknown H, measured better (README, "Estimator")
+    pair_lag: float | None = None
     bias_compensation: bool = True
     angular_scale: float = 1.0  # m: weight of angular rows relative to linear ones
     converged_rel_std: float = 0.05  # every mass/inertia deviation below this fraction
@@ -85,6 +90,7 @@ class MomentumEstimator:
         self.data = self.model.createData()
         scale = self.config.angular_scale
         self._weight = np.diag([1.0, 1.0, 1.0] + [1.0 / scale**2] * 3)
+        self._root_weight = np.sqrt(np.diag(self._weight))
         self.reset()
 
     def reset(self) -> None:
@@ -99,6 +105,7 @@ class MomentumEstimator:
         self._impulse = np.zeros(6)
         self._last: Measurement | None = None
         self._last_base: pin.SE3 | None = None
+        self._ring: deque = deque()
         self.stamp = 0.0
 
     def _about_origin(self, wrench_world: np.ndarray) -> np.ndarray:
@@ -126,34 +133,57 @@ class MomentumEstimator:
         h_robot = self._about_origin(robot_momentum(self.model, self.data, q, v))
         target = pin.XYZQUATToSE3(np.concatenate([m.target_position, m.target_orientation]))
         target.translation = target.translation - self._origin
-        phi = np.zeros((6, N_UNKNOWN))
-        phi[:, :N_THETA] = momentum_regressor(target, m.target_twist)
-        phi[:, N_THETA:] = -np.eye(6)
+        regressor = momentum_regressor(target, m.target_twist)
         y = self._impulse - h_robot
         w = self._weight
+        sigma = np.concatenate([m.target_pose_sigma, m.target_twist_sigma])
+        bias = np.zeros((N_THETA, N_THETA))
+        if self.config.bias_compensation and np.any(sigma):
+            # sum_i sigma_i^2 B_i^T W B_i as one product (W is diagonal)
+            scaled = noise_basis(target, m.target_twist) * self._root_weight[None, :, None]
+            scaled *= sigma[:, None, None]
+            flat = scaled.reshape(-1, N_THETA)
+            bias = flat.T @ flat
+        phi = np.zeros((6, N_UNKNOWN))
+        lag = self.config.pair_lag
+        if lag is None:
+            phi[:, :N_THETA] = regressor
+            phi[:, N_THETA:] = -np.eye(6)
+        else:
+            # pair with the sample `lag` seconds earlier: the constant momentum cancels, and
+            # the integrated wrench noise only accumulates over the lag
+            self._ring.append((m.stamp, regressor, y, bias))
+            while self._ring and m.stamp - self._ring[0][0] > lag + 1e-9:
+                self._ring.popleft()
+            stamp0, regressor0, y0, bias0 = self._ring[0]
+            if m.stamp - stamp0 < lag - 1e-9:
+                return
+            phi[:, :N_THETA] = regressor - regressor0
+            y = y - y0
+            bias = bias + bias0
         self.information += phi.T @ w @ phi
         self.vector += phi.T @ w @ y
         self._yy += float(y @ w @ y)
-        if self.config.bias_compensation and np.any(m.target_twist_sigma):
-            basis = regressor_basis(target)
-            variance = np.asarray(m.target_twist_sigma, float) ** 2
-            self.bias += np.einsum('i,ikp,kl,ilq->pq', variance, basis, w, basis)
+        self.bias += bias
         self.rows += 1
 
     def solve(self) -> Estimate | None:
         """Current estimate, or None before enough rows have been seen."""
         if self.rows < 3:
             return None
-        a = self.information.copy()
+        n = N_THETA if self.config.pair_lag is not None else N_UNKNOWN
+        a = self.information[:n, :n].copy()
         a[:N_THETA, :N_THETA] -= self.bias
         try:
-            x = np.linalg.solve(a, self.vector)
+            x = np.linalg.solve(a, self.vector[:n])
         except np.linalg.LinAlgError:
-            x = np.linalg.lstsq(a, self.vector, rcond=None)[0]
+            x = np.linalg.lstsq(a, self.vector[:n], rcond=None)[0]
         theta_lin = x[:N_THETA]
         # information about theta alone (H marginalised out): the Schur complement
-        a_tt, a_th, a_hh = a[:N_THETA, :N_THETA], a[:N_THETA, N_THETA:], a[N_THETA:, N_THETA:]
-        info = a_tt - a_th @ np.linalg.solve(a_hh, a_th.T)
+        info = a[:N_THETA, :N_THETA]
+        if n > N_THETA:
+            a_th, a_hh = a[:N_THETA, N_THETA:], a[N_THETA:, N_THETA:]
+            info = info - a_th @ np.linalg.solve(a_hh, a_th.T)
         info = 0.5 * (info + info.T)
         physical = is_physical(theta_lin)
         theta = theta_lin if physical else project(theta_lin, info)[0]
@@ -161,8 +191,8 @@ class MomentumEstimator:
         normalised = info / np.outer(scale, scale)
         eig = np.linalg.eigvalsh(normalised)
         condition = float(eig[-1] / max(eig[0], 1e-300))
-        dof = max(6 * self.rows - N_UNKNOWN, 1)
-        residual = self._residual(x, a)
+        dof = max(6 * self.rows - n, 1)
+        residual = self._residual(x)
         sigma2 = max(residual / dof, 1e-300)
         try:
             covariance = sigma2 * np.linalg.inv(info)
@@ -176,7 +206,9 @@ class MomentumEstimator:
         return Estimate(self.stamp, self.samples, theta, theta_lin, covariance, std, condition,
                         converged, is_physical(theta))
 
-    def _residual(self, x: np.ndarray, a: np.ndarray) -> float:
+    def _residual(self, x: np.ndarray) -> float:
         """Weighted residual sum of squares of the accumulated rows at x, from the
         information form: x^T A x - 2 x^T g + sum y^T W y."""
-        return float(max(x @ a @ x - 2 * x @ self.vector + self._yy, 0.0))
+        n = len(x)
+        a, g = self.information[:n, :n], self.vector[:n]
+        return float(max(x @ a @ x - 2 * x @ g + self._yy, 0.0))

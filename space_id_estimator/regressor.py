@@ -24,3 +24,28 @@ def regressor_basis(placement: pin.SE3) -> np.ndarray:
     dual = placement.toDualActionMatrix()
     return np.array([dual @ pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(e))
                      for e in _BASIS])
+
+
+def _skew(axis: int) -> np.ndarray:
+    return pin.skew(_BASIS[axis, :3])
+
+
+def noise_basis(placement: pin.SE3, body_twist: np.ndarray) -> np.ndarray:
+    """(12, 6, 10): first-order change of the regressor per unit of each noise component of
+    the relative-navigation measurement, in the order of its covariance: position (world),
+    attitude (small rotation in the target frame), linear and angular body twist."""
+    body = pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(body_twist))
+    dual = placement.toDualActionMatrix()
+    world = dual @ body
+    out = np.empty((12, 6, body.shape[1]))
+    for j in range(3):
+        # moving the frame by dp adds dp x (linear momentum) to the angular part
+        out[j] = 0.0
+        out[j, 3:] = _skew(j) @ world[:3]
+        # rotating it by a small dphi (body frame) rotates the body momentum
+        spin = np.zeros((6, 6))
+        spin[:3, :3] = spin[3:, 3:] = _skew(j)
+        out[3 + j] = dual @ spin @ body
+    for j in range(6):
+        out[6 + j] = dual @ pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(_BASIS[j]))
+    return out

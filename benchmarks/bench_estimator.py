@@ -1,0 +1,62 @@
+"""Estimator ingest rate and solve latency on real closed-loop measurements, same run.
+
+Targets (issue 4): >= 20,000 samples/s ingest and a solve <= 50 ms on this machine.
+"""
+
+import time
+from dataclasses import replace
+
+from space_id_bringup.closed_loop import controller_config
+from space_id_common.paths import config_dir
+from space_id_common.robot import load_robot_model
+from space_id_common.scenario import load_scenario
+from space_id_control.controller import ContactController
+from space_id_estimator.estimator import MomentumEstimator
+from space_id_sim.simulator import Simulator
+
+TARGET_INGEST = 20_000.0
+TARGET_SOLVE_MS = 50.0
+
+
+def run(duration: float = 5.0) -> dict:
+    scenario = replace(load_scenario(config_dir() / 'scenarios/paper_cube.yaml'),
+                       duration=duration)
+    robot = load_robot_model()
+    sim = Simulator(scenario, robot)
+    controller = ContactController(robot, controller_config(scenario), scenario.control_dt)
+    measurements = []
+    start = time.perf_counter()
+    while not sim.done:
+        measurement = sim.measure()
+        measurements.append(measurement)
+        sim.apply(controller.update(measurement))
+        sim.advance()
+    loop_rate = len(measurements) / (time.perf_counter() - start)
+    estimator = MomentumEstimator(robot)
+    start = time.perf_counter()
+    for measurement in measurements:
+        estimator.ingest(measurement)
+    ingest = len(measurements) / (time.perf_counter() - start)
+    solves = []
+    for _ in range(5):
+        start = time.perf_counter()
+        estimator.solve()
+        solves.append(time.perf_counter() - start)
+    return {'ingest_samples_per_s': ingest, 'solve_ms': 1e3 * min(solves),
+            'closed_loop_samples_per_s': loop_rate, 'samples': len(measurements)}
+
+
+def main() -> dict:
+    r = run()
+    ingest_ok = 'met' if r['ingest_samples_per_s'] >= TARGET_INGEST else 'MISSED'
+    solve_ok = 'met' if r['solve_ms'] <= TARGET_SOLVE_MS else 'MISSED'
+    ratio = r['ingest_samples_per_s'] / r['closed_loop_samples_per_s']
+    print(f"estimator ingest {r['ingest_samples_per_s']:,.0f} samples/s (target >= "
+          f"{TARGET_INGEST:,.0f}: {ingest_ok}), {ratio:.0f}x the closed loop's "
+          f"{r['closed_loop_samples_per_s']:,.0f} samples/s; solve "
+          f"{r['solve_ms']:.1f} ms (target <= {TARGET_SOLVE_MS:.0f} ms: {solve_ok})")
+    return r
+
+
+if __name__ == '__main__':
+    main()
