@@ -42,7 +42,13 @@ class EstimatorConfig:
     # sample against the common unknown H, measured better (README, "Estimator")
     pair_lag: float | None = None
     bias_compensation: bool = True
-    angular_scale: float = 1.0  # m: weight of angular rows relative to linear ones
+    # per-sample noise of a row (linear N s, angular N m s about c0): the rows' weights
+    row_sigma: tuple[float, float] = (1.0, 1.0)
+    # per-sample noise of the measured base force and torque (N, N m; the message has no
+    # covariance): the integrated impulse is then a random walk, modelled by letting H walk.
+    # Off by default: measured, it trades mass accuracy for inertia accuracy (README).
+    wrench_sigma: tuple[float, float] = (0.0, 0.0)
+    walk_block: float = 1.0  # s between random-walk steps of H
     converged_rel_std: float = 0.05  # every mass/inertia deviation below this fraction
     max_condition: float = 1e10
 
@@ -88,8 +94,8 @@ class MomentumEstimator:
             raise ValueError(f'rows: must be one of {ROW_SELECTIONS} (got {self.config.rows!r})')
         self.model = robot.model
         self.data = self.model.createData()
-        scale = self.config.angular_scale
-        self._weight = np.diag([1.0, 1.0, 1.0] + [1.0 / scale**2] * 3)
+        lin, ang = self.config.row_sigma
+        self._weight = np.diag([1.0 / lin**2] * 3 + [1.0 / ang**2] * 3)
         self._root_weight = np.sqrt(np.diag(self._weight))
         self.reset()
 
@@ -106,6 +112,8 @@ class MomentumEstimator:
         self._last: Measurement | None = None
         self._last_base: pin.SE3 | None = None
         self._ring: deque = deque()
+        self._block_start: float | None = None
+        self._block_samples = 0
         self.stamp = 0.0
 
     def _about_origin(self, wrench_world: np.ndarray) -> np.ndarray:
@@ -126,6 +134,7 @@ class MomentumEstimator:
             self._impulse += dt * self._about_origin(world)
         self._last, self._last_base, self.stamp = m, base, m.stamp
         self.samples += 1
+        self._walk(m.stamp, base)
         if self.config.rows == 'contact_only' and not in_contact:
             return
         q = np.concatenate([m.base_position, m.base_orientation, m.joint_position])
@@ -166,6 +175,45 @@ class MomentumEstimator:
         self._yy += float(y @ w @ y)
         self.bias += bias
         self.rows += 1
+
+    def _walk(self, stamp: float, base: pin.SE3) -> None:
+        """Every `walk_block` seconds, let H take a random-walk step with the covariance of
+        the impulse noise accumulated over the block, and marginalise the old H: the
+        information stays 16 x 16 (constant memory)."""
+        cfg = self.config
+        if cfg.pair_lag is not None or not any(cfg.wrench_sigma):
+            return
+        self._block_samples += 1
+        if self._block_start is None:
+            self._block_start = stamp
+            return
+        if stamp - self._block_start < cfg.walk_block - 1e-9:
+            return
+        dt = (stamp - self._block_start) / max(self._block_samples - 1, 1)
+        force, torque = cfg.wrench_sigma
+        # base-frame wrench noise about c0 in world axes: [R 0; (p - c0)^ R  R]
+        r = base.rotation
+        t = np.zeros((6, 6))
+        t[:3, :3] = t[3:, 3:] = r
+        t[3:, :3] = pin.skew(base.translation - self._origin) @ r
+        sigma = np.diag([force**2] * 3 + [torque**2] * 3)
+        q = (self._block_samples - 1) * dt**2 * (t @ sigma @ t.T)
+        qi = np.linalg.inv(q + 1e-15 * np.eye(6))
+        a, g = self.information, self.vector
+        keep = np.arange(N_THETA)
+        h = np.arange(N_THETA, N_UNKNOWN)
+        a_hh = a[np.ix_(h, h)] + qi
+        # joint information over [theta, H_new] after eliminating H_old
+        cross = np.vstack([a[np.ix_(keep, h)], -qi])  # (16, 6): [theta; H_new] x H_old
+        solve = np.linalg.solve(a_hh, np.hstack([cross.T, g[h, None]]))
+        new = np.zeros((N_UNKNOWN, N_UNKNOWN))
+        new[:N_THETA, :N_THETA] = a[np.ix_(keep, keep)]
+        new[N_THETA:, N_THETA:] = qi
+        new -= cross @ solve[:, :N_UNKNOWN]
+        vector = np.concatenate([g[keep], np.zeros(6)]) - cross @ solve[:, N_UNKNOWN]
+        self._yy -= float(g[h] @ solve[:, N_UNKNOWN])
+        self.information, self.vector = 0.5 * (new + new.T), vector
+        self._block_start, self._block_samples = stamp, 1
 
     def solve(self) -> Estimate | None:
         """Current estimate, or None before enough rows have been seen."""
