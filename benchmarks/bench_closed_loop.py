@@ -6,43 +6,27 @@ Target (issue 3): closed-loop real-time factor >= 20 on this 2-core machine.
 """
 
 import time
-from dataclasses import replace
 
-from space_id_bringup.closed_loop import controller_config
-from space_id_common.paths import config_dir
-from space_id_common.robot import load_robot_model
-from space_id_common.scenario import load_scenario
-from space_id_control.controller import ContactController
+from loop import run_paper_cube
+
 from space_id_sim.simulator import Simulator
 
 TARGET_RTF = 20.0
 
 
 def run(duration: float = 10.0) -> dict:
-    scenario = replace(load_scenario(config_dir() / 'scenarios/paper_cube.yaml'),
-                       duration=duration)
-    robot = load_robot_model()
-    sim = Simulator(scenario, robot)
-    controller = ContactController(robot, controller_config(scenario), scenario.control_dt)
-    commands = []
+    loop = run_paper_cube(duration)
+    replay = Simulator(loop.scenario, loop.robot)
     start = time.perf_counter()
-    while not sim.done:
-        command = controller.update(sim.measure())
-        commands.append(command)
-        sim.apply(command)
-        sim.advance()
-    closed = time.perf_counter() - start
-    replay = Simulator(scenario, robot)
-    start = time.perf_counter()
-    for command in commands:
+    for command in loop.commands:
         replay.measure()
         replay.apply(command)
         replay.advance()
     open_loop = time.perf_counter() - start
     return {
-        'closed_loop_rtf': duration / closed,
+        'closed_loop_rtf': duration / loop.seconds,
         'sim_only_rtf': duration / open_loop,
-        'controller_share': 1.0 - open_loop / closed,
+        'controller_share': 1.0 - open_loop / loop.seconds,
         'target_rtf': TARGET_RTF,
         'sim_seconds': duration,
     }

@@ -4,35 +4,20 @@ Targets (issue 4): >= 20,000 samples/s ingest and a solve <= 50 ms on this machi
 """
 
 import time
-from dataclasses import replace
 
-from space_id_bringup.closed_loop import controller_config
-from space_id_common.paths import config_dir
-from space_id_common.robot import load_robot_model
-from space_id_common.scenario import load_scenario
-from space_id_control.controller import ContactController
+from loop import run_paper_cube
+
 from space_id_estimator.estimator import MomentumEstimator
-from space_id_sim.simulator import Simulator
 
 TARGET_INGEST = 20_000.0
 TARGET_SOLVE_MS = 50.0
 
 
 def run(duration: float = 5.0) -> dict:
-    scenario = replace(load_scenario(config_dir() / 'scenarios/paper_cube.yaml'),
-                       duration=duration)
-    robot = load_robot_model()
-    sim = Simulator(scenario, robot)
-    controller = ContactController(robot, controller_config(scenario), scenario.control_dt)
-    measurements = []
-    start = time.perf_counter()
-    while not sim.done:
-        measurement = sim.measure()
-        measurements.append(measurement)
-        sim.apply(controller.update(measurement))
-        sim.advance()
-    loop_rate = len(measurements) / (time.perf_counter() - start)
-    estimator = MomentumEstimator(robot)
+    loop = run_paper_cube(duration)
+    measurements = loop.measurements
+    loop_rate = len(measurements) / loop.seconds
+    estimator = MomentumEstimator(loop.robot)
     start = time.perf_counter()
     for measurement in measurements:
         estimator.ingest(measurement)
