@@ -87,7 +87,8 @@ def _table(report: dict) -> str:
                  ('com [m]    estimated', np.round(est['com'], 4).tolist()),
                  ('inertia about com, true', np.round(true['inertia'], 3).tolist()),
                  ('inertia about com, estimated', np.round(est['inertia'], 3).tolist()),
-                 ('converged / physical', f"{est['converged']} / {est['physical']}")]
+                 ('converged / physical', f"{est['converged']} / {est['physical']} "
+                  '(uncertainty not yet calibrated)')]
         rows += [(f'errors.{k}', v) for k, v in report['errors'].items()]
     rows += [(f'contact.{k}', v) for k, v in report['contact'].items()]
     rows += [(f'controller.{k}', v) for k, v in report['controller'].items()]
