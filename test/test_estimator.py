@@ -79,3 +79,21 @@ def test_memory_does_not_grow_with_run_length():
     tracemalloc.stop()
     assert last - first < 64 * 1024
     assert estimator.rows == 3 * minute
+
+
+@pytest.mark.slow
+def test_spin_about_one_axis_is_reported_as_unobservable(repo_root):
+    """A cube spinning about its approach axis, pushed through its CoM: the angular momentum
+    never leaves that axis, so the inertia about the other axes cannot be identified."""
+    base = load_scenario(repo_root / 'config/scenarios/paper_cube.yaml')
+    target = replace(base.target, inertia=np.diag([150.0, 170.0, 180.0]),
+                     angular_velocity=np.array([0.15, 0.0, 0.0]))
+    scenario = replace(base, target=target, duration=20.0)
+    robot = load_robot_model()
+    estimator = MomentumEstimator(robot)
+    run_closed_loop(scenario, robot, estimator=estimator, progress=False)
+    estimate = estimator.solve()
+    assert not estimate.converged
+    relative = estimate.std / np.maximum(np.abs(estimate.theta), 1e-9)
+    assert relative[9] > 0.1  # I_zz about the frame origin: not pinned down
+    assert relative[0] < 0.01  # the mass is: the push along the axis measures it
