@@ -26,8 +26,12 @@ def regressor_basis(placement: pin.SE3) -> np.ndarray:
                      for e in _BASIS])
 
 
-def _skew(axis: int) -> np.ndarray:
-    return pin.skew(_BASIS[axis, :3])
+# constant pieces of the noise basis: skew matrices of the unit axes, the same acting on
+# both halves of a spatial force, and the body regressors of unit twists
+_SKEW = np.array([pin.skew(axis) for axis in np.eye(3)])  # (3, 3, 3)
+_SPIN = np.zeros((3, 6, 6))
+_SPIN[:, :3, :3] = _SPIN[:, 3:, 3:] = _SKEW
+_UNIT_TWISTS = np.array([pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(e)) for e in _BASIS])
 
 
 def noise_basis(placement: pin.SE3, body_twist: np.ndarray) -> np.ndarray:
@@ -36,16 +40,10 @@ def noise_basis(placement: pin.SE3, body_twist: np.ndarray) -> np.ndarray:
     attitude (small rotation in the target frame), linear and angular body twist."""
     body = pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(body_twist))
     dual = placement.toDualActionMatrix()
-    world = dual @ body
-    out = np.empty((12, 6, body.shape[1]))
-    for j in range(3):
-        # moving the frame by dp adds dp x (linear momentum) to the angular part
-        out[j] = 0.0
-        out[j, 3:] = _skew(j) @ world[:3]
-        # rotating it by a small dphi (body frame) rotates the body momentum
-        spin = np.zeros((6, 6))
-        spin[:3, :3] = spin[3:, 3:] = _skew(j)
-        out[3 + j] = dual @ spin @ body
-    for j in range(6):
-        out[6 + j] = dual @ pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(_BASIS[j]))
+    out = np.zeros((12, 6, body.shape[1]))
+    # moving the frame by dp adds dp x (linear momentum) to the angular part
+    out[:3, 3:] = np.einsum('jab,bk->jak', _SKEW, (dual @ body)[:3])
+    # rotating it by a small dphi (body frame) rotates the body momentum
+    out[3:6] = np.einsum('ab,jbc,ck->jak', dual, _SPIN, body)
+    out[6:] = np.einsum('ab,jbk->jak', dual, _UNIT_TWISTS)
     return out
