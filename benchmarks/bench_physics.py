@@ -33,7 +33,7 @@ def contact_state(sim: Simulator) -> tuple:
 def time_sim(sim: Simulator, state: tuple, steps: int) -> tuple[float, int]:
     world = sim.world
     world.set_state(*state)
-    world.advance_contact_only()
+    world.evaluate_contact()
     tau = np.zeros(world.model.nv)
     dt = sim.scenario.physics_dt
     start = time.perf_counter()

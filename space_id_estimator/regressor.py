@@ -18,14 +18,6 @@ def momentum_regressor(placement: pin.SE3, body_twist: np.ndarray) -> np.ndarray
     return placement.toDualActionMatrix() @ body
 
 
-def regressor_basis(placement: pin.SE3) -> np.ndarray:
-    """(6, 6, 10): the regressor is linear in the twist, Y(v) = sum_i v_i basis[i]; used to
-    propagate twist noise into the regressor (bias compensation)."""
-    dual = placement.toDualActionMatrix()
-    return np.array([dual @ pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(e))
-                     for e in _BASIS])
-
-
 # constant pieces of the noise basis: skew matrices of the unit axes, the same acting on
 # both halves of a spatial force, and the body regressors of unit twists
 _SKEW = np.array([pin.skew(axis) for axis in np.eye(3)])  # (3, 3, 3)

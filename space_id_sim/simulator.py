@@ -79,7 +79,7 @@ class Simulator:
         self.base_wrench = np.zeros(6)
         self._applied_torque = np.zeros_like(self.joint_torque)
         self._applied_wrench = np.zeros(6)
-        self.last_contact: ContactSample = self.world.advance_contact_only()
+        self.last_contact: ContactSample = self.world.evaluate_contact()
         self.monitor.update(self.last_contact.fingertip_distance, 0.0)
         self.period_min_distance = self.last_contact.fingertip_distance
 

@@ -299,7 +299,7 @@ class World:
         self.time += dt
         return sample
 
-    def advance_contact_only(self) -> ContactSample:
+    def evaluate_contact(self) -> ContactSample:
         """Contact at the current state, without stepping (for diagnostics at a period end)."""
         self._broadphase()
         return self._contact(self.q, self.v, self.q_target, self.v_target)
