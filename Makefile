@@ -26,10 +26,11 @@ $(STAMP): $(VENV_INPUTS)
 test: venv
 	$(RUFF) check . && $(PY) -m pytest -q -n 2
 
-# The main job available so far: the in-process closed loop on the paper cube, with plots. It
-# becomes `space-id demo` (the three nodes over DDS) once the node graph lands.
+# The main job: the paper cube on the node graph (separate processes over DDS, lockstep),
+# recorded to a bag, replayed offline; bag, results.json, plots and logs in runs/demo.
 demo: venv
-	$(VENV)/bin/space-id run paper_cube --out runs/paper_cube
+	rm -rf runs/demo
+	$(VENV)/bin/space-id demo paper_cube --out runs/demo
 
 bench: venv
 	$(PY) benchmarks/run_all.py

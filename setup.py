@@ -12,6 +12,11 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # Adding an executable is one line here.
 CONSOLE_SCRIPTS = [
     'space-id = space_id_bringup.cli:main',
+    'sim_node = space_id_sim.node:main',
+    'contact_controller_node = space_id_control.node:main',
+    'estimator_node = space_id_estimator.node:main',
+    'bag_recorder_node = space_id_bringup.recorder_node:main',
+    'bag_player = space_id_bringup.player_node:main',
 ]
 
 

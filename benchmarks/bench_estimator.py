@@ -7,17 +7,18 @@ import time
 
 from loop import run_paper_cube
 
+from space_id_bringup.closed_loop import estimator_config
 from space_id_estimator.estimator import MomentumEstimator
 
 TARGET_INGEST = 20_000.0
 TARGET_SOLVE_MS = 50.0
 
 
-def run(duration: float = 5.0) -> dict:
+def run(duration: float = 20.0) -> dict:
     loop = run_paper_cube(duration)
     measurements = loop.measurements
     loop_rate = len(measurements) / loop.seconds
-    estimator = MomentumEstimator(loop.robot)
+    estimator = MomentumEstimator(loop.robot, estimator_config(loop.scenario))
     start = time.perf_counter()
     for measurement in measurements:
         estimator.ingest(measurement)

@@ -8,12 +8,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_closed_loop  # noqa: E402
 import bench_estimator  # noqa: E402
+import bench_graph  # noqa: E402
 import bench_physics  # noqa: E402
 
 BENCHMARKS = {
     'physics': bench_physics.main,
     'closed_loop': bench_closed_loop.main,
     'estimator': bench_estimator.main,
+    'graph': bench_graph.main,
 }
 
 

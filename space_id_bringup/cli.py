@@ -54,15 +54,15 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from space_id_bringup.closed_loop import run_closed_loop
-    from space_id_bringup.plots import plot_runs
+    from space_id_bringup.closed_loop import estimator_config, run_closed_loop
+    from space_id_bringup.plots import plot_estimates, plot_runs
     from space_id_common.robot import load_robot_model
-    from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator
+    from space_id_estimator.estimator import MomentumEstimator
 
     scenario = _load(args.scenario)
     robot = load_robot_model()
     _start(args.scenario, scenario, robot)
-    estimator = MomentumEstimator(robot, EstimatorConfig(rows=scenario.estimator.rows))
+    estimator = MomentumEstimator(robot, estimator_config(scenario))
     result = run_closed_loop(scenario, robot, estimator=estimator, progress=not args.json)
     report = {'scenario': scenario.name, **result.estimate, 'contact': result.contact,
               'controller': result.controller, 'timing': result.timing}
@@ -70,11 +70,56 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         report['plots'] = plot_runs(out, {scenario.name: result.history})
+        report['plots'].append(str(plot_estimates(out / 'estimate.png', result.estimates,
+                                                  result.truth, scenario.name)))
         (out / 'results.json').write_text(json.dumps(report, indent=2) + '\n')
     if args.json:
         print(json.dumps(report))
     else:
         print(_table(report))
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from space_id_bringup.demo import run_demo
+    from space_id_bringup.graph import GraphError
+
+    scenario = _load(args.scenario)
+    del scenario  # validated before any process starts
+    try:
+        report = run_demo(args.scenario, Path(args.out) if args.out else None, args.storage,
+                          args.mode, args.namespace, progress=not args.json)
+    except GraphError as exc:
+        raise CliError(str(exc)) from None
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(_table(report))
+        print(f"{'bag':38s} {report['bag']}")
+        agree = 'agree' if report['live_offline_agree'] else 'DISAGREE'
+        print(f"{'live and offline (bag) estimates':38s} {agree} (max relative difference "
+              f"{report['live_offline_relative_difference']:.2e})")
+    return 0 if report['live_offline_agree'] else 1
+
+
+def _cmd_estimate(args: argparse.Namespace) -> int:
+    from space_id_bringup.closed_loop import estimate_report
+    from space_id_bringup.offline import BagError, estimate_bag
+
+    try:
+        result = estimate_bag(args.bag, noise=args.noise)
+    except BagError as exc:
+        raise CliError(str(exc)) from None
+    report = {'bag': str(args.bag), 'samples': result.samples, 'noise': result.noise,
+              'rejected': result.rejected,
+              **estimate_report(result.estimate, result.truth)}
+    if result.truth is None and result.estimate is not None:
+        report['truth'], report['errors'] = None, None
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(_table({'scenario': str(args.bag), **report, 'contact': {}, 'controller': {},
+                      'timing': {}}) if report.get('truth') else json.dumps(report, indent=2))
     return 0
 
 
@@ -88,11 +133,10 @@ def _table(report: dict) -> str:
                  ('inertia about com, true', np.round(true['inertia'], 3).tolist()),
                  ('inertia about com, estimated', np.round(est['inertia'], 3).tolist()),
                  ('converged / physical', f"{est['converged']} / {est['physical']} "
-                  '(uncertainty not yet calibrated)')]
+                  f"(chi2/dof {est['chi2_dof']:.2f})")]
         rows += [(f'errors.{k}', v) for k, v in report['errors'].items()]
-    rows += [(f'contact.{k}', v) for k, v in report['contact'].items()]
-    rows += [(f'controller.{k}', v) for k, v in report['controller'].items()]
-    rows += [(f'timing.{k}', v) for k, v in report['timing'].items()]
+    for section in ('contact', 'controller', 'timing'):
+        rows += [(f'{section}.{k}', v) for k, v in report.get(section, {}).items()]
     return '\n'.join(f'{key:38s} {value:.6g}' if isinstance(value, float)
                      else f'{key:38s} {value}' for key, value in rows)
 
@@ -111,7 +155,17 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         report = run_stiffness(out, duration=args.duration, progress=not args.json)
         print(json.dumps(report) if args.json else format_table(report))
         return 0
-    raise CliError(f'experiment {args.name!r} is not available yet')
+    from space_id_bringup.experiments import identification
+
+    if args.name == 'targets':
+        report = identification.run_targets(out, args.duration, args.jobs, args.rows)
+        print(json.dumps(report) if args.json else identification.format_targets(report))
+        return 0
+    if args.seeds < 1:
+        raise CliError(f'--seeds: must be >= 1 (got {args.seeds})')
+    report = identification.run_calibration(out, args.seeds, args.duration, args.jobs)
+    print(json.dumps(report) if args.json else identification.format_calibration(report))
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -131,12 +185,36 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--json', action='store_true', help='print one JSON object')
     run.set_defaults(func=_cmd_run)
 
+    demo = sub.add_parser('demo', help='the node graph as separate processes over DDS, '
+                          'recorded to a bag, replayed offline')
+    demo.add_argument('scenario', nargs='?', default='paper_cube',
+                      help='scenario YAML (default: paper_cube)')
+    demo.add_argument('--out', help='folder for the bag, results.json, plots and logs '
+                      '(default: runs/<timestamp>)')
+    demo.add_argument('--storage', choices=['mcap', 'sqlite3'], default='mcap')
+    demo.add_argument('--mode', choices=['lockstep', 'realtime'], default='lockstep')
+    demo.add_argument('--namespace', default='', help='run the whole graph under it')
+    demo.add_argument('--json', action='store_true', help='print one JSON object')
+    demo.set_defaults(func=_cmd_demo)
+
+    estimate = sub.add_parser('estimate', help='offline estimate from a recorded bag')
+    estimate.add_argument('bag', help='bag folder')
+    estimate.add_argument('--noise', help='noise preset of the base wrench (default: the '
+                          'one the sim recorded in its diagnostics)')
+    estimate.add_argument('--json', action='store_true', help='print one JSON object')
+    estimate.set_defaults(func=_cmd_estimate)
+
     experiment = sub.add_parser('experiment', help='reproduce a paper experiment')
     experiment.add_argument('name', choices=['two-ball', 'stiffness', 'targets',
                                              'calibration'])
     experiment.add_argument('--out', help='folder for plots (PNG)')
     experiment.add_argument('--json', action='store_true', help='print one JSON object')
     experiment.add_argument('--duration', type=float, help='simulated seconds per case')
+    experiment.add_argument('--seeds', type=int, default=20,
+                            help='calibration: seeds per target (default 20)')
+    experiment.add_argument('--jobs', type=int, help='worker processes (default: CPU count)')
+    experiment.add_argument('--rows', choices=['all', 'contact_only'], default='all',
+                            help='targets: row selection of the estimator')
     experiment.set_defaults(func=_cmd_experiment)
     return parser
 

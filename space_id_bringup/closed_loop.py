@@ -11,12 +11,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from space_id_common.measurements import TargetTruth
 from space_id_common.robot import RobotModel, load_robot_model
 from space_id_common.scenario import Scenario
-from space_id_control.controller import ContactController, ControllerConfig
+from space_id_control.controller import ContactController, ControllerConfig, controller_config
+from space_id_estimator.estimator import estimator_config
 from space_id_sim.simulator import Simulator
 
 SETTLE_WINDOW = 5.0  # s after the first contact: separations later than this count
+__all__ = ['LoopResult', 'controller_config', 'estimator_config', 'run_closed_loop']
+ESTIMATE_PERIOD = 1.0  # s of simulated time between the estimates kept for plots
 
 
 @dataclass
@@ -48,13 +52,19 @@ class LoopResult:
     controller: dict
     timing: dict
     estimate: dict | None = None
+    # the estimate over time: t, theta (n, 10), std (n, 10), physical (n,), converged (n,),
+    # parameters and parameters_std (n, 10: mass, CoM, inertia about the CoM)
+    estimates: dict | None = None
+    truth: TargetTruth | None = None
 
 
-def controller_config(scenario: Scenario) -> ControllerConfig:
-    """The scenario's controller section as the controller core's configuration."""
-    c = scenario.controller
-    return ControllerConfig(damping=c.damping, stiffness=c.stiffness, kp=c.kp, kd=c.kd,
-                            preload=c.preload)
+def _estimate_history(samples: list) -> dict:
+    """The estimates taken during a run as arrays (empty arrays before the first)."""
+    keys = ('t', 'theta', 'std', 'physical', 'converged', 'parameters', 'parameters_std')
+    if not samples:
+        return {key: np.zeros(0) if key in keys[:1] + keys[3:5] else np.zeros((0, 10))
+                for key in keys}
+    return {key: np.array([sample[i] for sample in samples]) for i, key in enumerate(keys)}
 
 
 class Progress:
@@ -107,11 +117,15 @@ def estimate_report(estimate, truth) -> dict:
     if estimate is None:
         return {'estimate': None, 'truth': None, 'errors': None}
     inertia_true = np.asarray(truth.inertia)
+    names = ('mass', 'com_x', 'com_y', 'com_z', 'inertia_xx', 'inertia_xy', 'inertia_yy',
+             'inertia_xz', 'inertia_yz', 'inertia_zz')
     est = {'mass': estimate.mass, 'com': estimate.com.tolist(),
            'inertia': estimate.inertia_about_com.tolist(), 'theta': estimate.theta.tolist(),
-           'std': estimate.std.tolist(), 'condition': estimate.condition,
+           'std': estimate.std.tolist(),
+           'std_physical': dict(zip(names, estimate.parameters_std.tolist(), strict=True)),
+           'condition': estimate.condition,
            'converged': estimate.converged, 'physical': estimate.physical,
-           'samples': estimate.samples}
+           'samples': estimate.samples, 'chi2_dof': estimate.chi2_dof}
     true = {'mass': truth.mass, 'com': np.asarray(truth.com).tolist(),
             'inertia': inertia_true.tolist()}
     errors = {
@@ -134,6 +148,8 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
     history = History()
     hold = pin.XYZQUATToSE3(sim.world.q[:7])
     bar = Progress(scenario.duration, scenario.name) if progress else None
+    estimates = []
+    next_estimate = ESTIMATE_PERIOD
     start = time.perf_counter()
     try:
         while not sim.done:
@@ -141,6 +157,12 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
             command = controller.update(measurement)
             if estimator is not None:
                 estimator.ingest(measurement, controller.status.phase == 'maintain')
+                if measurement.stamp >= next_estimate - 1e-9:
+                    next_estimate += ESTIMATE_PERIOD
+                    est = estimator.solve()
+                    if est is not None:
+                        estimates.append((est.stamp, est.theta, est.std, est.physical,
+                                          est.converged, est.parameters, est.parameters_std))
             sim.apply(command)
             sim.advance()
             _record(history, sim, command, controller.status, hold)
@@ -179,4 +201,6 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
     }
     timing = {'sim_s': sim.time, 'wall_s': wall, 'real_time_factor': sim.time / wall}
     estimate = estimate_report(estimator.solve(), sim.truth) if estimator is not None else None
-    return LoopResult(scenario, arrays, contact, ctrl, timing, estimate)
+    return LoopResult(scenario, arrays, contact, ctrl, timing, estimate,
+                      _estimate_history(estimates) if estimator is not None else None,
+                      sim.truth)

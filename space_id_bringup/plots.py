@@ -63,3 +63,61 @@ def plot_runs(out: Path, runs: dict[str, dict], prefix: str = '') -> list[str]:
         paths.append(str(plot_quantity(out / f'{prefix}{stem}.png', runs, key, ylabel, title,
                                        scale, symlog=symlog)))
     return paths
+
+
+def truth_parameters(truth) -> np.ndarray:
+    """The true mass, CoM and inertia about the CoM in the estimator's physical order."""
+    i = np.asarray(truth.inertia, float)
+    return np.concatenate([[truth.mass], np.asarray(truth.com, float),
+                           [i[0, 0], i[0, 1], i[1, 1], i[0, 2], i[1, 2], i[2, 2]]])
+
+
+def plot_estimates(path: Path, estimates: dict, truth, title: str) -> Path:
+    """Each parameter's estimate over time with its reported 3-sigma band and the truth."""
+    from space_id_estimator.estimator import PHYSICAL_NAMES, PHYSICAL_UNITS
+
+    fig, axes = plt.subplots(5, 2, figsize=(11, 11), sharex=True)
+    t = estimates['t']
+    values, std = estimates['parameters'], estimates['parameters_std']
+    true = truth_parameters(truth)
+    for k, ax in enumerate(axes.T.ravel()):
+        if len(t):
+            band = np.where(np.isfinite(std[:, k]), 3.0 * std[:, k], np.nan)
+            ax.fill_between(t, values[:, k] - band, values[:, k] + band, alpha=0.25,
+                            label='3 sigma')
+            ax.plot(t, values[:, k], lw=1.2, label='estimate')
+            spread = max(abs(true[k]) * 0.2, 0.05 if k < 4 else 5.0)
+            ax.set_ylim(true[k] - spread, true[k] + spread)
+        ax.axhline(true[k], color='k', ls='--', lw=1.0, label='truth')
+        ax.set_ylabel(f'{PHYSICAL_NAMES[k]} [{PHYSICAL_UNITS[k]}]')
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc='best', fontsize=8)
+    axes[-1, 0].set_xlabel('time [s]')
+    axes[-1, 1].set_xlabel('time [s]')
+    fig.suptitle(f'{title}: estimate (CoM in the target frame, inertia about the CoM)')
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_zscores(path: Path, zscores: dict[str, np.ndarray], names: tuple[str, ...]) -> Path:
+    """Normalised errors (estimate - truth) / reported sigma per parameter and run, with the
+    +-3 band: an honest uncertainty keeps almost every point inside."""
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    for offset, (label, z) in zip((-0.2, 0.0, 0.2), zscores.items(), strict=False):
+        if len(z):
+            k = np.repeat(np.arange(len(names))[None, :], len(z), axis=0) + offset
+            ax.plot(k.ravel(), z.ravel(), 'o', ms=3.5, alpha=0.7, label=label)
+    ax.axhspan(-3, 3, color='0.9', zorder=0, label='3 sigma')
+    ax.set_xticks(range(len(names)), names)
+    ax.set_ylabel('(estimate - truth) / sigma')
+    ax.grid(alpha=0.3)
+    ax.legend(loc='best', fontsize=8)
+    ax.set_title('calibration of the reported uncertainty (nominal noise)')
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -14,6 +14,7 @@ import pinocchio as pin
 
 from space_id_common.measurements import Command, Measurement
 from space_id_common.robot import RobotModel
+from space_id_common.scenario import Scenario
 from space_id_control.admittance import AdmittanceLaw
 from space_id_control.computed_torque import computed_torque
 from space_id_control.kinematics import ArmLimitError, check_arm, damped_pseudo_inverse
@@ -46,6 +47,13 @@ class ControllerConfig:
     maintain_after: float = 1.0  # s without impacts before the phase is `maintain`
     joint_margin: float = 0.05  # rad before a joint limit that ends the run
     min_singular: float = 0.05  # smallest tool-Jacobian singular value that ends the run
+
+
+def controller_config(scenario: Scenario) -> ControllerConfig:
+    """The scenario's controller section as the controller core's configuration."""
+    c = scenario.controller
+    return ControllerConfig(damping=c.damping, stiffness=c.stiffness, kp=c.kp, kd=c.kd,
+                            preload=c.preload)
 
 
 @dataclass
@@ -85,6 +93,7 @@ class ContactController:
         self._preload = np.zeros(6)
         self._preload[0] = config.preload  # the tool's x axis is the approach axis
         self._reference = np.zeros(6)
+        self._filtered = np.zeros(6)  # low-passed reference before the chase is rectified
         limits = config.joint_torque_limit
         self.torque_limit = (self.model.effortLimit[robot.arm_v_index] if limits is None
                              else np.asarray(limits, float))
@@ -170,11 +179,15 @@ class ContactController:
         # along the approach axis: absolute damping, except that a face receding faster than
         # the preload's terminal speed f0/D_e is chased (else a drifting, tumbling target
         # escapes); the spin about the axis is left to friction
+        # (rectified after the low-pass: rectifying the noisy measurement would turn its
+        # noise into a steady outward chase)
         receding = at_tool[0] - cfg.preload / cfg.damping
-        at_tool[0] = max(0.0, receding) if phase in cfg.follow_phases else 0.0
+        at_tool[0] = receding if phase in cfg.follow_phases else 0.0
         at_tool[3] = 0.0
         gain = min(1.0, self.period / cfg.follow_filter)
-        self._reference += gain * (at_tool - self._reference)
+        self._filtered += gain * (at_tool - self._filtered)
+        self._reference = self._filtered.copy()
+        self._reference[0] = max(0.0, self._filtered[0])
         return self._reference
 
     # ------------------------------------------------------------------ update
@@ -223,4 +236,4 @@ class ContactController:
 
 
 __all__ = ['ArmLimitError', 'ContactController', 'ControllerConfig', 'ControllerStatus',
-           'PHASES']
+           'PHASES', 'controller_config']

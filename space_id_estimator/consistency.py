@@ -9,6 +9,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import least_squares
 
+MIN_LOG_SPREAD = float(np.log(1e-3))
+
 
 def theta_from_log_cholesky(phi: np.ndarray) -> np.ndarray:
     return pin.LogCholeskyParameters(phi).toDynamicParameters()
@@ -46,12 +48,12 @@ def project(theta_hat: np.ndarray, information: np.ndarray) -> tuple[np.ndarray,
     def jacobian(phi):
         return root @ pin.LogCholeskyParameters(phi).calculateJacobian()
 
-    best = None
-    starts = [_start(theta_hat)]
-    # t = sqrt(m) c / e^alpha ... pinocchio's convention is checked by the solver itself
-    for phi0 in starts:
-        sol = least_squares(residual, phi0, jac=jacobian, method='lm', xtol=1e-14,
-                            ftol=1e-14, gtol=1e-14, max_nfev=2000)
-        if best is None or sol.cost < best.cost:
-            best = sol
-    return theta_from_log_cholesky(best.x), bool(best.success)
+    # phi = [alpha, d1, d2, d3, s12, s23, s13, t1, t2, t3]: the diagonal of the Cholesky
+    # factor of the pseudo-inertia is exp(alpha + d_i); a floor on d_i (a body at least a
+    # millimetre thick along each principal axis) keeps the result strictly inside the set
+    lower = np.full(10, -np.inf)
+    lower[1:4] = MIN_LOG_SPREAD
+    phi0 = np.maximum(_start(theta_hat), lower + 1e-9)
+    sol = least_squares(residual, phi0, jac=jacobian, method='trf', bounds=(lower, np.inf),
+                        xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=2000)
+    return theta_from_log_cholesky(sol.x), bool(sol.success)

@@ -6,19 +6,27 @@ k, with momenta and wrenches about a fixed reference point c0 in world axes,
     Y_k theta - H = J_k - h_R,k        (6 equations)
 
 where Y_k theta is the target momentum (regressor.py), h_R,k the robot momentum, J_k the
-base-wrench impulse since the start and H the (unknown, constant) total momentum. Pairs of
-samples are differences of these rows; using H as an unknown pairs every sample with every
-other at no extra cost. Rows are accumulated as A = sum Phi^T W Phi, g = sum Phi^T W y
-(16 unknowns: theta and H), so memory does not grow with run length.
+measured base-wrench impulse since the start and H the total momentum. Differences of two
+such rows are DESIGN.md's pairs; keeping H as an unknown pairs every sample with every
+other at no extra cost.
 
-Noise in the target pose and twist makes Y noisy, which biases plain least squares toward
-zero; its expected contribution to A, sum_i sigma_i^2 Y_i^T W Y_i (Y_i the first-order
-change of Y per unit of noise component i), is known from the relative-navigation
-covariance and subtracted (bias-compensated least squares). The result is then projected
-onto physical rigid bodies.
+Three kinds of noise, each treated where it enters (README, "Estimator"):
+
+- the relative-navigation noise of the target pose and twist is in the regressor. Rows are
+  averaged over blocks of `block` seconds (the mean of rows is exactly linear in theta, and
+  averaging n samples divides the noise variance by n); the remaining errors-in-variables
+  bias, sum_i sigma_i^2 / n B_i^T W B_i, is subtracted (bias-compensated least squares);
+- each block row is weighted by the inverse of its noise covariance, propagated from the
+  measurement covariance through the regressor at the current estimate: linear and angular
+  rows, and their correlation, weighted by their noise;
+- the noise of the measured base wrench makes J a random walk. H is a state that walks
+  between blocks with that covariance and is marginalised at every step (a Kalman
+  smoother in information form), so the information stays 16 x 16 whatever the run length.
+
+The result is projected onto physical rigid bodies; its covariance is the inverse of the
+information about theta.
 """
 
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,31 +34,43 @@ import pinocchio as pin
 
 from space_id_common.measurements import Measurement
 from space_id_common.momentum import robot_momentum, shift_to_origin
+from space_id_common.noise import PRESETS
 from space_id_common.robot import RobotModel
+from space_id_common.scenario import Scenario
+from space_id_estimator.bias import WalkBias
 from space_id_estimator.consistency import is_physical, project
 from space_id_estimator.regressor import momentum_regressor, noise_basis
 
 N_THETA = 10
 N_UNKNOWN = N_THETA + 6
 ROW_SELECTIONS = ('all', 'contact_only')
+_H = slice(N_THETA, N_UNKNOWN)
+WEIGHT_UPDATE_BLOCKS = 4  # blocks between updates of the estimate the weights come from
 
 
 @dataclass(frozen=True)
 class EstimatorConfig:
     rows: str = 'all'  # all | contact_only
-    # s between the two samples of a pair (DESIGN.md's literal pairs); None (default): every
-    # sample against the common unknown H, measured better (README, "Estimator")
-    pair_lag: float | None = None
+    block: float = 0.5  # s of samples averaged into one row
     bias_compensation: bool = True
-    # per-sample noise of a row (linear N s, angular N m s about c0): the rows' weights
-    row_sigma: tuple[float, float] = (1.0, 1.0)
-    # per-sample noise of the measured base force and torque (N, N m; the message has no
-    # covariance): the integrated impulse is then a random walk, modelled by letting H walk.
-    # Off by default: measured, it trades mass accuracy for inertia accuracy (README).
+    # per-sample noise of the measured base force and torque (N, N m; WrenchStamped has no
+    # covariance): the integrated impulse is then a random walk that H follows
     wrench_sigma: tuple[float, float] = (0.0, 0.0)
-    walk_block: float = 1.0  # s between random-walk steps of H
+    # per-sample noise of a row from the robot's own measurements (N s, N m s), and the
+    # row noise assumed before a first estimate exists to propagate the target's through
+    row_floor: tuple[float, float] = (1e-2, 1e-2)
+    row_prior: tuple[float, float] = (1.0, 1.0)
+    max_gap: float = 0.05  # s: a longer gap in the samples breaks the impulse chain
     converged_rel_std: float = 0.05  # every mass/inertia deviation below this fraction
     max_condition: float = 1e10
+
+
+def estimator_config(scenario: Scenario) -> EstimatorConfig:
+    """The estimator's configuration for a scenario: its row selection, and the base-wrench
+    noise of its preset (a WrenchStamped carries no covariance; a user states it)."""
+    preset = PRESETS[scenario.noise]
+    return EstimatorConfig(rows=scenario.estimator.rows,
+                           wrench_sigma=(preset.base_force, preset.base_torque))
 
 
 @dataclass(frozen=True)
@@ -66,6 +86,7 @@ class Estimate:
     condition: float
     converged: bool
     physical: bool
+    chi2_dof: float  # weighted residual per degree of freedom (about 1 if the noise is right)
 
     @property
     def mass(self) -> float:
@@ -83,6 +104,56 @@ class Estimate:
     def inertia_about_com(self) -> np.ndarray:
         return self.inertia.inertia.copy()
 
+    @property
+    def parameters(self) -> np.ndarray:
+        """physical_parameters of theta: mass, CoM, inertia about the CoM."""
+        return physical_parameters(self.theta)
+
+    @property
+    def parameters_std(self) -> np.ndarray:
+        return physical_std(self.theta, self.covariance)
+
+
+PHYSICAL_NAMES = ('m', 'c_x', 'c_y', 'c_z', 'I_xx', 'I_xy', 'I_yy', 'I_xz', 'I_yz', 'I_zz')
+PHYSICAL_UNITS = ('kg', 'm', 'm', 'm', 'kg m2', 'kg m2', 'kg m2', 'kg m2', 'kg m2', 'kg m2')
+
+
+def physical_parameters(theta: np.ndarray) -> np.ndarray:
+    """[m, c (3), inertia about the CoM (xx, xy, yy, xz, yz, zz)] from theta."""
+    inertia = pin.Inertia.FromDynamicParameters(np.asarray(theta, float))
+    i = inertia.inertia
+    return np.concatenate([[inertia.mass], inertia.lever,
+                           [i[0, 0], i[0, 1], i[1, 1], i[0, 2], i[1, 2], i[2, 2]]])
+
+
+def physical_std(theta: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    """Standard deviations of physical_parameters (first-order propagation of the
+    covariance of theta)."""
+    theta = np.asarray(theta, float)
+    if theta[0] <= 0 or not np.all(np.isfinite(covariance)):
+        return np.full(N_THETA, np.inf)
+    base = physical_parameters(theta)
+    jac = np.zeros((N_THETA, N_THETA))
+    for k in range(N_THETA):
+        step = 1e-6 * max(abs(theta[k]), 1.0)
+        shifted = theta.copy()
+        shifted[k] += step
+        jac[:, k] = (physical_parameters(shifted) - base) / step
+    return np.sqrt(np.maximum(np.diag(jac @ covariance @ jac.T), 0.0))
+
+
+class _Block:
+    """Running sums of the rows of one block (and its noise basis, taken at its start)."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.regressor = np.zeros((6, N_THETA))
+        self.y = np.zeros(6)
+        self.basis: np.ndarray | None = None  # (12, 6, 10)
+        self.sigma = np.zeros(12)
+        self.base: pin.SE3 | None = None
+        self.start = 0.0
+
 
 class MomentumEstimator:
     """Accumulates momentum-balance rows from measurements; solves on demand."""
@@ -92,28 +163,37 @@ class MomentumEstimator:
         self.config = config or EstimatorConfig()
         if self.config.rows not in ROW_SELECTIONS:
             raise ValueError(f'rows: must be one of {ROW_SELECTIONS} (got {self.config.rows!r})')
+        if not self.config.block > 0:
+            raise ValueError(f'block: must be > 0 s (got {self.config.block!r})')
         self.model = robot.model
         self.data = self.model.createData()
-        lin, ang = self.config.row_sigma
-        self._weight = np.diag([1.0 / lin**2] * 3 + [1.0 / ang**2] * 3)
-        self._root_weight = np.sqrt(np.diag(self._weight))
+        force, torque = self.config.wrench_sigma
+        self._wrench_cov = np.diag([force**2] * 3 + [torque**2] * 3)
+        lin, ang = self.config.row_floor
+        self._floor = np.diag([lin**2] * 3 + [ang**2] * 3)
+        lin, ang = self.config.row_prior
+        self._prior = np.diag([lin**2] * 3 + [ang**2] * 3)
         self.reset()
 
     def reset(self) -> None:
         """Forget every row (the reference point is chosen again from the next sample)."""
         self.information = np.zeros((N_UNKNOWN, N_UNKNOWN))
         self.vector = np.zeros(N_UNKNOWN)
-        self.bias = np.zeros((N_THETA, N_THETA))
+        self._bias = WalkBias()
         self._yy = 0.0
-        self.rows = 0
+        self.rows = 0  # samples that contributed rows
+        self.blocks = 0
         self.samples = 0
+        self.gaps = 0
+        self._dof = 0
         self._origin: np.ndarray | None = None
         self._impulse = np.zeros(6)
         self._last: Measurement | None = None
         self._last_base: pin.SE3 | None = None
-        self._ring: deque = deque()
-        self._block_start: float | None = None
-        self._block_samples = 0
+        self._block = _Block()
+        self._walk_samples = 0
+        self._dt = 0.0
+        self._theta_weights: np.ndarray | None = None
         self.stamp = 0.0
 
     def _about_origin(self, wrench_world: np.ndarray) -> np.ndarray:
@@ -127,136 +207,198 @@ class MomentumEstimator:
             self._origin = np.array(m.target_position, float)
         else:
             dt = m.stamp - self._last.stamp
-            # the wrench of this sample was held over (last, now]: average its world form
-            # over the base poses at both ends of that period
-            wrench = pin.Force(m.base_wrench)
-            world = 0.5 * (self._last_base.act(wrench).vector + base.act(wrench).vector)
-            self._impulse += dt * self._about_origin(world)
+            if dt > self.config.max_gap:
+                # the wrench over the gap is unknown: what came before cannot be paired with
+                # what comes after through H (theta keeps its information)
+                self._close_block()
+                self._forget_momentum()
+                self.gaps += 1
+            else:
+                # the wrench of this sample was held over (last, now]: average its world form
+                # over the base poses at both ends of that period
+                wrench = pin.Force(m.base_wrench)
+                world = 0.5 * (self._last_base.act(wrench).vector + base.act(wrench).vector)
+                self._impulse += dt * self._about_origin(world)
+                self._walk_samples += 1
+                self._dt = dt
         self._last, self._last_base, self.stamp = m, base, m.stamp
         self.samples += 1
-        self._walk(m.stamp, base)
         if self.config.rows == 'contact_only' and not in_contact:
+            self._close_block()
             return
         q = np.concatenate([m.base_position, m.base_orientation, m.joint_position])
         v = np.concatenate([m.base_twist, m.joint_velocity])
         h_robot = self._about_origin(robot_momentum(self.model, self.data, q, v))
         target = pin.XYZQUATToSE3(np.concatenate([m.target_position, m.target_orientation]))
         target.translation = target.translation - self._origin
-        regressor = momentum_regressor(target, m.target_twist)
-        y = self._impulse - h_robot
-        w = self._weight
-        sigma = np.concatenate([m.target_pose_sigma, m.target_twist_sigma])
-        bias = np.zeros((N_THETA, N_THETA))
-        if self.config.bias_compensation and np.any(sigma):
-            # sum_i sigma_i^2 B_i^T W B_i as one product (W is diagonal)
-            scaled = noise_basis(target, m.target_twist) * self._root_weight[None, :, None]
-            scaled *= sigma[:, None, None]
-            flat = scaled.reshape(-1, N_THETA)
-            bias = flat.T @ flat
-        phi = np.zeros((6, N_UNKNOWN))
-        lag = self.config.pair_lag
-        if lag is None:
-            phi[:, :N_THETA] = regressor
-            phi[:, N_THETA:] = -np.eye(6)
-        else:
-            # pair with the sample `lag` seconds earlier: the constant momentum cancels, and
-            # the integrated wrench noise only accumulates over the lag
-            self._ring.append((m.stamp, regressor, y, bias))
-            while self._ring and m.stamp - self._ring[0][0] > lag + 1e-9:
-                self._ring.popleft()
-            stamp0, regressor0, y0, bias0 = self._ring[0]
-            if m.stamp - stamp0 < lag - 1e-9:
-                return
-            phi[:, :N_THETA] = regressor - regressor0
-            y = y - y0
-            bias = bias + bias0
-        self.information += phi.T @ w @ phi
-        self.vector += phi.T @ w @ y
-        self._yy += float(y @ w @ y)
-        self.bias += bias
+        block = self._block
+        if block.n == 0:
+            block.basis = noise_basis(target, m.target_twist)
+            block.sigma = np.concatenate([m.target_pose_sigma, m.target_twist_sigma])
+            block.base = base
+            block.start = m.stamp
+        block.regressor += momentum_regressor(target, m.target_twist)
+        block.y += self._impulse - h_robot
+        block.n += 1
         self.rows += 1
+        if m.stamp - block.start >= self.config.block - 1e-9:
+            self._close_block()
 
-    def _walk(self, stamp: float, base: pin.SE3) -> None:
-        """Every `walk_block` seconds, let H take a random-walk step with the covariance of
-        the impulse noise accumulated over the block, and marginalise the old H: the
-        information stays 16 x 16 (constant memory)."""
-        cfg = self.config
-        if cfg.pair_lag is not None or not any(cfg.wrench_sigma):
+    def _row_covariance(self, block: _Block) -> np.ndarray:
+        """Noise covariance of one sample's row: the target's measurement noise through the
+        regressor at the current estimate, the robot's floor, the wrench noise within."""
+        if self._theta_weights is None:
+            cov = self._prior.copy()
+        else:
+            g = block.basis @ self._theta_weights  # (12, 6): row change per noise component
+            g *= block.sigma[:, None]
+            cov = g.T @ g
+        return cov + self._floor
+
+    def _close_block(self) -> None:
+        """Turn the current block into one averaged row, then let H walk to the next."""
+        block = self._block
+        if block.n == 0:
             return
-        self._block_samples += 1
-        if self._block_start is None:
-            self._block_start = stamp
-            return
-        if stamp - self._block_start < cfg.walk_block - 1e-9:
-            return
-        dt = (stamp - self._block_start) / max(self._block_samples - 1, 1)
-        force, torque = cfg.wrench_sigma
-        # base-frame wrench noise about c0 in world axes: [R 0; (p - c0)^ R  R]
+        n = block.n
+        regressor, y = block.regressor / n, block.y / n
+        cov = self._row_covariance(block) / n
+        # the impulse noise inside the block, about its mean
+        transform = self._wrench_transform(block.base)
+        cov += (n / 3.0) * self._dt**2 * transform @ self._wrench_cov @ transform.T
+        weight = np.linalg.inv(cov)
+        weight = 0.5 * (weight + weight.T)
+        phi = np.zeros((6, N_UNKNOWN))
+        phi[:, :N_THETA] = regressor
+        phi[:, N_THETA:] = -np.eye(6)
+        wphi = weight @ phi
+        self.information += phi.T @ wphi
+        self.vector += wphi.T @ y
+        self._yy += float(y @ weight @ y)
+        # the regressor noise of the block mean, per unit of each noise component
+        self._bias.add(weight, block.basis * (block.sigma / np.sqrt(n))[:, None, None])
+        self.blocks += 1
+        self._dof += 6
+        self._block = _Block()
+        self._walk(transform)
+        self._update_weights()
+
+    def _wrench_transform(self, base: pin.SE3) -> np.ndarray:
+        """Base-frame wrench to world axes about c0: [R 0; (p - c0)^ R  R]."""
         r = base.rotation
         t = np.zeros((6, 6))
         t[:3, :3] = t[3:, 3:] = r
         t[3:, :3] = pin.skew(base.translation - self._origin) @ r
-        sigma = np.diag([force**2] * 3 + [torque**2] * 3)
-        q = (self._block_samples - 1) * dt**2 * (t @ sigma @ t.T)
-        qi = np.linalg.inv(q + 1e-15 * np.eye(6))
+        return t
+
+    def _walk(self, transform: np.ndarray) -> None:
+        """Let H take a random-walk step with the covariance of the impulse noise since the
+        last step, and marginalise the old H: the information stays 16 x 16."""
+        samples, self._walk_samples = self._walk_samples, 0
+        if not self._wrench_cov.any() or samples == 0:
+            return
+        q = samples * self._dt**2 * (transform @ self._wrench_cov @ transform.T)
+        self._bias.walk(q)
+        qi = np.linalg.inv(q + 1e-18 * np.eye(6))
         a, g = self.information, self.vector
-        keep = np.arange(N_THETA)
-        h = np.arange(N_THETA, N_UNKNOWN)
-        a_hh = a[np.ix_(h, h)] + qi
+        a_hh = a[_H, _H] + qi
         # joint information over [theta, H_new] after eliminating H_old
-        cross = np.vstack([a[np.ix_(keep, h)], -qi])  # (16, 6): [theta; H_new] x H_old
-        solve = np.linalg.solve(a_hh, np.hstack([cross.T, g[h, None]]))
+        cross = np.vstack([a[:N_THETA, _H], -qi])  # (16, 6): [theta; H_new] x H_old
+        solve = np.linalg.solve(a_hh, np.hstack([cross.T, g[_H, None]]))
         new = np.zeros((N_UNKNOWN, N_UNKNOWN))
-        new[:N_THETA, :N_THETA] = a[np.ix_(keep, keep)]
-        new[N_THETA:, N_THETA:] = qi
+        new[:N_THETA, :N_THETA] = a[:N_THETA, :N_THETA]
+        new[_H, _H] = qi
         new -= cross @ solve[:, :N_UNKNOWN]
-        vector = np.concatenate([g[keep], np.zeros(6)]) - cross @ solve[:, N_UNKNOWN]
-        self._yy -= float(g[h] @ solve[:, N_UNKNOWN])
+        vector = np.concatenate([g[:N_THETA], np.zeros(6)]) - cross @ solve[:, N_UNKNOWN]
+        self._yy -= float(g[_H] @ solve[:, N_UNKNOWN])
         self.information, self.vector = 0.5 * (new + new.T), vector
-        self._block_start, self._block_samples = stamp, 1
+
+    def _forget_momentum(self) -> None:
+        """Marginalise H with nothing known about its next value (after a gap)."""
+        self._bias.forget()
+        a, g = self.information, self.vector
+        if not a[_H, _H].any():
+            return
+        a_th = a[:N_THETA, _H]
+        solve = np.linalg.lstsq(a[_H, _H], np.hstack([a_th.T, g[_H, None]]), rcond=None)[0]
+        new = np.zeros_like(a)
+        new[:N_THETA, :N_THETA] = a[:N_THETA, :N_THETA] - a_th @ solve[:, :N_THETA]
+        vector = np.zeros_like(g)
+        vector[:N_THETA] = g[:N_THETA] - a_th @ solve[:, N_THETA]
+        self._yy -= float(g[_H] @ solve[:, N_THETA])
+        self.information, self.vector = 0.5 * (new + new.T), vector
+        self._dof -= 6
+
+    @property
+    def bias(self) -> np.ndarray:
+        """Expected errors-in-variables part of the theta information (subtracted)."""
+        if not self.config.bias_compensation:
+            return np.zeros((N_THETA, N_THETA))
+        return self._bias.total()
+
+    def _linear_solution(self) -> np.ndarray | None:
+        a = self.information.copy()
+        a[:N_THETA, :N_THETA] -= self.bias
+        try:
+            return np.linalg.solve(a, self.vector)
+        except np.linalg.LinAlgError:
+            return None
+
+    def _update_weights(self) -> None:
+        """Propagate the row noise through the latest physical estimate from now on."""
+        if self.blocks < 4 or self.blocks % WEIGHT_UPDATE_BLOCKS:
+            return
+        x = self._linear_solution()
+        if x is None or not np.all(np.isfinite(x)):
+            return
+        theta = x[:N_THETA]
+        if is_physical(theta):
+            self._theta_weights = theta
+
+    def _theta_information(self, a: np.ndarray) -> np.ndarray:
+        """Information about theta alone (H marginalised out): the Schur complement."""
+        a_th, a_hh = a[:N_THETA, _H], a[_H, _H]
+        info = a[:N_THETA, :N_THETA] - a_th @ np.linalg.lstsq(a_hh, a_th.T, rcond=None)[0]
+        return 0.5 * (info + info.T)
 
     def solve(self) -> Estimate | None:
         """Current estimate, or None before enough rows have been seen."""
-        if self.rows < 3:
+        if self.blocks < 3:
             return None
-        n = N_THETA if self.config.pair_lag is not None else N_UNKNOWN
-        a = self.information[:n, :n].copy()
+        a = self.information.copy()
         a[:N_THETA, :N_THETA] -= self.bias
         try:
-            x = np.linalg.solve(a, self.vector[:n])
+            x = np.linalg.solve(a, self.vector)
         except np.linalg.LinAlgError:
-            x = np.linalg.lstsq(a, self.vector[:n], rcond=None)[0]
+            x = np.linalg.lstsq(a, self.vector, rcond=None)[0]
         theta_lin = x[:N_THETA]
-        # information about theta alone (H marginalised out): the Schur complement
-        info = a[:N_THETA, :N_THETA]
-        if n > N_THETA:
-            a_th, a_hh = a[:N_THETA, N_THETA:], a[N_THETA:, N_THETA:]
-            info = info - a_th @ np.linalg.solve(a_hh, a_th.T)
-        info = 0.5 * (info + info.T)
-        physical = is_physical(theta_lin)
-        theta = theta_lin if physical else project(theta_lin, info)[0]
+        info = self._theta_information(a)
+        theta = theta_lin if is_physical(theta_lin) else project(theta_lin, info)[0]
+        if not (np.all(np.isfinite(theta)) and is_physical(theta)):
+            # the projection failed in the information metric (a wild early solution):
+            # project in a plain metric instead, never publish a non-physical body
+            theta = project(np.where(np.isfinite(theta_lin), theta_lin, 0.0),
+                            np.eye(N_THETA))[0]
         scale = np.sqrt(np.maximum(np.abs(np.diag(info)), 1e-300))
-        normalised = info / np.outer(scale, scale)
-        eig = np.linalg.eigvalsh(normalised)
+        eig = np.linalg.eigvalsh(info / np.outer(scale, scale))
         condition = float(eig[-1] / max(eig[0], 1e-300))
-        dof = max(6 * self.rows - n, 1)
-        residual = self._residual(x)
-        sigma2 = max(residual / dof, 1e-300)
+        dof = max(self._dof - N_UNKNOWN, 1)
+        chi2_dof = self._residual(x) / dof
         try:
-            covariance = sigma2 * np.linalg.inv(info)
+            # a residual larger than the noise model predicts widens the band, never narrows
+            covariance = max(chi2_dof, 1.0) * np.linalg.inv(info)
         except np.linalg.LinAlgError:
             covariance = np.full((N_THETA, N_THETA), np.inf)
         std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
         cfg = self.config
         rel = std[[0, 4, 6, 9]] / np.maximum(np.abs(theta[[0, 4, 6, 9]]), 1e-12)
         converged = bool(condition < cfg.max_condition and np.all(rel < cfg.converged_rel_std)
-                         and np.all(np.isfinite(std)))
+                         and np.all(np.isfinite(std)) and np.all(eig > 0))
         return Estimate(self.stamp, self.samples, theta, theta_lin, covariance, std, condition,
-                        converged, is_physical(theta))
+                        converged, is_physical(theta), float(chi2_dof))
 
     def _residual(self, x: np.ndarray) -> float:
         """Weighted residual sum of squares of the accumulated rows at x, from the
         information form: x^T A x - 2 x^T g + sum y^T W y."""
-        n = len(x)
-        a, g = self.information[:n, :n], self.vector[:n]
+        a, g = self.information, self.vector
         return float(max(x @ a @ x - 2 * x @ g + self._yy, 0.0))

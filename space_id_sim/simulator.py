@@ -11,6 +11,7 @@ from space_id_common.placement import initial_target_state
 from space_id_common.robot import RobotModel, load_robot_model
 from space_id_common.scenario import Scenario
 from space_id_common.target import target_inertia
+from space_id_common.timebase import to_ns, to_seconds
 from space_id_sim.contact import ContactLaw
 from space_id_sim.sensors import SensorModel
 from space_id_sim.world import ContactSample, World
@@ -75,6 +76,7 @@ class Simulator:
         self.sensors = SensorModel(PRESETS[scenario.noise], scenario.seed)
         self.monitor = ContactMonitor()
         self.step_index = 0
+        self.period_ns = to_ns(scenario.control_dt)
         self.joint_torque = np.zeros(len(self.robot.arm_v_index))
         self.base_wrench = np.zeros(6)
         self._applied_torque = np.zeros_like(self.joint_torque)
@@ -85,7 +87,11 @@ class Simulator:
 
     @property
     def time(self) -> float:
-        return self.step_index * self.scenario.control_dt
+        return to_seconds(self.step_index * self.period_ns)
+
+    @property
+    def time_ns(self) -> int:
+        return self.step_index * self.period_ns
 
     @property
     def done(self) -> bool:

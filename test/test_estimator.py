@@ -1,19 +1,24 @@
-"""Estimator core (issue 4, in progress): accuracy without noise, consistency, memory."""
+"""Estimator core (issue 4): accuracy, consistency, honest uncertainty, constant memory."""
 
-import tracemalloc
+import os
 from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from space_id_bringup.closed_loop import run_closed_loop
+from space_id_bringup.closed_loop import estimator_config, run_closed_loop
+from space_id_bringup.plots import truth_parameters
 from space_id_common.measurements import Measurement
+from space_id_common.noise import HARSH, NOMINAL
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_estimator.consistency import is_physical, project
 from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator
 from space_id_estimator.regressor import momentum_regressor
+from space_id_sim.sensors import _perturb_attitude
+
+WRENCH = (NOMINAL.base_force, NOMINAL.base_torque)
 
 
 def test_regressor_gives_the_target_momentum_about_the_frame_origin():
@@ -39,19 +44,134 @@ def test_projection_returns_a_physical_body_and_keeps_physical_ones():
 
 @pytest.mark.slow
 @pytest.mark.parametrize('name', ['paper_cube', 'target_b', 'target_c'])
-def test_noise_free_estimate_meets_the_bounds(repo_root, name):
+@pytest.mark.parametrize('rows', ['all', 'contact_only'])
+def test_noise_free_estimate_meets_the_bounds(repo_root, name, rows):
     scenario = replace(load_scenario(repo_root / f'config/scenarios/{name}.yaml'),
                        noise='none')
+    scenario = replace(scenario, estimator=replace(scenario.estimator, rows=rows))
     robot = load_robot_model()
-    result = run_closed_loop(scenario, robot, estimator=MomentumEstimator(robot),
+    result = run_closed_loop(scenario, robot,
+                             estimator=MomentumEstimator(robot, estimator_config(scenario)),
                              progress=False)
     errors, estimate = result.estimate['errors'], result.estimate['estimate']
     assert errors['mass_rel'] <= 5e-4
     assert errors['com_m'] <= 5e-4
     assert errors['inertia_rel_fro'] <= 2e-3
-    assert estimate['physical']
+    assert estimate['physical'] and estimate['converged']
+    assert np.all(result.estimates['physical'])
 
 
+# -------------------------------------------------------------- open-loop noise studies
+@pytest.fixture(scope='module')
+def clean_stream(repo_root):
+    """20 s of noise-free paper-cube measurements with the controller's phase, and truth."""
+    scenario = replace(load_scenario(repo_root / 'config/scenarios/paper_cube.yaml'),
+                       noise='none', duration=20.0)
+    robot = load_robot_model()
+
+    class Recorder:
+        samples = []
+
+        def ingest(self, m, in_contact):
+            self.samples.append((m, in_contact))
+
+        def solve(self):
+            return None
+
+    recorder = Recorder()
+    result = run_closed_loop(scenario, robot, estimator=recorder, progress=False)
+    theta = pin.Inertia(result.truth.mass, np.asarray(result.truth.com),
+                        np.asarray(result.truth.inertia)).toDynamicParameters()
+    return robot, recorder.samples, theta, result.truth
+
+
+def _noisy(samples, preset, seed, wrench=True):
+    """The stream with the preset's target and wrench noise added (no feedback through the
+    controller: the estimator alone is under test)."""
+    rng = np.random.default_rng(seed)
+    pose = np.array([preset.target_position] * 3 + [preset.target_attitude] * 3)
+    twist = np.array([preset.target_linear_velocity] * 3 + [preset.target_angular_velocity] * 3)
+    wrench_sigma = np.array([preset.base_force] * 3 + [preset.base_torque] * 3)
+    out = []
+    for m, in_contact in samples:
+        e = rng.standard_normal(18)
+        out.append((replace(
+            m, target_position=m.target_position + pose[:3] * e[:3],
+            target_orientation=_perturb_attitude(m.target_orientation, pose[3:] * e[3:6]),
+            target_twist=m.target_twist + twist * e[6:12],
+            base_wrench=m.base_wrench + (wrench_sigma * e[12:] if wrench else 0.0),
+            target_pose_sigma=pose, target_twist_sigma=twist), in_contact))
+    return out
+
+
+def _estimate(robot, samples, **config):
+    estimator = MomentumEstimator(robot, EstimatorConfig(**config))
+    for m, in_contact in samples:
+        estimator.ingest(m, in_contact)
+    return estimator, estimator.solve()
+
+
+@pytest.mark.slow
+def test_reported_uncertainty_is_honest_over_seeds(clean_stream):
+    """Truth within the reported 3 sigma for (nearly) every parameter and seed, and the
+    errors centred: the covariance neither flatters nor hides a bias."""
+    robot, samples, theta, truth = clean_stream
+    true = truth_parameters(truth)
+    z = []
+    for seed in range(12):
+        _, estimate = _estimate(robot, _noisy(samples, NOMINAL, seed), wrench_sigma=WRENCH)
+        assert estimate.physical
+        z.append((estimate.parameters - true) / estimate.parameters_std)
+    z = np.array(z)
+    assert np.mean(np.abs(z) <= 3.0) >= 0.95
+    # a bias of one sigma in every run would put the mean of 12 runs 3.5 sigma out
+    assert np.all(np.abs(z.mean(axis=0)) < 1.5)
+    assert 0.4 < np.sqrt(np.mean(z**2)) < 1.6  # neither overconfident nor needlessly wide
+
+
+@pytest.mark.slow
+def test_noise_in_the_regressor_biases_plain_least_squares_and_compensation_removes_it(
+        clean_stream):
+    """Harsh relative-navigation noise alone, one row per sample (no block averaging):
+    without compensation the mass comes out far too low (errors in variables); with it,
+    centred on the truth."""
+    robot, samples, theta, _ = clean_stream
+    plain, compensated = [], []
+    for seed in range(3):
+        noisy = _noisy(samples, HARSH, 100 + seed, wrench=False)
+        plain.append(_estimate(robot, noisy, block=0.005,
+                               bias_compensation=False)[1].theta_linear[0])
+        compensated.append(_estimate(robot, noisy, block=0.005)[1].theta_linear[0])
+    assert np.mean(plain) / theta[0] - 1 < -0.1
+    assert abs(np.mean(compensated) / theta[0] - 1) < 0.03
+
+
+def test_every_published_estimate_is_a_rigid_body_from_the_first_one(clean_stream):
+    robot, samples, _, _ = clean_stream
+    estimator = MomentumEstimator(robot, EstimatorConfig(wrench_sigma=(2.5, 2.5)))
+    published = 0
+    for k, (m, in_contact) in enumerate(_noisy(samples[:1200], HARSH, 7)):
+        estimator.ingest(m, in_contact)
+        if k % 50 == 0:
+            estimate = estimator.solve()
+            if estimate is not None:
+                published += 1
+                assert estimate.physical and is_physical(estimate.theta)
+                assert estimate.mass > 0
+    assert published >= 10
+
+
+def test_a_gap_breaks_the_impulse_chain_but_keeps_what_was_learnt(clean_stream):
+    robot, samples, theta, _ = clean_stream
+    kept = samples[:1000] + samples[1400:]  # a 2 s hole
+    estimator, estimate = _estimate(robot, kept)
+    assert estimator.gaps == 1
+    # no row pairs samples across the hole: with the wrench over the hole missing, a pair
+    # would be wrong by the whole impulse of those 2 s
+    assert abs(estimate.mass / theta[0] - 1) < 1e-3
+
+
+# ------------------------------------------------------------------------- memory, speed
 def _synthetic(step: int) -> Measurement:
     """A plausible measurement (robot at rest, target drifting) for the memory check."""
     t = 0.005 * step
@@ -65,20 +185,32 @@ def _synthetic(step: int) -> Measurement:
         target_twist_sigma=np.full(6, 1e-3))
 
 
-def test_memory_does_not_grow_with_run_length():
+def _rss_bytes() -> int:
+    with open('/proc/self/statm') as f:
+        return int(f.read().split()[1]) * os.sysconf('SC_PAGE_SIZE')
+
+
+def _state_bytes(estimator: MomentumEstimator) -> int:
+    """Bytes held by the estimator's arrays, its bias ring included."""
+    arrays = [estimator.information, estimator.vector, estimator._bias.final]
+    for entry in estimator._bias._ring:
+        arrays += [entry.info, entry.weight, entry.basis]
+    return sum(a.nbytes for a in arrays)
+
+
+@pytest.mark.slow
+def test_an_hour_of_samples_takes_no_more_memory_than_a_minute():
     robot = load_robot_model()
-    estimator = MomentumEstimator(robot, EstimatorConfig())
+    estimator = MomentumEstimator(robot, EstimatorConfig(wrench_sigma=WRENCH))
     minute = 60 * 200
     for k in range(minute):
         estimator.ingest(_synthetic(k))
-    tracemalloc.start()
-    first, _ = tracemalloc.get_traced_memory()
-    for k in range(minute, 3 * minute):  # two more minutes: any growth per sample shows
+    state_minute, rss_minute = _state_bytes(estimator), _rss_bytes()
+    for k in range(minute, 60 * minute):
         estimator.ingest(_synthetic(k))
-    last, _ = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    assert last - first < 64 * 1024
-    assert estimator.rows == 3 * minute
+    assert estimator.rows == 60 * minute
+    assert _state_bytes(estimator) == state_minute  # the same arrays, the same ring
+    assert _rss_bytes() - rss_minute < 2 * 1024 * 1024  # the process did not grow either
 
 
 @pytest.mark.slow
@@ -90,10 +222,29 @@ def test_spin_about_one_axis_is_reported_as_unobservable(repo_root):
                      angular_velocity=np.array([0.15, 0.0, 0.0]))
     scenario = replace(base, target=target, duration=20.0)
     robot = load_robot_model()
-    estimator = MomentumEstimator(robot)
+    estimator = MomentumEstimator(robot, estimator_config(scenario))
     run_closed_loop(scenario, robot, estimator=estimator, progress=False)
     estimate = estimator.solve()
     assert not estimate.converged
-    relative = estimate.std / np.maximum(np.abs(estimate.theta), 1e-9)
-    assert relative[9] > 0.1  # I_zz about the frame origin: not pinned down
+    relative = estimate.parameters_std / np.maximum(np.abs(estimate.parameters), 1e-9)
+    assert np.max(relative[[4, 6, 9]]) > 0.1  # some inertia about the CoM: not pinned down
     assert relative[0] < 0.01  # the mass is: the push along the axis measures it
+
+
+@pytest.mark.slow
+def test_closed_loop_estimate_lies_within_its_reported_band(repo_root):
+    """The in-process closed loop under nominal noise (with the controller reacting to the
+    noise): two seeds, truth within 3 sigma for the parameters."""
+    base = load_scenario(repo_root / 'config/scenarios/target_b.yaml')
+    robot = load_robot_model()
+    inside = []
+    for seed in (3, 4):
+        scenario = replace(base, noise='nominal', seed=seed, duration=30.0)
+        estimator = MomentumEstimator(robot, estimator_config(scenario))
+        result = run_closed_loop(scenario, robot, estimator=estimator, progress=False)
+        estimate = estimator.solve()
+        z = (estimate.parameters - truth_parameters(result.truth)) / estimate.parameters_std
+        inside.extend(np.abs(z) <= 3.0)
+        assert np.all(result.estimates['physical'])
+        assert result.estimate['errors']['mass_rel'] < 0.005
+    assert np.mean(inside) >= 0.9

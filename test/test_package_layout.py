@@ -112,11 +112,16 @@ def test_colcon_build_installs_ament_layout(tmp_path):
         pytest.fail(f'colcon build failed with exit code {result.returncode}:\n{output}')
 
     prefix = install / PACKAGE
-    executable = prefix / 'lib' / PACKAGE / 'space-id'
     share = prefix / 'share' / PACKAGE
     missing = []
-    if not (executable.is_file() and os.access(executable, os.X_OK)):
-        missing.append(f'executable {executable}')
+    # what `ros2 run space_id <name>` starts on a full ROS 2 install
+    for name in ('space-id', 'sim_node', 'contact_controller_node', 'estimator_node',
+                 'bag_recorder_node', 'bag_player'):
+        executable = prefix / 'lib' / PACKAGE / name
+        if not (executable.is_file() and os.access(executable, os.X_OK)):
+            missing.append(f'executable {executable}')
+    if not (share / 'launch' / 'space_id.launch.py').is_file():
+        missing.append(str(share / 'launch' / 'space_id.launch.py'))
     marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
     for path in (marker, share / 'package.xml'):
         if not path.is_file():

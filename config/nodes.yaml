@@ -1,0 +1,50 @@
+# Parameters of the space_id nodes (ros__parameters), loaded with
+#   --ros-args --params-file config/nodes.yaml
+# by `space-id demo` and launch/space_id.launch.py. Each value here is also the node's
+# declared default; `scenario` is usually overridden on the command line.
+sim:
+  ros__parameters:
+    use_sim_time: false      # the sim owns time: it publishes /clock
+    scenario: paper_cube     # path, or a name under config/scenarios
+    mode: lockstep           # lockstep | realtime
+    command_timeout: 1.0     # wall s to wait for the commands of a step (lockstep)
+    hold_timeout: 0.25       # simulated s a held command is kept before the safe state
+    start_delay: 0.5         # wall s between discovering the graph and step 0
+    wait_for_subscribers: 1  # readers of every measurement topic before step 0
+    start_timeout: 60.0      # wall s; 0: forever
+    marker_period: 0.1       # simulated s; 0: no markers
+    diagnostics_period: 1.0  # simulated s
+    brake_damping: 2000.0    # N m s/rad, arm joint brakes in the safe state
+    exit_when_done: true
+
+contact_controller:
+  ros__parameters:
+    use_sim_time: true
+    scenario: paper_cube     # its controller section gives the gains
+    diagnostics_period: 1.0
+
+estimator:
+  ros__parameters:
+    use_sim_time: true
+    rows: all
+    noise: nominal           # preset whose base-wrench sigma is assumed
+    control_dt: 0.005
+    block: 0.5
+    publish_period: 1.0
+
+bag_recorder:
+  ros__parameters:
+    use_sim_time: true
+    output: ''               # empty: bags/<timestamp>
+    storage: mcap            # mcap | sqlite3
+    diagnostics_period: 1.0
+
+bag_player:
+  ros__parameters:
+    use_sim_time: false
+    bag: ''
+    rate: 1.0                # 0: as fast as possible
+    topics: ['']             # empty: all but /diagnostics and the commands
+    wait_for_subscribers: 1
+    start_delay: 0.5
+    start_timeout: 60.0

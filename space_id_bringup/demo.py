@@ -1,0 +1,131 @@
+"""`space-id demo`: the scenario on the multi-process graph, recorded, then replayed offline.
+
+Starts the controller, estimator, recorder and sim as separate processes on a private ROS
+domain, runs the scenario in lockstep with a progress line of simulated time, prints the
+identification table and the bag's path, estimates again from the bag and checks that both
+estimates agree. Every process it started is stopped however it ends; a process that dies
+makes the demo fail with its name.
+"""
+
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from space_id_bringup.closed_loop import Progress, estimate_report
+from space_id_bringup.graph import Graph, GraphError, private_environment, wait_for_samples
+from space_id_bringup.offline import estimate_bag
+from space_id_common import contract
+from space_id_common.paths import scenario_path
+from space_id_common.scenario import load_scenario
+
+AGREEMENT = 1e-9  # relative difference allowed between the live and the offline estimate
+
+
+def _sim_status(bag: Path) -> dict:
+    """The last diagnostics the sim published, from the bag."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    last = {}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic == contract.DIAGNOSTICS]
+        for c, _, raw in reader.messages(connections=conns):
+            for status in reader.deserialize(raw, c.msgtype).status:
+                if status.name.endswith('/sim'):
+                    last = {kv.key: kv.value for kv in status.values}
+    return last
+
+
+def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
+             mode: str = 'lockstep', namespace: str = '', progress: bool = True,
+             domain: int | None = None) -> dict:
+    """Run the graph on one scenario; returns DESIGN.md's results object plus the bag."""
+    path = scenario_path(scenario_arg)
+    scenario = load_scenario(path)
+    out = Path(out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}")
+    bag = out / 'bag'
+    if bag.exists():
+        raise GraphError(f'{bag} exists already: give another --out')
+    out.mkdir(parents=True, exist_ok=True)
+    env = private_environment(domain)
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+    from std_srvs.srv import Trigger
+
+    rclpy.init(args=[])
+    node = rclpy.create_node('space_id_demo', namespace=namespace or None)
+    sim_time = [0.0]
+    node.create_subscription(Clock, contract.CLOCK,
+                             lambda m: sim_time.__setitem__(0, m.clock.sec
+                                                            + m.clock.nanosec * 1e-9),
+                             contract.CLOCK_QOS)
+    client = node.create_client(Trigger, contract.SOLVE_SERVICE)
+    bar = Progress(scenario.duration, f'{scenario.name} (graph)') if progress else None
+    start = time.perf_counter()
+    try:
+        with Graph(env, out / 'logs') as graph:
+            common = {'use_sim_time': True}
+            graph.start('contact_controller', {**common, 'scenario': str(path)}, namespace)
+            graph.start('estimator', {**common, 'noise': scenario.noise,
+                                      'control_dt': scenario.control_dt}, namespace)
+            graph.start('bag_recorder', {**common, 'output': str(bag), 'storage': storage},
+                        namespace)
+            graph.start('sim', {'scenario': str(path), 'mode': mode,
+                                'wait_for_subscribers': 3}, namespace)
+            graph.expected_exit.add('sim')
+            while graph.alive('sim'):
+                rclpy.spin_once(node, timeout_sec=0.1)
+                graph.check()
+                if bar:
+                    bar.update(sim_time[0])
+            graph.check()
+            if bar:
+                bar.close()
+                bar = None
+            live = wait_for_samples(node, client, scenario.steps, graph, timeout=60.0)
+            wall = time.perf_counter() - start
+            graph.expected_exit.add('bag_recorder')
+            if graph.interrupt('bag_recorder') != 0:
+                raise GraphError(f"bag_recorder did not close the bag cleanly: "
+                                 f"{graph.tail('bag_recorder')}")
+    finally:
+        if bar:
+            bar.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    offline = estimate_bag(bag, noise=scenario.noise, every=1.0)
+    theta_live = np.asarray(live['theta'])
+    theta_offline = offline.estimate.theta
+    difference = float(np.max(np.abs(theta_live - theta_offline))
+                       / np.max(np.abs(theta_offline)))
+    status = _sim_status(bag)
+    report = {'scenario': scenario.name, **estimate_report(offline.estimate, offline.truth),
+              'contact': {'impacts': int(status.get('impacts', 0)),
+                          'separations_after_settle': int(status.get(
+                              'separations_after_settle', 0)),
+                          'min_distance': float(status.get('min_distance', 'nan'))},
+              'timing': {'sim_s': scenario.duration, 'wall_s': wall,
+                         'real_time_factor': scenario.duration / wall,
+                         'deadline_misses': int(status.get('deadline_misses', 0))},
+              'bag': str(bag), 'live_samples': live['samples'],
+              'offline_samples': offline.samples,
+              'live_offline_relative_difference': difference,
+              'live_offline_agree': difference <= AGREEMENT}
+    from space_id_bringup.plots import plot_estimates
+
+    history = [(t, e) for t, e in offline.history if e is not None]
+    if history and offline.truth is not None:
+        arrays = {
+            't': np.array([t for t, _ in history]),
+            'parameters': np.array([e.parameters for _, e in history]),
+            'parameters_std': np.array([e.parameters_std for _, e in history]),
+        }
+        report['plots'] = [str(plot_estimates(out / 'estimate.png', arrays, offline.truth,
+                                              scenario.name))]
+    (out / 'results.json').write_text(json.dumps(report, indent=2) + '\n')
+    return report

@@ -1,0 +1,152 @@
+"""The multi-process node graph: start, watch and stop sim, controller, estimator and
+recorder as separate processes on a private ROS domain (what `space-id demo` runs and the
+launch file describes for a full ROS 2 install)."""
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from space_id_common.paths import config_dir
+
+NODES = {  # process name -> module with main()
+    'sim': 'space_id_sim.node',
+    'contact_controller': 'space_id_control.node',
+    'estimator': 'space_id_estimator.node',
+    'bag_recorder': 'space_id_bringup.recorder_node',
+    'bag_player': 'space_id_bringup.player_node',
+}
+
+
+class GraphError(Exception):
+    """A process of the graph failed; the message names it."""
+
+
+def private_environment(domain: int | None = None) -> dict[str, str]:
+    """The environment for a private graph: its own domain, discovery on this host only."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain if domain is not None
+                               else random.SystemRandom().randint(1, 101))
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    return env
+
+
+def node_command(name: str, params: dict | None = None, namespace: str = '',
+                 params_file: Path | None = None) -> list[str]:
+    """`python -m <module> --ros-args ...`: the same as `ros2 run space_id <name>_node`."""
+    cmd = [sys.executable, '-m', NODES[name], '--ros-args',
+           '--params-file', str(params_file or config_dir() / 'nodes.yaml')]
+    for key, value in (params or {}).items():
+        if isinstance(value, bool):
+            value = 'true' if value else 'false'
+        cmd += ['-p', f'{key}:={value}']
+    if namespace:
+        cmd += ['-r', f'__ns:={namespace}']
+    return cmd
+
+
+@dataclass
+class Graph:
+    """Child processes with their logs; stops all of them however the caller leaves."""
+
+    env: dict
+    log_dir: Path
+    procs: dict = field(default_factory=dict)
+    expected_exit: set = field(default_factory=set)
+
+    def start(self, name: str, params: dict | None = None, namespace: str = '') -> None:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        log = open(self.log_dir / f'{name}.log', 'wb')  # noqa: SIM115 - closed in stop()
+        proc = subprocess.Popen(node_command(name, params, namespace), env=self.env,
+                                stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+        self.procs[name] = (proc, log)
+        # for an operator (or a test) who needs to signal one node of the graph
+        pids = {n: p.pid for n, (p, _) in self.procs.items()}
+        (self.log_dir / 'pids.json').write_text(json.dumps(pids) + '\n')
+
+    def check(self) -> None:
+        """GraphError naming the first process that ended unexpectedly."""
+        for name, (proc, _) in self.procs.items():
+            code = proc.poll()
+            if code is not None and not (name in self.expected_exit and code == 0):
+                raise GraphError(f'{name} exited with status {code} (log: '
+                                 f'{self.log_dir / (name + ".log")}): {self.tail(name)}')
+
+    def tail(self, name: str, lines: int = 3) -> str:
+        try:
+            text = (self.log_dir / f'{name}.log').read_text(errors='replace').splitlines()
+        except OSError:
+            return ''
+        return ' | '.join(text[-lines:])
+
+    def alive(self, name: str) -> bool:
+        return name in self.procs and self.procs[name][0].poll() is None
+
+    def wait(self, name: str, timeout: float) -> int | None:
+        proc = self.procs[name][0]
+        try:
+            return proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def interrupt(self, name: str, timeout: float = 10.0) -> int | None:
+        """SIGINT (a clean shutdown: the recorder closes its bag), SIGKILL if it hangs."""
+        if name not in self.procs:
+            return None
+        proc = self.procs[name][0]
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        return proc.returncode
+
+    def stop(self) -> None:
+        for name in list(self.procs):
+            self.interrupt(name)
+        for _, log in self.procs.values():
+            log.close()
+
+    def __enter__(self) -> 'Graph':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def solve_estimate(node, client, timeout: float = 5.0) -> dict | None:
+    """Call estimator/solve from `node` and return its JSON answer."""
+    import rclpy
+    from std_srvs.srv import Trigger
+
+    if not client.wait_for_service(timeout_sec=timeout):
+        return None
+    future = client.call_async(Trigger.Request())
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    if not future.done() or future.result() is None:
+        return None
+    return json.loads(future.result().message)
+
+
+def wait_for_samples(node, client, samples: int, graph: Graph, timeout: float) -> dict:
+    """Poll the estimator until it has ingested `samples` measurements."""
+    deadline = time.monotonic() + timeout
+    answer = None
+    while time.monotonic() < deadline:
+        graph.check()
+        answer = solve_estimate(node, client)
+        if answer is not None and answer['samples'] >= samples:
+            return answer
+        time.sleep(0.2)
+    got = answer['samples'] if answer else 'no answer'
+    raise GraphError(f'estimator did not receive every measurement ({got} of {samples}) '
+                     f'within {timeout} s')

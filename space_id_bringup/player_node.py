@@ -1,0 +1,142 @@
+"""bag_player: publishes a recorded bag's topics (and its /clock) so that live nodes, an
+estimator above all, consume it as they would the simulator.
+
+Messages go out as recorded (serialized bytes, no re-encoding) in log-time order, paced at
+`rate` times simulated time (0: as fast as the readers take them; measurements are
+reliable keep-all, so nothing is lost either way), under the names they were recorded
+with. /diagnostics and the commands are left out unless `topics` names them.
+"""
+
+import time
+from pathlib import Path
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from space_id_common import contract
+from space_id_common.node_tools import STEADY, Param, StartupError, declare, run
+
+PARAMS = (
+    Param('bag', '', 'bag folder to play'),
+    Param('rate', 1.0, 'times simulated time; 0: as fast as possible', low=0.0),
+    Param('topics', [''], 'topics to publish (as recorded); empty: all but diagnostics and '
+          'commands'),
+    Param('wait_for_subscribers', 1, 'readers of every measurement topic to wait for',
+          low=0),
+    Param('start_delay', 0.5, 'wall seconds after discovery before the first message',
+          low=0.0),
+    Param('start_timeout', 60.0, 'wall seconds to wait for readers; 0: forever', low=0.0),
+)
+
+FLOW_BATCH = 2000  # messages between waits for acknowledgement at rate 0
+ACK_TIMEOUT = 120.0  # s a reader may take to acknowledge what was sent
+
+SKIPPED = (contract.DIAGNOSTICS, contract.JOINT_COMMAND, contract.WRENCH_COMMAND)
+
+
+def _skipped(name: str) -> bool:
+    return any(name == s or name.endswith('/' + s.lstrip('/')) for s in SKIPPED)
+
+
+class PlayerNode(Node):
+    """Replays one bag, then leaves."""
+
+    def __init__(self) -> None:
+        super().__init__('bag_player')
+        self.params = declare(self, PARAMS)
+        if not self.params['bag']:
+            raise StartupError('parameter bag: no bag given')
+        self.exit_code = 0
+        self.finished = False
+        self.published = 0
+        try:
+            self.reader = AnyReader([Path(self.params['bag'])],
+                                    default_typestore=get_typestore(Stores.ROS2_JAZZY))
+            self.reader.open()
+        except Exception as exc:  # rosbags raises its own error types for unreadable bags
+            raise StartupError(f"bag {self.params['bag']}: {exc}") from None
+        wanted = [t for t in self.params['topics'] if t]
+        self.connections = [c for c in self.reader.connections
+                            if (c.topic in wanted if wanted else not _skipped(c.topic))]
+        self.pubs = {}
+        for c in self.connections:
+            qos = next((t.qos for t in contract.GRAPH_TOPICS
+                        if c.topic == t.name or c.topic.endswith('/' + t.name.lstrip('/'))),
+                       contract.MEASUREMENT_QOS)
+            if c.topic not in self.pubs:
+                kind = contract.message_class(c.msgtype)
+                self.pubs[c.topic] = self.create_publisher(kind, c.topic, qos)
+        self._messages = self.reader.messages(connections=self.connections)
+        self._created = time.monotonic()
+        self._discovered = None
+        self._start_wall = None
+        self._start_log = None
+        self._next = None  # a message read but not yet due
+        self.timer = self.create_timer(0.002, self._on_timer, clock=STEADY)
+
+    def _ready(self) -> bool:
+        """Every measurement topic has its readers matched (a reliable writer only keeps
+        what it sends for readers it has matched)."""
+        measured = [pub for topic, pub in self.pubs.items()
+                    if any(topic.endswith('/' + t) for t in contract.MEASUREMENT_TOPICS)]
+        wanted = self.params['wait_for_subscribers']
+        return all(pub.get_subscription_count() >= wanted for pub in measured)
+
+    def _on_timer(self) -> None:
+        now = time.monotonic()
+        if self._start_wall is None:
+            if not self._ready():
+                timeout = self.params['start_timeout']
+                if timeout and now - self._created > timeout:
+                    self.get_logger().error('no reader found')
+                    self.exit_code, self.finished = 4, True
+                return
+            self._discovered = self._discovered or now
+            if now - self._discovered < self.params['start_delay']:
+                return
+            self._start_wall = now
+        rate = self.params['rate']
+        budget = time.monotonic() + 0.05
+        while time.monotonic() < budget:
+            if self._next is None:
+                self._next = next(self._messages, None)
+                if self._next is None:
+                    self._done()
+                    return
+            connection, log_ns, raw = self._next
+            if self._start_log is None:
+                self._start_log = log_ns
+            if rate > 0 and self._start_wall + (log_ns - self._start_log) / 1e9 / rate > \
+                    time.monotonic():
+                return  # not due yet
+            self.pubs[connection.topic].publish(bytes(raw))
+            self.published += 1
+            self._next = None
+            if rate == 0 and self.published % FLOW_BATCH == 0:
+                # as fast as the readers take them: let them catch up now and then, so the
+                # writers' histories stay bounded
+                self._wait_acked()
+
+    def _wait_acked(self) -> None:
+        for pub in self.pubs.values():
+            if not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT)):
+                self.get_logger().warn(f'a reader of {pub.topic_name} acknowledged nothing '
+                                       f'for {ACK_TIMEOUT} s')
+
+    def _done(self) -> None:
+        self._wait_acked()
+        self.get_logger().info(f'played {self.published} messages')
+        self.finished = True
+
+    def close(self) -> None:
+        self.reader.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(PlayerNode, args, until=lambda node: node.finished)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,110 @@
+"""bag_recorder_node: writes the graph's topics to a rosbag2 (MCAP by default, or sqlite3).
+
+Subscriptions take the serialized messages (raw) with the QoS each topic is published with
+(keep-all reliable for measurements and commands, transient-local for the truth, the robot
+description and the latest estimate), and write them unchanged. A message's log time is its
+own stamp (the header, or the clock of /clock) read straight from the CDR bytes, else the
+latest stamp seen: a bag replays in simulated time whatever the order of arrival. The bag
+is closed, so complete and readable, on SIGINT, SIGTERM and when the node is destroyed.
+"""
+
+import struct
+import time
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+
+from space_id_bringup.bags import STORAGES, BagWriter, TopicSpec
+from space_id_common import contract
+from space_id_common.diagnostics import OK, diagnostic_array
+from space_id_common.node_tools import Param, StartupError, declare, run
+from space_id_common.timebase import join
+
+# types whose CDR starts with a builtin_interfaces/Time (a Header, or Clock's clock)
+STAMPED_FIRST = {'rosgraph_msgs/msg/Clock', 'sensor_msgs/msg/JointState',
+                 'nav_msgs/msg/Odometry', 'geometry_msgs/msg/WrenchStamped',
+                 'geometry_msgs/msg/InertiaStamped', 'diagnostic_msgs/msg/DiagnosticArray'}
+
+
+def cdr_stamp_ns(data: bytes) -> int:
+    """The Time that opens a CDR message (after the 4-byte encapsulation header)."""
+    little = data[1] == 1
+    sec, nanosec = struct.unpack_from('<iI' if little else '>iI', data, 4)
+    return join(sec, nanosec)
+
+PARAMS = (
+    Param('output', '', 'bag folder to create (must not exist); empty: bags/<timestamp>'),
+    Param('storage', 'mcap', 'rosbag2 storage plugin', choices=STORAGES),
+    Param('diagnostics_period', 1.0, 'wall seconds between diagnostics', low=0.01),
+)
+
+
+class RecorderNode(Node):
+    """Records GRAPH_TOPICS under this node's namespace."""
+
+    def __init__(self) -> None:
+        super().__init__('bag_recorder')
+        self.params = declare(self, PARAMS)
+        output = self.params['output'] or f"bags/{time.strftime('%Y%m%d-%H%M%S')}"
+        self.path = Path(output)
+        try:
+            self.writer = BagWriter(self.path, self.params['storage'])
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
+        self.exit_code = 0
+        self._closed = False
+        self.sim_time_ns: int | None = None
+        namespace = self.get_namespace()
+        self.topics = {}
+        for topic in contract.GRAPH_TOPICS:
+            name = contract.resolve(namespace, topic.name)
+            self.writer.add_topic(TopicSpec(name, topic.msgtype, contract.qos_dict(topic.qos)))
+            self.topics[name] = topic
+            kind = contract.message_class(topic.msgtype)
+            stamped = topic.msgtype in STAMPED_FIRST
+            self.create_subscription(kind, topic.name, self._writer_for(name, stamped),
+                                     topic.qos, raw=True)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              contract.DIAGNOSTICS_QOS)
+        self.create_timer(self.params['diagnostics_period'], self._publish_diagnostics)
+        self.get_logger().info(f'recording {len(self.topics)} topics to {self.path}')
+
+    def _writer_for(self, name: str, stamped: bool):
+        def write(data: bytes) -> None:
+            if self._closed:
+                return
+            if stamped and len(data) >= 12:
+                stamp = cdr_stamp_ns(data)
+                self.sim_time_ns = max(stamp, self.sim_time_ns or 0)
+            else:
+                stamp = self.sim_time_ns or 0
+            self.writer.write(name, stamp, data)
+        return write
+
+    def _publish_diagnostics(self) -> None:
+        counts = self.writer.counts
+        values = {'bag': str(self.path), 'messages': sum(counts.values()),
+                  **{f'count{topic}': n for topic, n in sorted(counts.items())}}
+        self.diag_pub.publish(diagnostic_array(self.sim_time_ns or 0,
+                                               self.get_fully_qualified_name(),
+                                               'space_id_bringup', OK, 'recording', values))
+
+    def close(self) -> None:
+        """Close the bag once (SIGINT, SIGTERM, destruction all end here)."""
+        if self._closed:
+            return
+        self._closed = True
+        self.writer.close()
+        counts = self.writer.counts
+        self.get_logger().info(f'bag closed: {self.path} ({sum(counts.values())} messages)')
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(RecorderNode, args)
+
+
+__all__ = ['RecorderNode', 'cdr_stamp_ns', 'main']
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,111 @@
+"""The graph's contract (DESIGN.md, Interfaces): topic and service names, message types, QoS.
+
+Every name but /clock and /diagnostics is relative, so a namespace moves the whole graph.
+Measurements are reliable with keep-all history on both ends: a slow consumer slows a
+lockstep run down instead of losing samples. The truth, the robot description and the
+latest estimate are transient-local, so a node that joins late still gets them.
+"""
+
+from dataclasses import dataclass
+
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_system_default,
+)
+
+CLOCK = '/clock'
+DIAGNOSTICS = '/diagnostics'
+JOINT_STATES = 'joint_states'
+BASE_ODOM = 'base/odom'
+BASE_WRENCH = 'base/wrench'
+TARGET_ODOM = 'target/odom'
+SIM_CONTACT = 'sim/contact'
+TARGET_TRUTH = 'sim/target_truth'
+JOINT_COMMAND = 'arm/joint_command'
+WRENCH_COMMAND = 'base/wrench_command'
+INERTIA = 'target/inertia'
+INERTIA_COVARIANCE = 'target/inertia/covariance'
+ROBOT_DESCRIPTION = 'robot_description'
+SIM_MARKERS = 'sim/markers'
+ESTIMATE_MARKERS = 'estimator/markers'
+RESET_SERVICE = 'estimator/reset'
+SOLVE_SERVICE = 'estimator/solve'
+
+WORLD_FRAME = 'world'
+BASE_FRAME = 'base_link'
+TOOL_FRAME = 'tool'
+TARGET_FRAME = 'target'
+
+MEASUREMENT_TOPICS = (JOINT_STATES, BASE_ODOM, BASE_WRENCH, TARGET_ODOM)
+COMMAND_TOPICS = (JOINT_COMMAND, WRENCH_COMMAND)
+
+MEASUREMENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+COMMAND_QOS = MEASUREMENT_QOS
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+ESTIMATE_QOS = LATCHED_QOS  # reliable; the latest one kept for late joiners
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+DIAGNOSTICS_QOS = qos_profile_system_default
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str  # relative unless it starts with '/'
+    msgtype: str  # ROS 2 type name, as rosbag2 writes it
+    qos: QoSProfile
+
+
+# what the recorder writes and the player replays
+GRAPH_TOPICS = (
+    Topic(CLOCK, 'rosgraph_msgs/msg/Clock', CLOCK_QOS),
+    Topic(JOINT_STATES, 'sensor_msgs/msg/JointState', MEASUREMENT_QOS),
+    Topic(BASE_ODOM, 'nav_msgs/msg/Odometry', MEASUREMENT_QOS),
+    Topic(BASE_WRENCH, 'geometry_msgs/msg/WrenchStamped', MEASUREMENT_QOS),
+    Topic(TARGET_ODOM, 'nav_msgs/msg/Odometry', MEASUREMENT_QOS),
+    Topic(SIM_CONTACT, 'geometry_msgs/msg/WrenchStamped', MEASUREMENT_QOS),
+    Topic(TARGET_TRUTH, 'geometry_msgs/msg/InertiaStamped', LATCHED_QOS),
+    Topic(JOINT_COMMAND, 'sensor_msgs/msg/JointState', COMMAND_QOS),
+    Topic(WRENCH_COMMAND, 'geometry_msgs/msg/WrenchStamped', COMMAND_QOS),
+    Topic(INERTIA, 'geometry_msgs/msg/InertiaStamped', ESTIMATE_QOS),
+    Topic(INERTIA_COVARIANCE, 'std_msgs/msg/Float64MultiArray', ESTIMATE_QOS),
+    Topic(ROBOT_DESCRIPTION, 'std_msgs/msg/String', LATCHED_QOS),
+    Topic(SIM_MARKERS, 'visualization_msgs/msg/MarkerArray', MEASUREMENT_QOS),
+    Topic(ESTIMATE_MARKERS, 'visualization_msgs/msg/MarkerArray', ESTIMATE_QOS),
+    Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', MEASUREMENT_QOS),
+)
+
+
+def qos_dict(qos: QoSProfile) -> dict:
+    """The profile in the plain form the bag metadata stores."""
+    return {
+        'reliability': 'reliable' if qos.reliability == ReliabilityPolicy.RELIABLE
+        else 'best_effort',
+        'durability': 'transient_local' if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        else 'volatile',
+        'history': 'keep_all' if qos.history == HistoryPolicy.KEEP_ALL else 'keep_last',
+        'depth': int(qos.depth),
+    }
+
+
+def resolve(namespace: str, name: str) -> str:
+    """Absolute topic name of a relative one under a namespace (for bags and tests)."""
+    if name.startswith('/'):
+        return name
+    namespace = namespace.rstrip('/')
+    return f'{namespace}/{name}' if namespace else f'/{name}'
+
+
+def message_class(msgtype: str) -> type:
+    """The rclpy message class of a ROS 2 type name such as 'sensor_msgs/msg/JointState'."""
+    import importlib
+
+    package, kind, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)

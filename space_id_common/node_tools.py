@@ -1,0 +1,100 @@
+"""What every space_id node shares at the ROS edge: declared parameters, clean start-up
+errors, signal handling and the main loop (the shape of ros2/demos demo_nodes_py)."""
+
+import signal
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from space_id_common.paths import scenario_path
+from space_id_common.scenario import Scenario, ScenarioError, load_scenario
+
+STEADY = Clock(clock_type=ClockType.STEADY_TIME)
+
+
+class StartupError(Exception):
+    """Bad parameters or input at start-up: one line in the log and exit status 2."""
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    default: Any
+    description: str
+    choices: tuple | None = None
+    low: float | None = None
+    high: float | None = None
+
+
+def declare(node: Node, params: tuple[Param, ...]) -> dict[str, Any]:
+    """Declare every parameter with a descriptor (type, range, meaning); return the values
+    (the defaults unless --params-file or -p override them), checked against the choices."""
+    values = {}
+    for p in params:
+        descriptor = ParameterDescriptor(description=p.description)
+        if p.choices:
+            descriptor.additional_constraints = f'one of {", ".join(map(str, p.choices))}'
+        if p.low is not None and isinstance(p.default, float):
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(p.low), to_value=float(p.high if p.high is not None
+                                                        else 1e300), step=0.0)]
+        if p.low is not None and isinstance(p.default, int) and not isinstance(p.default,
+                                                                               bool):
+            descriptor.integer_range = [IntegerRange(
+                from_value=int(p.low), to_value=int(p.high if p.high is not None
+                                                    else 2**31 - 1), step=0)]
+        try:
+            value = node.declare_parameter(p.name, p.default, descriptor).value
+        except Exception as exc:  # rclpy raises several types for a bad override
+            raise StartupError(f'parameter {p.name}: {exc}') from None
+        if p.choices and value not in p.choices:
+            raise StartupError(f'parameter {p.name}: {value!r} is not one of {p.choices}')
+        values[p.name] = value
+    return values
+
+
+def scenario_from_parameter(value: str) -> Scenario:
+    """The scenario named by a node's `scenario` parameter; StartupError names the file."""
+    path = scenario_path(value)
+    try:
+        return load_scenario(path)
+    except ScenarioError as exc:
+        raise StartupError(str(exc)) from None
+
+
+def run(factory: Callable[[], Node], args: list[str] | None = None,
+        until: Callable[[Node], bool] | None = None) -> int:
+    """Create the node, spin it until shutdown (Ctrl-C, SIGTERM, or `until(node)`), clean up;
+    returns the exit status: 0, 2 for a start-up error, or the node's `exit_code`."""
+    rclpy.init(args=args if args is not None else sys.argv)
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    node = None
+    code = 0
+    try:
+        node = factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not (until is not None and until(node)):
+            executor.spin_once(timeout_sec=0.05)
+        code = getattr(node, 'exit_code', 0)
+    except StartupError as exc:
+        name = node.get_name() if node is not None else 'space_id'
+        print(f'[{name}] error: {exc}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = getattr(node, 'exit_code', 0) if node is not None else 0
+    finally:
+        if node is not None:
+            closer = getattr(node, 'close', None)
+            if closer is not None:
+                closer()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

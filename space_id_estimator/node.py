@@ -1,0 +1,154 @@
+"""estimator_node: the momentum-conservation estimator on the graph.
+
+Ingests every complete measurement (the four topics of one stamp, keep-all reliable), and
+every `publish_period` s of simulated time publishes the estimate on target/inertia
+(mass, CoM in `target`, inertia about the CoM), its 10 x 10 covariance of the dynamic
+parameters, markers and diagnostics. estimator/solve answers with the current estimate as
+JSON in the Trigger message; estimator/reset forgets every row.
+"""
+
+import json
+
+import numpy as np
+import pinocchio as pin
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import InertiaStamped
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from space_id_common import contract
+from space_id_common.conversions import fill_covariance, fill_inertia
+from space_id_common.diagnostics import OK, WARN, diagnostic_array
+from space_id_common.markers import estimate_markers
+from space_id_common.measurement_stream import MeasurementStream
+from space_id_common.measurements import Measurement
+from space_id_common.node_tools import Param, StartupError, declare, run
+from space_id_common.noise import PRESETS
+from space_id_common.robot import load_robot_model
+from space_id_common.timebase import to_ns
+from space_id_estimator.estimator import Estimate, EstimatorConfig, MomentumEstimator
+
+PARAMS = (
+    Param('rows', 'all', 'row selection: all (free flight + contact); contact_only needs the '
+          "controller's phase, which the graph does not carry (README)", choices=('all',)),
+    Param('noise', 'nominal', 'noise preset whose base-wrench sigma the estimator assumes '
+          '(a WrenchStamped has no covariance)', choices=tuple(PRESETS)),
+    Param('control_dt', 0.005, 'measurement period, s', low=1e-6),
+    Param('block', 0.5, 's of samples averaged into one row', low=1e-6),
+    Param('publish_period', 1.0, 'simulated seconds between published estimates', low=1e-3),
+)
+
+
+def estimate_json(estimate: Estimate | None, samples: int, last_stamp_ns: int | None) -> str:
+    """The estimate as the JSON answer of estimator/solve (and for tests and the demo)."""
+    out = {'samples': samples, 'last_stamp_ns': last_stamp_ns}
+    if estimate is not None:
+        out.update({'mass': estimate.mass, 'com': estimate.com.tolist(),
+                    'inertia': estimate.inertia_about_com.tolist(),
+                    'theta': estimate.theta.tolist(), 'std': estimate.std.tolist(),
+                    'condition': estimate.condition, 'converged': estimate.converged,
+                    'physical': estimate.physical, 'chi2_dof': estimate.chi2_dof})
+    return json.dumps(out)
+
+
+class EstimatorNode(Node):
+    """Thin ROS wrapper around space_id_estimator.MomentumEstimator."""
+
+    def __init__(self) -> None:
+        super().__init__('estimator')
+        self.params = declare(self, PARAMS)
+        preset = PRESETS[self.params['noise']]
+        self.robot = load_robot_model()
+        try:
+            config = EstimatorConfig(rows=self.params['rows'], block=self.params['block'],
+                                     wrench_sigma=(preset.base_force, preset.base_torque))
+            self.estimator = MomentumEstimator(self.robot, config)
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
+        self.exit_code = 0
+        self.period_ns = to_ns(self.params['control_dt'])
+        self.publish_ns = to_ns(self.params['publish_period'])
+        self._next_publish_ns: int | None = None
+        self._last: Measurement | None = None
+        self.latest: Estimate | None = None
+        self.inertia_pub = self.create_publisher(InertiaStamped, contract.INERTIA,
+                                                 contract.ESTIMATE_QOS)
+        self.covariance_pub = self.create_publisher(Float64MultiArray,
+                                                    contract.INERTIA_COVARIANCE,
+                                                    contract.ESTIMATE_QOS)
+        self.marker_pub = self.create_publisher(MarkerArray, contract.ESTIMATE_MARKERS,
+                                                contract.ESTIMATE_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              contract.DIAGNOSTICS_QOS)
+        self.stream = MeasurementStream(self, self.robot.joint_names, self.period_ns,
+                                        self._on_measurement)
+        self.create_service(Trigger, contract.SOLVE_SERVICE, self._on_solve)
+        self.create_service(Trigger, contract.RESET_SERVICE, self._on_reset)
+        self.get_logger().info('estimator ready')
+
+    def _on_measurement(self, m: Measurement) -> None:
+        self.estimator.ingest(m)
+        self._last = m
+        ns = self.stream.last_stamp_ns
+        if self._next_publish_ns is None:
+            self._next_publish_ns = ns + self.publish_ns
+        if ns >= self._next_publish_ns:
+            self._next_publish_ns += self.publish_ns
+            self.publish(ns)
+
+    def publish(self, ns: int) -> None:
+        """Solve and publish the estimate, its covariance, markers and diagnostics."""
+        estimate = self.estimator.solve()
+        self.latest = estimate
+        if estimate is not None:
+            inertia = InertiaStamped()
+            fill_inertia(inertia, ns, estimate.mass, estimate.com, estimate.inertia_about_com)
+            self.inertia_pub.publish(inertia)
+            covariance = Float64MultiArray()
+            fill_covariance(covariance, estimate.covariance, MultiArrayDimension)
+            self.covariance_pub.publish(covariance)
+            m = self._last
+            target = pin.XYZQUATToSE3(np.concatenate([m.target_position,
+                                                      m.target_orientation]))
+            self.marker_pub.publish(estimate_markers(ns, target, estimate.mass, estimate.com,
+                                                     estimate.inertia_about_com))
+        self._publish_diagnostics(ns, estimate)
+
+    def _publish_diagnostics(self, ns: int, estimate: Estimate | None) -> None:
+        e = self.estimator
+        values = {'samples': e.samples, 'rows': e.rows, 'blocks': e.blocks, 'gaps': e.gaps,
+                  **self.stream.counters()}
+        if estimate is not None:
+            values.update({'condition': estimate.condition, 'converged': estimate.converged,
+                           'physical': estimate.physical, 'chi2_dof': estimate.chi2_dof,
+                           'mass': estimate.mass, 'mass_std': float(estimate.std[0])})
+        converged = estimate is not None and estimate.converged
+        level = OK if converged else WARN
+        message = 'converged' if converged else 'not converged'
+        self.diag_pub.publish(diagnostic_array(ns, self.get_fully_qualified_name(),
+                                               'space_id_estimator', level, message, values))
+
+    def _on_solve(self, request, response):
+        estimate = self.estimator.solve()
+        response.success = estimate is not None
+        response.message = estimate_json(estimate, self.estimator.samples,
+                                         self.stream.last_stamp_ns)
+        return response
+
+    def _on_reset(self, request, response):
+        self.estimator.reset()
+        self.stream.sync.reset()
+        self._next_publish_ns = None
+        response.success = True
+        response.message = 'estimator reset'
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(EstimatorNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

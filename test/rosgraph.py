@@ -1,0 +1,80 @@
+"""Helpers for tests that talk to a live graph: a ROS node of the test's own, on its own
+context and domain, spun in a background thread (as another servicing node would be)."""
+
+import random
+import threading
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from space_id_common.paths import config_dir
+
+
+def free_domain() -> int:
+    return random.SystemRandom().randint(1, 101)
+
+
+def short_scenario(tmp: Path, duration: float, noise: str = 'nominal',
+                   base: str = 'paper_cube', seed: int = 1) -> Path:
+    """A copy of a shipped scenario with another duration, noise and seed."""
+    text = (config_dir() / 'scenarios' / f'{base}.yaml').read_text()
+    lines = []
+    for line in text.splitlines():
+        key = line.split(':', 1)[0]
+        if key == 'duration':
+            line = f'duration: {duration}'
+        elif key == 'noise':
+            line = f'noise: {noise}'
+        elif key == 'seed':
+            line = f'seed: {seed}'
+        lines.append(line)
+    path = tmp / f'{base}_{duration:g}s_{noise}.yaml'
+    path.write_text('\n'.join(lines) + '\n')
+    return path
+
+
+class SideNode:
+    """An rclpy node with its own context, spinning in a thread until closed."""
+
+    def __init__(self, name: str, domain: int, namespace: str | None = None) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node(name, context=self.context, namespace=namespace)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.lock = threading.Lock()
+        self._stop = False
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def wait_for(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                if predicate():
+                    return True
+            time.sleep(0.05)
+        return False
+
+    def call(self, service_type, name: str, timeout: float = 10.0):
+        client = self.node.create_client(service_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            return None
+        future = client.call_async(service_type.Request())
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        return future.result() if future.done() else None
+
+    def close(self) -> None:
+        self._stop = True
+        self.thread.join(timeout=5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)

@@ -1,0 +1,231 @@
+"""The node graph over real DDS (issue 5): separate processes, bags, replay, namespaces,
+time modes, and a controller that dies."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import InertiaStamped
+from rclpy.qos import QoSProfile
+from rosgraph import SideNode, free_domain, short_scenario
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+
+from space_id_bringup.bags import mcap_topic_counts, topic_counts
+from space_id_bringup.closed_loop import run_closed_loop
+from space_id_bringup.demo import run_demo
+from space_id_bringup.graph import Graph, private_environment
+from space_id_common.diagnostics import values_of
+from space_id_common.robot import load_robot_model
+from space_id_common.scenario import load_scenario
+from space_id_estimator.estimator import MomentumEstimator, estimator_config
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+NAMESPACE = '/servicer'
+
+
+@pytest.fixture(scope='module')
+def recorded(tmp_path_factory):
+    """One 20 s nominal run of the whole graph under a namespace, recorded and replayed
+    offline by the demo, with an outside servicing node listening to the estimate."""
+    tmp = tmp_path_factory.mktemp('graph')
+    scenario = short_scenario(tmp, 20.0)
+    domain = free_domain()
+    side = SideNode('servicing_client', domain, namespace=NAMESPACE)
+    received = []
+
+    def on_inertia(msg):
+        with side.lock:
+            received.append(msg)
+
+    # default QoS, as another servicing node would subscribe
+    side.node.create_subscription(InertiaStamped, 'target/inertia', on_inertia, QoSProfile(
+        depth=10))
+    try:
+        report = run_demo(str(scenario), tmp / 'run', namespace=NAMESPACE, progress=False,
+                          domain=domain)
+        side.wait_for(lambda: len(received) >= 17, timeout=10.0)
+    finally:
+        side.close()
+    return {'scenario': scenario, 'report': report, 'received': received, 'tmp': tmp}
+
+
+def test_graph_gives_the_in_process_estimate(recorded):
+    scenario = load_scenario(recorded['scenario'])
+    robot = load_robot_model()
+    estimator = MomentumEstimator(robot, estimator_config(scenario))
+    run_closed_loop(scenario, robot, estimator=estimator, progress=False)
+    theta = estimator.solve().theta
+    graph_theta = np.asarray(recorded['report']['estimate']['theta'])
+    assert np.max(np.abs(graph_theta - theta)) / np.max(np.abs(theta)) <= 1e-6
+    assert recorded['report']['live_samples'] == scenario.steps
+    assert recorded['report']['timing']['deadline_misses'] == 0
+
+
+def test_bag_is_complete_for_both_readers(recorded):
+    bag = recorded['report']['bag']
+    steps = load_scenario(recorded['scenario']).steps
+    counts = topic_counts(bag)
+    assert counts == mcap_topic_counts(bag)
+    for topic in ('joint_states', 'base/odom', 'base/wrench', 'target/odom',
+                  'arm/joint_command', 'base/wrench_command'):
+        assert counts[f'{NAMESPACE}/{topic}'] == steps, topic
+    assert counts['/clock'] == steps
+    assert counts[f'{NAMESPACE}/sim/contact'] == steps
+    assert counts[f'{NAMESPACE}/robot_description'] == 1
+    assert counts[f'{NAMESPACE}/sim/target_truth'] == 1
+    assert counts[f'{NAMESPACE}/sim/markers'] >= 190
+    assert counts[f'{NAMESPACE}/target/inertia'] >= 17  # every second once solvable
+
+
+def test_offline_estimate_reproduces_the_live_one(recorded):
+    report = recorded['report']
+    assert report['live_offline_agree']
+    assert report['live_offline_relative_difference'] <= 1e-9
+    out = subprocess.run([sys.executable, '-m', 'space_id_bringup.cli', 'estimate',
+                          report['bag'], '--json'], capture_output=True, text=True,
+                         timeout=120, check=True)
+    offline = json.loads(out.stdout)
+    theta, live = np.asarray(offline['estimate']['theta']), np.asarray(
+        report['estimate']['theta'])
+    assert np.max(np.abs(theta - live)) / np.max(np.abs(live)) <= 1e-9
+
+
+def test_outside_node_under_the_namespace_gets_good_estimates(recorded):
+    received = recorded['received']
+    assert len(received) >= 17
+    last = received[-1].inertia
+    truth = recorded['report']['truth']
+    assert abs(last.m - truth['mass']) / truth['mass'] <= 0.005
+    com = np.array([last.com.x, last.com.y, last.com.z])
+    assert np.linalg.norm(com - truth['com']) <= 0.005
+    # inertia: within the estimator's own reported 3 sigma (README: the 2 % bound of the
+    # estimator issue is not met under nominal noise)
+    std = recorded['report']['estimate']['std_physical']
+    for key, value, true in (('inertia_xx', last.ixx, truth['inertia'][0][0]),
+                             ('inertia_yy', last.iyy, truth['inertia'][1][1]),
+                             ('inertia_zz', last.izz, truth['inertia'][2][2])):
+        assert abs(value - true) <= 3 * std[key] + 1e-9, key
+
+
+def test_player_feeds_a_live_estimator_the_same_estimate(recorded):
+    report = recorded['report']
+    domain = free_domain()
+    env = private_environment(domain)
+    side = SideNode('replay_client', domain, namespace=NAMESPACE)
+    try:
+        with Graph(env, recorded['tmp'] / 'replay_logs') as graph:
+            graph.start('estimator', {'noise': 'nominal'}, NAMESPACE)
+            graph.start('bag_player', {'bag': report['bag'], 'rate': 0.0}, NAMESPACE)
+            graph.expected_exit.add('bag_player')
+            assert graph.wait('bag_player', timeout=180) == 0, graph.tail('bag_player')
+            answer = None
+            for _ in range(300):
+                result = side.call(Trigger, 'estimator/solve')
+                answer = json.loads(result.message) if result else None
+                if answer and answer['samples'] >= report['live_samples']:
+                    break
+                time.sleep(0.2)
+            graph.check()
+    finally:
+        side.close()
+    assert answer['samples'] == report['live_samples']
+    theta, live = np.asarray(answer['theta']), np.asarray(report['estimate']['theta'])
+    assert np.max(np.abs(theta - live)) / np.max(np.abs(live)) <= 1e-9
+
+
+def _sim_diagnostics(side: SideNode, store: list) -> None:
+    def on_diagnostics(msg):
+        values = values_of(msg, '/sim')
+        if values is not None:
+            with side.lock:
+                store.append((time.monotonic(), msg.status[0].level, msg.status[0].message,
+                              values))
+    side.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+
+
+def test_realtime_mode_runs_at_wall_clock_rate(tmp_path):
+    scenario = short_scenario(tmp_path, 12.0)
+    domain = free_domain()
+    side = SideNode('clock_watch', domain)
+    clocks, diagnostics = [], []
+
+    def on_clock(msg):
+        with side.lock:
+            clocks.append((time.monotonic(), msg.clock.sec + msg.clock.nanosec * 1e-9))
+
+    side.node.create_subscription(Clock, '/clock', on_clock, 100)
+    _sim_diagnostics(side, diagnostics)
+    try:
+        with Graph(private_environment(domain), tmp_path / 'logs') as graph:
+            graph.start('contact_controller', {'scenario': str(scenario)})
+            graph.start('sim', {'scenario': str(scenario), 'mode': 'realtime'})
+            graph.expected_exit.add('sim')
+            assert graph.wait('sim', timeout=90) == 0, graph.tail('sim')
+        side.wait_for(lambda: bool(diagnostics) and diagnostics[-1][3]['state'] == 'done', 5)
+    finally:
+        side.close()
+    # the 10 s after the first second of simulated time
+    inside = [(w, t) for w, t in clocks if 1.0 <= t <= 11.0]
+    wall = inside[-1][0] - inside[0][0]
+    simulated = inside[-1][1] - inside[0][1]
+    assert abs(simulated / wall - 1.0) <= 0.10
+    final = diagnostics[-1][3]
+    assert 'deadline_misses' in final and 'overruns' in final
+    assert final['mode'] == 'realtime'
+
+
+def test_a_dead_controller_puts_the_sim_in_its_safe_state(tmp_path):
+    scenario = short_scenario(tmp_path, 30.0)
+    domain = free_domain()
+    side = SideNode('safety_watch', domain)
+    diagnostics = []
+    _sim_diagnostics(side, diagnostics)
+    try:
+        with Graph(private_environment(domain), tmp_path / 'logs') as graph:
+            graph.start('contact_controller', {'scenario': str(scenario)})
+            graph.start('sim', {'scenario': str(scenario), 'diagnostics_period': 0.1})
+            assert side.wait_for(lambda: any(float(d[3]['sim_time']) >= 2.0
+                                             for d in diagnostics), 60)
+            os.kill(graph.procs['contact_controller'][0].pid, signal.SIGKILL)
+            assert side.wait_for(lambda: any(d[3]['state'] == 'safe' for d in diagnostics),
+                                 30)
+            assert graph.alive('sim')  # still simulating, braked
+    finally:
+        side.close()
+    safe = next(d for d in diagnostics if d[3]['state'] == 'safe')
+    assert safe[1] == DiagnosticStatus.ERROR
+    assert int(safe[3]['deadline_misses']) >= 1
+    assert float(safe[3]['safe_since']) >= 2.0
+
+
+def test_demo_fails_naming_a_process_that_died(tmp_path):
+    scenario = short_scenario(tmp_path, 30.0)
+    out = tmp_path / 'run'
+    demo = subprocess.Popen([sys.executable, '-m', 'space_id_bringup.cli', 'demo',
+                             str(scenario), '--out', str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        pids = out / 'logs' / 'pids.json'
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (
+                pids.exists() and 'sim' in json.loads(pids.read_text() or '{}')):
+            time.sleep(0.2)
+        time.sleep(3.0)
+        os.kill(json.loads(pids.read_text())['contact_controller'], signal.SIGKILL)
+        _, err = demo.communicate(timeout=60)
+    finally:
+        if demo.poll() is None:
+            demo.kill()
+    assert demo.returncode != 0
+    assert 'contact_controller' in err
+    # every process the demo started is gone
+    for pid in json.loads(pids.read_text()).values():
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
