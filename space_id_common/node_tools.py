@@ -1,6 +1,7 @@
 """What every space_id node shares at the ROS edge: declared parameters, clean start-up
 errors, signal handling and the main loop (the shape of ros2/demos demo_nodes_py)."""
 
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -69,6 +70,19 @@ def scenario_from_parameter(value: str) -> Scenario:
         raise StartupError(str(exc)) from None
 
 
+def _executor():
+    """rclpy's C++ events executor (a fraction of the per-callback cost of the Python
+    one; README, "Node graph"), unless SPACE_ID_EXECUTOR=single asks for the classic one."""
+    if os.environ.get('SPACE_ID_EXECUTOR', 'events') == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except ImportError:  # pragma: no cover - older rclpy
+            pass
+    return SingleThreadedExecutor()
+
+
 def run(factory: Callable[[], Node], args: list[str] | None = None,
         until: Callable[[Node], bool] | None = None) -> int:
     """Create the node, spin it until shutdown (Ctrl-C, SIGTERM, or `until(node)`), clean up;
@@ -79,7 +93,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
     code = 0
     try:
         node = factory()
-        executor = SingleThreadedExecutor()
+        executor = _executor()
         executor.add_node(node)
         while rclpy.ok() and not (until is not None and until(node)):
             executor.spin_once(timeout_sec=0.05)
