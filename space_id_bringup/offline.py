@@ -93,13 +93,15 @@ def estimate_bag(path: str | Path, noise: str | None = None, control_dt: float =
                 next_solve[0] += every
                 history.append((m.stamp, estimator.solve()))
 
-        assembler = MeasurementAssembler(robot.joint_names, to_ns(control_dt), ingest)
+        assembler = MeasurementAssembler(robot.joint_names, to_ns(control_dt), ingest,
+                                         on_wrench=estimator.ingest_wrench)
         for c, _, raw in reader.messages(connections=[c for c in wanted if c.topic != diag]):
             msg = reader.deserialize(raw, c.msgtype)
             if c.topic == truth_topic:
                 truth = inertia_from_message(msg)
             else:
                 assembler.add(names[c.topic], msg)
+        assembler.flush()
     rejected = {k: v for k, v in {**assembler.rejected, **assembler.sync.rejected}.items()}
     return BagEstimate(estimator.solve(), estimator.samples, rejected, truth, noise,
                        namespace, history)

@@ -175,6 +175,25 @@ def measurement_from_messages(step: int, msgs: dict, joint_names) -> Measurement
         target_twist_sigma=_sigma('target/odom twist covariance', target.twist.covariance))
 
 
+def wrench_sample_from_messages(msgs: dict) -> tuple:
+    """(stamp s, base position, base orientation, base wrench) from a stamp's base wrench
+    and, if it came, base odometry (else None, None: the last base pose stands in): what the
+    impulse needs when the rest of the stamp was lost."""
+    wrench = msgs[contract.BASE_WRENCH]
+    ns = stamp_ns(wrench.header)
+    position = orientation = None
+    base = msgs.get(contract.BASE_ODOM)
+    if base is not None:
+        if stamp_ns(base.header) != ns:
+            raise MessageError('stamp', f'base/odom is stamped {stamp_ns(base.header)} ns, '
+                               f'base/wrench {ns} ns')
+        position, orientation, _ = _odometry('base/odom', base, contract.BASE_FRAME)
+    _frame('base/wrench', wrench.header.frame_id, contract.BASE_FRAME)
+    values = _finite('base/wrench', np.concatenate([_vec(wrench.wrench.force),
+                                                    _vec(wrench.wrench.torque)]))
+    return ns / 1e9, position, orientation, values
+
+
 # ------------------------------------------------------------------ commands
 def command_messages(command: Command, ns: int, joint_names, joint_msg, wrench_msg) -> None:
     """Fill the two command messages, stamped with the measurement time they answer."""

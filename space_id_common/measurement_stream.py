@@ -14,7 +14,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from space_id_common import contract
-from space_id_common.conversions import MessageError, measurement_from_messages, stamp_ns
+from space_id_common.conversions import (
+    MessageError,
+    measurement_from_messages,
+    stamp_ns,
+    wrench_sample_from_messages,
+)
 from space_id_common.measurements import Measurement
 from space_id_common.sync import StampSynchronizer
 
@@ -27,10 +32,15 @@ class MeasurementAssembler:
     the offline estimate of a bag uses it directly)."""
 
     def __init__(self, joint_names, period_ns: int,
-                 on_measurement: Callable[[Measurement], None], logger=None) -> None:
+                 on_measurement: Callable[[Measurement], None], logger=None,
+                 on_wrench: Callable | None = None) -> None:
         self.joint_names = tuple(joint_names)
         self.period_ns = period_ns
         self.on_measurement = on_measurement
+        # called as on_wrench(stamp_s, base_position, base_orientation, base_wrench) for a
+        # stamp that lost its target (or joint) message but kept the base's
+        self.on_wrench = on_wrench
+        self.partial = 0
         self.sync = StampSynchronizer(contract.MEASUREMENT_TOPICS)
         self.rejected: Counter = Counter()
         self.accepted = 0
@@ -39,18 +49,47 @@ class MeasurementAssembler:
 
     def add(self, topic: str, msg) -> None:
         """One message of `topic` (also the entry point for tests and bag replay)."""
-        for stamp, group in self.sync.add(topic, stamp_ns(msg.header), msg):
+        self._release(self.sync.add(topic, stamp_ns(msg.header), msg))
+
+    def flush(self) -> None:
+        """Release what still waits (the end of a bag)."""
+        self._release(self.sync.flush())
+
+    def _release(self, groups) -> None:
+        for stamp, group in groups:
+            if len(group) < len(contract.MEASUREMENT_TOPICS):
+                self._partial(stamp, group)
+                continue
             try:
                 m = measurement_from_messages(stamp // self.period_ns, group, self.joint_names)
             except MessageError as exc:
-                self.rejected[exc.reason] += 1
-                if self._logger is not None:
-                    self._logger.warn(f'measurement rejected: {exc}',
-                                      throttle_duration_sec=2.0)
+                self._refuse(exc)
                 continue
             self.accepted += 1
             self.last_stamp_ns = stamp
             self.on_measurement(m)
+
+    def _partial(self, stamp: int, group: dict) -> None:
+        missing = [t for t in contract.MEASUREMENT_TOPICS if t not in group]
+        self.rejected['incomplete'] += 1
+        if self.on_wrench is None or contract.BASE_WRENCH not in group:
+            return
+        try:
+            sample = wrench_sample_from_messages(group)
+        except MessageError as exc:
+            self._refuse(exc)
+            return
+        self.partial += 1
+        self.last_stamp_ns = stamp
+        if self._logger is not None:
+            self._logger.warn(f'stamp {stamp} ns without {missing}: impulse only',
+                              throttle_duration_sec=2.0)
+        self.on_wrench(*sample)
+
+    def _refuse(self, exc: MessageError) -> None:
+        self.rejected[exc.reason] += 1
+        if self._logger is not None:
+            self._logger.warn(f'measurement rejected: {exc}', throttle_duration_sec=2.0)
 
     def counters(self) -> dict[str, int]:
         """Rejections by reason (conversion and synchronisation)."""
@@ -63,8 +102,9 @@ class MeasurementStream(MeasurementAssembler):
     """The assembler fed by subscriptions of `node` to the four measurement topics."""
 
     def __init__(self, node: Node, joint_names, period_ns: int,
-                 on_measurement: Callable[[Measurement], None]) -> None:
-        super().__init__(joint_names, period_ns, on_measurement, node.get_logger())
+                 on_measurement: Callable[[Measurement], None],
+                 on_wrench: Callable | None = None) -> None:
+        super().__init__(joint_names, period_ns, on_measurement, node.get_logger(), on_wrench)
         for topic, kind in TYPES.items():
             node.create_subscription(kind, topic, self._callback(topic),
                                      contract.MEASUREMENT_QOS)

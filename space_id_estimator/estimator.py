@@ -45,6 +45,7 @@ N_THETA = 10
 N_UNKNOWN = N_THETA + 6
 ROW_SELECTIONS = ('all', 'contact_only')
 _H = slice(N_THETA, N_UNKNOWN)
+ROUGHNESS_GAIN = 0.02  # per sample, of the running mean square of the wrench's change
 WEIGHT_UPDATE_BLOCKS = 4  # blocks between updates of the estimate the weights come from
 
 
@@ -188,10 +189,16 @@ class MomentumEstimator:
         self._dof = 0
         self._origin: np.ndarray | None = None
         self._impulse = np.zeros(6)
-        self._last: Measurement | None = None
+        self._last_stamp: float | None = None
         self._last_base: pin.SE3 | None = None
         self._block = _Block()
         self._walk_samples = 0
+        self._period: float | None = None
+        self._last_wrench: np.ndarray | None = None
+        self._previous_wrench: np.ndarray | None = None
+        self._roughness = np.zeros(6)  # mean square change of the wrench between samples
+        self._lost_cov = np.zeros((6, 6))  # impulse uncertainty of lost samples, base frame
+        self.bridged = 0  # samples lost inside bridged gaps
         self._dt = 0.0
         self._theta_weights: np.ndarray | None = None
         self.stamp = 0.0
@@ -201,28 +208,10 @@ class MomentumEstimator:
 
     def ingest(self, m: Measurement, in_contact: bool = True) -> None:
         """Add one sample; with rows = contact_only, samples out of contact only advance the
-        impulse (the balance still needs every wrench)."""
-        base = pin.XYZQUATToSE3(np.concatenate([m.base_position, m.base_orientation]))
-        if self._origin is None:
-            self._origin = np.array(m.target_position, float)
-        else:
-            dt = m.stamp - self._last.stamp
-            if dt > self.config.max_gap:
-                # the wrench over the gap is unknown: what came before cannot be paired with
-                # what comes after through H (theta keeps its information)
-                self._close_block()
-                self._forget_momentum()
-                self.gaps += 1
-            else:
-                # the wrench of this sample was held over (last, now]: average its world form
-                # over the base poses at both ends of that period
-                wrench = pin.Force(m.base_wrench)
-                world = 0.5 * (self._last_base.act(wrench).vector + base.act(wrench).vector)
-                self._impulse += dt * self._about_origin(world)
-                self._walk_samples += 1
-                self._dt = dt
-        self._last, self._last_base, self.stamp = m, base, m.stamp
-        self.samples += 1
+        impulse (the balance still needs every wrench). ValueError if it does not advance
+        time (nothing is changed then)."""
+        self._advance(m.stamp, m.base_position, m.base_orientation, m.base_wrench,
+                      m.target_position)
         if self.config.rows == 'contact_only' and not in_contact:
             self._close_block()
             return
@@ -235,7 +224,7 @@ class MomentumEstimator:
         if block.n == 0:
             block.basis = noise_basis(target, m.target_twist)
             block.sigma = np.concatenate([m.target_pose_sigma, m.target_twist_sigma])
-            block.base = base
+            block.base = self._last_base
             block.start = m.stamp
         block.regressor += momentum_regressor(target, m.target_twist)
         block.y += self._impulse - h_robot
@@ -243,6 +232,72 @@ class MomentumEstimator:
         self.rows += 1
         if m.stamp - block.start >= self.config.block - 1e-9:
             self._close_block()
+
+    def ingest_wrench(self, stamp: float, base_position: np.ndarray | None,
+                      base_orientation: np.ndarray | None, base_wrench: np.ndarray) -> None:
+        """A sample without the target's measurement (relative navigation lost for a
+        moment): the impulse goes on, so rows after the outage still pair with those
+        before it; no row. Ignored before the first full sample."""
+        if self._origin is None:
+            return
+        self._advance(stamp, base_position, base_orientation, base_wrench, None)
+
+    def _advance(self, stamp: float, base_position, base_orientation, base_wrench,
+                 target_position) -> None:
+        """The impulse up to `stamp` (or a break of the chain after too long a gap)."""
+        if self._last_stamp is not None and not stamp > self._last_stamp:
+            raise ValueError(f'time step {stamp - self._last_stamp:.9g} s <= 0 at stamp '
+                             f'{stamp:.9f} s: sample refused')
+        if base_position is None:  # the base pose of this sample was lost: the last one
+            base = self._last_base
+        else:
+            base = pin.XYZQUATToSE3(np.concatenate([base_position, base_orientation]))
+        if self._origin is None:
+            self._origin = np.array(target_position, float)
+        else:
+            dt = stamp - self._last_stamp
+            if dt > self.config.max_gap:
+                # the wrench over the gap is unknown: what came before cannot be paired with
+                # what comes after through H (theta keeps its information)
+                self._close_block()
+                self._forget_momentum()
+                self.gaps += 1
+            else:
+                # the wrench of this sample was held over (last, now]: average its world form
+                # over the base poses at both ends of that period
+                wrench = pin.Force(base_wrench)
+                world = 0.5 * (self._last_base.act(wrench).vector + base.act(wrench).vector)
+                lost = self._bridge(dt, np.asarray(base_wrench, float))
+                if lost:
+                    # lost samples: their wrench is taken midway between the last one known
+                    # and this one (the walk takes the uncertainty, `_bridge`)
+                    previous = self._last_base.act(pin.Force(self._previous_wrench)).vector
+                    self._impulse += lost * self._period * self._about_origin(
+                        0.5 * (previous + world))
+                    dt = dt - lost * self._period
+                self._impulse += dt * self._about_origin(world)
+                self._walk_samples += 1
+        self._last_stamp, self._last_base, self.stamp = stamp, base, stamp
+        self.samples += 1
+
+    def _bridge(self, dt: float, wrench: np.ndarray) -> int:
+        """Track the period and how rough the wrench is from one sample to the next; returns
+        how many samples a period spanning lost ones lacks, and lets the H walk take the
+        uncertainty of their stand-in wrench (the roughness, per lost sample)."""
+        if self._period is None or dt < self._period:
+            self._period = dt
+        self._previous_wrench = self._last_wrench if self._last_wrench is not None \
+            else wrench
+        lost = int(round(dt / self._period)) - 1
+        if self._last_wrench is not None and lost == 0:
+            change = (wrench - self._last_wrench) ** 2
+            self._roughness += ROUGHNESS_GAIN * (change - self._roughness)
+        self._last_wrench = wrench
+        if lost > 0:
+            self.bridged += lost
+            self._lost_cov += lost * self._period**2 * np.diag(self._roughness)
+        self._dt = self._period
+        return max(lost, 0)
 
     def _row_covariance(self, block: _Block) -> np.ndarray:
         """Noise covariance of one sample's row: the target's measurement noise through the
@@ -295,9 +350,10 @@ class MomentumEstimator:
         """Let H take a random-walk step with the covariance of the impulse noise since the
         last step, and marginalise the old H: the information stays 16 x 16."""
         samples, self._walk_samples = self._walk_samples, 0
-        if not self._wrench_cov.any() or samples == 0:
+        lost, self._lost_cov = self._lost_cov, np.zeros((6, 6))
+        if not (self._wrench_cov.any() or lost.any()) or samples == 0:
             return
-        q = samples * self._dt**2 * (transform @ self._wrench_cov @ transform.T)
+        q = transform @ (samples * self._dt**2 * self._wrench_cov + lost) @ transform.T
         self._bias.walk(q)
         qi = np.linalg.inv(q + 1e-18 * np.eye(6))
         a, g = self.information, self.vector

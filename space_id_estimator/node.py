@@ -83,7 +83,7 @@ class EstimatorNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               contract.DIAGNOSTICS_QOS)
         self.stream = MeasurementStream(self, self.robot.joint_names, self.period_ns,
-                                        self._on_measurement)
+                                        self._on_measurement, self.estimator.ingest_wrench)
         self.create_service(Trigger, contract.SOLVE_SERVICE, self._on_solve)
         self.create_service(Trigger, contract.RESET_SERVICE, self._on_reset)
         self.get_logger().info('estimator ready')
@@ -119,6 +119,7 @@ class EstimatorNode(Node):
     def _publish_diagnostics(self, ns: int, estimate: Estimate | None) -> None:
         e = self.estimator
         values = {'samples': e.samples, 'rows': e.rows, 'blocks': e.blocks, 'gaps': e.gaps,
+                  'impulse_only_samples': self.stream.partial,
                   **self.stream.counters()}
         if estimate is not None:
             values.update({'condition': estimate.condition, 'converged': estimate.converged,

@@ -1,0 +1,198 @@
+"""Bad messages (issue 6, item 1): every malformed measurement is refused with its reason and
+leaves the estimator's state exactly as it was; the next good one is taken."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import WrenchStamped
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+
+from space_id_common import contract
+from space_id_common.conversions import measurement_messages, stamp_ns
+from space_id_common.measurement_stream import MeasurementAssembler
+from space_id_common.measurements import Measurement
+from space_id_common.robot import load_robot_model
+from space_id_common.timebase import to_ns
+from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator
+
+PERIOD = 0.005
+ROBOT = load_robot_model()
+NAMES = ROBOT.joint_names
+
+
+def _measurement(step: int) -> Measurement:
+    t = step * PERIOD
+    return Measurement(
+        step=step, stamp=t, joint_position=np.linspace(-0.5, 0.5, 6),
+        joint_velocity=np.full(6, 1e-3), joint_effort=np.full(6, 2.0),
+        base_position=np.zeros(3), base_orientation=np.array([0, 0, 0, 1.0]),
+        base_twist=np.zeros(6), base_wrench=np.array([1.0, -2.0, 0.5, 0.1, 0.2, -0.3]),
+        target_position=np.array([4.0 - 0.1 * t, 0.1, -0.2]),
+        target_orientation=np.array([0, 0, math.sin(0.01 * t), math.cos(0.01 * t)]),
+        target_twist=np.array([-0.1, 0.01, 0, 0.15, 0.04, 0.04]),
+        target_pose_sigma=np.full(6, 2e-3), target_twist_sigma=np.full(6, 1e-3))
+
+
+def _messages(step: int) -> dict:
+    msgs = {contract.JOINT_STATES: JointState(), contract.BASE_ODOM: Odometry(),
+            contract.BASE_WRENCH: WrenchStamped(), contract.TARGET_ODOM: Odometry()}
+    return measurement_messages(_measurement(step), to_ns(step * PERIOD), NAMES, msgs)
+
+
+def _state(estimator: MomentumEstimator) -> tuple:
+    return (estimator.samples, estimator.rows, estimator.blocks, estimator.information.copy(),
+            estimator.vector.copy(), estimator._impulse.copy(), estimator._block.n)
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    return all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+# ------------------------------------------------------------------ corruptions
+def _nan(value):
+    return st.sampled_from([math.nan, math.inf, -math.inf])
+
+
+CORRUPTIONS = {
+    # name: (topic, how, expected reason)
+    'joint_position_nan': (contract.JOINT_STATES, 'position', 'not_finite'),
+    'joint_velocity_nan': (contract.JOINT_STATES, 'velocity', 'not_finite'),
+    'joint_effort_nan': (contract.JOINT_STATES, 'effort', 'not_finite'),
+    'joint_position_size': (contract.JOINT_STATES, 'position_size', 'size'),
+    'joint_names_order': (contract.JOINT_STATES, 'names_order', 'joint_names'),
+    'joint_names_unknown': (contract.JOINT_STATES, 'names_unknown', 'joint_names'),
+    'base_position_nan': (contract.BASE_ODOM, 'position', 'not_finite'),
+    'base_quaternion': (contract.BASE_ODOM, 'quaternion', 'quaternion'),
+    'base_frame': (contract.BASE_ODOM, 'frame', 'frame'),
+    'wrench_nan': (contract.BASE_WRENCH, 'force', 'not_finite'),
+    'wrench_frame': (contract.BASE_WRENCH, 'frame', 'frame'),
+    'target_twist_nan': (contract.TARGET_ODOM, 'twist', 'not_finite'),
+    'target_quaternion': (contract.TARGET_ODOM, 'quaternion', 'quaternion'),
+    'target_child_frame': (contract.TARGET_ODOM, 'child', 'frame'),
+    'target_covariance_size': (contract.TARGET_ODOM, 'covariance_size', 'size'),
+    'target_covariance_negative': (contract.TARGET_ODOM, 'covariance_negative',
+                                   'covariance'),
+}
+
+
+def _corrupt(msgs: dict, kind: str, data) -> None:
+    topic, how, _ = CORRUPTIONS[kind]
+    msg = msgs[topic]
+    index = data.draw(st.integers(0, 5))
+    bad = data.draw(_nan(None))
+    if topic == contract.JOINT_STATES:
+        if how in ('position', 'velocity', 'effort'):
+            values = list(getattr(msg, how))
+            values[index] = bad
+            setattr(msg, how, values)
+        elif how == 'position_size':
+            size = data.draw(st.sampled_from([0, 5, 7, 12]))
+            msg.position = [0.0] * size
+        elif how == 'names_order':
+            names = list(msg.name)
+            j = (index + data.draw(st.integers(1, 5))) % 6
+            names[index], names[j] = names[j], names[index]
+            msg.name = names
+        else:
+            names = list(msg.name)
+            names[index] = data.draw(st.text(min_size=1, max_size=8).filter(
+                lambda n: n not in NAMES))
+            msg.name = names
+    elif how == 'position':
+        setattr(msg.pose.pose.position, 'xyz'[index % 3], bad)
+    elif how == 'twist':
+        part = msg.twist.twist.linear if index < 3 else msg.twist.twist.angular
+        setattr(part, 'xyz'[index % 3], bad)
+    elif how == 'force':
+        setattr(msg.wrench.force if index < 3 else msg.wrench.torque, 'xyz'[index % 3], bad)
+    elif how == 'quaternion':
+        scale = data.draw(st.floats(0.0, 2.0).filter(lambda s: abs(s - 1) > 1e-3))
+        o = msg.pose.pose.orientation
+        o.x, o.y, o.z, o.w = o.x * scale, o.y * scale, o.z * scale, o.w * scale
+    elif how == 'frame':
+        msg.header.frame_id = data.draw(st.sampled_from(['map', 'odom', 'tool', '']))
+    elif how == 'child':
+        msg.child_frame_id = data.draw(st.sampled_from(['base_link', 'world', 'target2']))
+    elif how == 'covariance_size':
+        # a float64[36] field refuses another length at assignment already; the reader
+        # must still refuse what a bag or another middleware could carry
+        msgs[topic] = _Resized(msg, data.draw(st.sampled_from([0, 6, 35, 37])))
+    elif how == 'covariance_negative':
+        covariance = list(msg.twist.covariance)
+        covariance[7 * index] = -1e-6
+        msg.twist.covariance = covariance
+
+
+class _Resized:
+    """An Odometry look-alike whose pose covariance has another length (as a bag read by
+    another library could deliver)."""
+
+    def __init__(self, msg, size: int) -> None:
+        self._msg = msg
+        self.pose = type('Pose', (), {'pose': msg.pose.pose, 'covariance': [0.0] * size})()
+
+    def __getattr__(self, name):
+        return getattr(self._msg, name)
+
+
+@settings(max_examples=160, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(kind=st.sampled_from(sorted(CORRUPTIONS)), data=st.data())
+def test_a_malformed_measurement_is_refused_and_changes_nothing(kind, data):
+    estimator = MomentumEstimator(ROBOT, EstimatorConfig(wrench_sigma=(0.5, 0.5)))
+    assembler = MeasurementAssembler(NAMES, to_ns(PERIOD), estimator.ingest)
+    steps = data.draw(st.integers(1, 150))
+    for step in range(steps):
+        for topic, msg in _messages(step).items():
+            assembler.add(topic, msg)
+    before = _state(estimator)
+    bad = _messages(steps)
+    _corrupt(bad, kind, data)
+    for topic, msg in bad.items():
+        assembler.add(topic, msg)
+    assert _same(before, _state(estimator)), kind
+    assert assembler.rejected[CORRUPTIONS[kind][2]] == 1, (kind, dict(assembler.rejected))
+    # the next good sample is taken
+    for topic, msg in _messages(steps + 1).items():
+        assembler.add(topic, msg)
+    assert estimator.samples == before[0] + 1
+
+
+@settings(max_examples=60, deadline=None)
+@given(back=st.integers(0, 40), topic=st.sampled_from(contract.MEASUREMENT_TOPICS),
+       steps=st.integers(45, 120))
+def test_duplicate_and_out_of_order_stamps_are_refused(back, topic, steps):
+    estimator = MomentumEstimator(ROBOT)
+    assembler = MeasurementAssembler(NAMES, to_ns(PERIOD), estimator.ingest)
+    for step in range(steps):
+        for name, msg in _messages(step).items():
+            assembler.add(name, msg)
+    before = _state(estimator)
+    old = _messages(steps - 1 - back)[topic]  # same stamp (back = 0) or older
+    assembler.add(topic, old)
+    assert _same(before, _state(estimator))
+    reason = 'duplicate' if back == 0 else 'out_of_order'
+    assert assembler.sync.rejected[reason] == 1
+
+
+def test_estimator_core_refuses_a_sample_that_does_not_advance_time():
+    """A zero or negative time step reaching the core directly (not through the stamp
+    checks) is refused too: the impulse would be wrong."""
+    estimator = MomentumEstimator(ROBOT)
+    for step in range(10):
+        estimator.ingest(_measurement(step))
+    before = _state(estimator)
+    for stamp in (9 * PERIOD, 8 * PERIOD):
+        with pytest.raises(ValueError, match='time step'):
+            estimator.ingest(replace(_measurement(9), stamp=stamp))
+        assert _same(before, _state(estimator))
+
+
+def test_stamps_survive_the_round_trip_exactly():
+    for step in (0, 1, 3, 1999, 12000, 7_200_000):
+        msgs = _messages(step)
+        assert stamp_ns(msgs[contract.JOINT_STATES].header) == step * 5_000_000

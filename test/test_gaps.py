@@ -1,0 +1,121 @@
+"""Gaps and drops (issue 6, item 2): lost measurement messages and an outage of the
+relative navigation, through the same stamp synchronisation the estimator node uses."""
+
+from dataclasses import replace
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+
+from space_id_bringup.closed_loop import run_closed_loop
+from space_id_bringup.plots import truth_parameters
+from space_id_common import contract
+from space_id_common.conversions import measurement_messages
+from space_id_common.measurement_stream import MeasurementAssembler
+from space_id_common.robot import load_robot_model
+from space_id_common.scenario import load_scenario
+from space_id_common.timebase import to_ns
+from space_id_estimator.estimator import MomentumEstimator, estimator_config
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope='module')
+def stream(repo_root):
+    """30 s of nominal paper-cube measurements from the closed loop, as messages."""
+    scenario = replace(load_scenario(repo_root / 'config/scenarios/paper_cube.yaml'),
+                       duration=30.0)
+    robot = load_robot_model()
+
+    class Recorder:
+        samples = []
+
+        def ingest(self, m, in_contact):
+            self.samples.append(m)
+
+        def solve(self):
+            return None
+
+    recorder = Recorder()
+    result = run_closed_loop(scenario, robot, estimator=recorder, progress=False)
+    groups = []
+    for m in recorder.samples:
+        msgs = {contract.JOINT_STATES: JointState(), contract.BASE_ODOM: Odometry(),
+                contract.BASE_WRENCH: WrenchStamped(), contract.TARGET_ODOM: Odometry()}
+        groups.append(measurement_messages(m, to_ns(m.stamp), robot.joint_names, msgs))
+    return scenario, robot, groups, result.truth
+
+
+def _estimate(scenario, robot, groups, keep):
+    estimator = MomentumEstimator(robot, estimator_config(scenario))
+    assembler = MeasurementAssembler(robot.joint_names, to_ns(scenario.control_dt),
+                                     estimator.ingest, on_wrench=estimator.ingest_wrench)
+    for k, msgs in enumerate(groups):
+        for topic, msg in msgs.items():
+            if keep(k, topic):
+                assembler.add(topic, msg)
+    assembler.flush()
+    return estimator, assembler, estimator.solve()
+
+
+def _z(estimate, truth):
+    return (estimate.parameters - truth_parameters(truth)) / estimate.parameters_std
+
+
+def _assert_nominal(estimate, truth):
+    """The estimator issue's nominal bounds for mass and CoM; the inertia within its own
+    3 sigma (the 2 % bound is not met even without drops: README)."""
+    assert abs(estimate.mass - truth.mass) / truth.mass <= 0.005
+    assert np.linalg.norm(estimate.com - truth.com) <= 0.005
+    assert np.all(np.abs(_z(estimate, truth)[4:]) <= 3.0)
+
+
+def test_ten_percent_of_the_messages_lost(stream):
+    scenario, robot, groups, truth = stream
+    rng = np.random.default_rng(5)
+    lost = rng.random((len(groups), 4)) < 0.10
+    topics = contract.MEASUREMENT_TOPICS
+    estimator, assembler, estimate = _estimate(
+        scenario, robot, groups, lambda k, topic: not lost[k, topics.index(topic)])
+    complete = int(np.sum(~lost.any(axis=1)))
+    assert assembler.accepted == complete  # about 66 % of the stamps keep all four
+    assert assembler.partial > 0  # stamps that lost only the target still give the impulse
+    _assert_nominal(estimate, truth)
+    _, _, full = _estimate(scenario, robot, groups, lambda k, topic: True)
+    # the loss costs precision, not accuracy: within the combined deviations of the two
+    diff = np.abs(estimate.parameters - full.parameters)
+    assert np.all(diff <= 3 * np.hypot(estimate.parameters_std, full.parameters_std))
+
+
+def test_two_second_outage_of_the_relative_navigation_is_bridged(stream):
+    scenario, robot, groups, truth = stream
+    outage = (int(10.0 / scenario.control_dt), int(12.0 / scenario.control_dt))
+
+    def keep(k, topic):
+        return not (topic == contract.TARGET_ODOM and outage[0] <= k < outage[1])
+
+    estimator, assembler, estimate = _estimate(scenario, robot, groups, keep)
+    assert assembler.partial == outage[1] - outage[0]  # the impulse carried through
+    assert estimator.gaps == 0
+    _assert_nominal(estimate, truth)
+
+
+def test_a_gap_in_the_wrench_is_never_bridged_by_a_row(stream):
+    """Without the base wrench for 2 s the impulse is unknown there: H is forgotten and no
+    row pairs samples across the hole; theta keeps what it had."""
+    scenario, robot, groups, truth = stream
+    outage = (int(10.0 / scenario.control_dt), int(12.0 / scenario.control_dt))
+
+    def keep(k, topic):
+        return not (topic in (contract.BASE_WRENCH, contract.BASE_ODOM)
+                    and outage[0] <= k < outage[1])
+
+    estimator, assembler, estimate = _estimate(scenario, robot, groups, keep)
+    assert estimator.gaps == 1
+    assert assembler.partial == 0
+    _assert_nominal(estimate, truth)
+    inertia = pin.Inertia.FromDynamicParameters(estimate.theta)
+    assert inertia.mass > 0
