@@ -16,6 +16,7 @@ sim:
     diagnostics_period: 1.0  # simulated s
     brake_damping: 2000.0    # N m s/rad, arm joint brakes in the safe state
     exit_when_done: true
+    max_penetration: 0.01    # m; a deeper contact stops the run as diverged
 
 contact_controller:
   ros__parameters:

@@ -10,6 +10,7 @@ import numpy as np
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import Scenario, ScenarioError, load_scenario
 from space_id_control.kinematics import ArmLimitError
+from space_id_sim.simulator import DivergenceError
 
 
 class CliError(Exception):
@@ -230,6 +231,9 @@ def main(argv: list[str] | None = None) -> int:
     except ArmLimitError as exc:
         print(f'space-id: run stopped: {exc}', file=sys.stderr)
         return 3
+    except DivergenceError as exc:
+        print(f'space-id: simulation stopped: {exc}', file=sys.stderr)
+        return 4
     except KeyboardInterrupt:
         print('space-id: interrupted', file=sys.stderr)
         return 130

@@ -36,7 +36,7 @@ from space_id_common.measurements import Command
 from space_id_common.node_tools import STEADY, Param, declare, run, scenario_from_parameter
 from space_id_common.robot import load_robot_model, urdf_path
 from space_id_common.timebase import split, to_ns
-from space_id_sim.simulator import Simulator
+from space_id_sim.simulator import DivergenceError, Simulator
 
 SETTLE_WINDOW = 5.0  # s after the first contact (as the in-process loop counts)
 
@@ -58,6 +58,8 @@ PARAMS = (
     Param('brake_damping', 2000.0, 'N m s/rad of the arm joint brakes in the safe state',
           low=0.0),
     Param('exit_when_done', True, 'leave once the scenario has run to its end'),
+    Param('max_penetration', 0.01, 'm: a deeper contact stops the simulation as diverged',
+          low=1e-6),
 )
 
 
@@ -69,11 +71,13 @@ class SimNode(Node):
         self.params = declare(self, PARAMS)
         self.scenario = scenario_from_parameter(self.params['scenario'])
         self.robot = load_robot_model()
-        self.sim = Simulator(self.scenario, self.robot)
+        self.sim = Simulator(self.scenario, self.robot,
+                             max_penetration=self.params['max_penetration'])
         self.joint_names = self.robot.joint_names
         self.exit_code = 0
         self.finished = False
-        self.state = 'waiting'  # waiting | running | safe | done
+        self.state = 'waiting'  # waiting | running | safe | done | diverged
+        self.failure = ''
         self.deadline_misses = 0
         self.rejected: dict[str, int] = {}
         self.safe_since: float | None = None
@@ -146,7 +150,7 @@ class SimNode(Node):
             self._wall_start = now
             self._publish_step()
             return
-        if self.state == 'done':
+        if self.state in ('done', 'diverged'):
             return
         if self.params['mode'] == 'realtime':
             self._realtime_tick(now)
@@ -245,7 +249,14 @@ class SimNode(Node):
     def _advance(self, command: Command) -> None:
         sim = self.sim
         sim.apply(command)
-        sim.advance()
+        try:
+            sim.advance()
+        except DivergenceError as exc:
+            self.state, self.failure = 'diverged', str(exc)
+            self.get_logger().error(f'simulation stopped: {exc}')
+            self._publish_diagnostics()
+            self.exit_code, self.finished = 5, True
+            return
         contact = WrenchStamped()
         fill_wrench(contact, sim.time_ns, contract.TOOL_FRAME, sim.contact_wrench_tool())
         self.contact_pub.publish(contact)
@@ -307,7 +318,9 @@ class SimNode(Node):
         return 0 if first is None else self.sim.monitor.separations_after(first + SETTLE_WINDOW)
 
     def _publish_diagnostics(self) -> None:
-        if self.state == 'safe':
+        if self.state == 'diverged':
+            level, message = ERROR, self.failure
+        elif self.state == 'safe':
             level, message = ERROR, 'safe state: controller silent'
         elif self.deadline_misses:
             level, message = WARN, f'{self.deadline_misses} deadline misses'

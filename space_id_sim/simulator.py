@@ -17,6 +17,12 @@ from space_id_sim.sensors import SensorModel
 from space_id_sim.world import ContactSample, World
 
 SEPARATION_DISTANCE = 1e-3  # m: DESIGN.md's separation threshold
+MAX_PENETRATION = 0.01  # m: deeper than this, the contact model (and the run) is not credible
+
+
+class DivergenceError(RuntimeError):
+    """The physics produced a non-finite state or an implausible penetration; the message
+    names the step, the bodies and the value."""
 
 
 @dataclass
@@ -57,8 +63,9 @@ class Simulator:
     """Robot + target world driven at the control period by commands, measured with noise."""
 
     def __init__(self, scenario: Scenario, robot: RobotModel | None = None,
-                 integrator: str = 'midpoint') -> None:
+                 integrator: str = 'midpoint', max_penetration: float = MAX_PENETRATION) -> None:
         self.scenario = scenario
+        self.max_penetration = max_penetration
         self.robot = robot or load_robot_model()
         spec = scenario.target
         self.truth = TargetTruth(spec.mass, spec.com.copy(), spec.inertia.copy())
@@ -116,6 +123,7 @@ class Simulator:
         dt = self.scenario.physics_dt
         t0 = self.time
         samples = self.world.advance(tau, dt, self.scenario.substeps)
+        self._check(samples, t0)
         self.period_min_distance = min(s.fingertip_distance for s in samples)
         for i, sample in enumerate(samples):
             self.monitor.update(sample.fingertip_distance,
@@ -124,6 +132,28 @@ class Simulator:
         self.last_contact = samples[-1]
         self._applied_torque = self.joint_torque.copy()
         self._applied_wrench = self.base_wrench.copy()
+
+    def _check(self, samples, t0: float) -> None:
+        """Stop at a non-finite state or a penetration deeper than `max_penetration`."""
+        w = self.world
+        bad = []
+        for body, values in (('robot configuration', w.q), ('robot velocity', w.v),
+                             ('target configuration', w.q_target),
+                             ('target velocity', w.v_target)):
+            index = np.flatnonzero(~np.isfinite(values))
+            if index.size:
+                bad.append(f'{body} (component {int(index[0])} = {values[index[0]]})')
+        if bad:
+            raise DivergenceError(f'step {self.step_index} (t = {t0:.4f} s): non-finite '
+                                  + ', '.join(bad))
+        for i, sample in enumerate(samples):
+            if sample.distances.size and -sample.distances.min() > self.max_penetration:
+                k = int(np.argmin(sample.distances))
+                name = self.robot.spheres.names[int(w._order[k])]
+                raise DivergenceError(
+                    f'step {self.step_index} (t = {t0 + (i + 1) * self.scenario.physics_dt:.4f}'
+                    f' s): robot sphere {name} is {-sample.distances[k]:.4f} m inside the '
+                    f'target (bound {self.max_penetration} m)')
 
     def contact_wrench_tool(self) -> np.ndarray:
         """True total contact wrench on the robot at the end of the last period: [f, tau] in
