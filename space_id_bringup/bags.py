@@ -428,3 +428,107 @@ def bag_qos(path: str | Path) -> dict[str, list]:
             profiles = yaml.safe_load(profiles) or []
         result.setdefault(meta['name'], []).extend(profiles)
     return result
+
+
+# ---------------------------------------------------------------------- recovery
+@dataclass
+class BagContents:
+    """What a bag yielded: whether it was complete, and if not what could be recovered."""
+
+    path: Path
+    complete: bool
+    storage: str
+    counts: dict[str, int]
+    note: str  # one line for the user; empty for a complete bag
+
+
+def _raw_mcap(path: Path) -> list:
+    """Every message an unfinished (or cut) MCAP file still holds, in file order."""
+    from mcap.reader import NonSeekingReader
+
+    rows = []
+    for file in _mcap_files(path):
+        with file.open('rb') as stream:
+            reader = NonSeekingReader(stream, validate_crcs=False)
+            try:
+                for schema, channel, message in reader.iter_messages(log_time_order=False):
+                    rows.append((message.log_time, channel.topic,
+                                 schema.name if schema else '', bytes(message.data)))
+            except Exception:  # noqa: BLE001 - the cut: EndOfFile, a short record, ...
+                pass
+    return rows
+
+
+def _raw_sqlite(path: Path) -> list:
+    """Every committed message of an unfinished sqlite3 bag."""
+    import sqlite3
+
+    rows = []
+    for file in sorted(path.glob('*.db3')) if path.is_dir() else [path]:
+        connection = sqlite3.connect(f'file:{file}?mode=ro', uri=True)
+        try:
+            topics = {i: (name, kind) for i, name, kind in connection.execute(
+                'SELECT id, name, type FROM topics')}
+            for topic_id, stamp, data in connection.execute(
+                    'SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp'):
+                name, kind = topics[topic_id]
+                rows.append((stamp, name, kind, bytes(data)))
+        finally:
+            connection.close()
+    return rows
+
+
+def read_bag(path: str | Path, topics: set[str] | None = None
+             ) -> tuple[Iterator[tuple[str, str, int, object]], BagContents]:
+    """(messages, contents) of a bag, complete or not; only `topics` if given.
+
+    A closed bag is streamed with AnyReader. One without metadata.yaml (the recorder was
+    killed) or whose file was cut is recovered into memory: the MCAP chunks written before
+    the cut, or the sqlite3 rows committed; `contents.note` says what was recovered.
+    Messages come as (topic, msgtype, log time ns, deserialized message) in log-time order.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f'{path}: no such bag')
+    typestore = jazzy_typestore()
+    storage = 'mcap' if (path.suffix == '.mcap' or list(path.glob('*.mcap'))) else 'sqlite3'
+    note = ''
+    if (path / 'metadata.yaml').is_file():
+        try:
+            with AnyReader([path], default_typestore=typestore) as reader:
+                counts: dict[str, int] = {}
+                for c in reader.connections:
+                    counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
+
+            def stream():
+                with AnyReader([path], default_typestore=typestore) as reader:
+                    conns = [c for c in reader.connections
+                             if topics is None or c.topic in topics]
+                    if not conns:  # (an empty list would mean every connection)
+                        return
+                    for c, stamp, raw in reader.messages(connections=conns):
+                        yield c.topic, c.msgtype, stamp, reader.deserialize(raw, c.msgtype)
+
+            return stream(), BagContents(path, True, storage, dict(sorted(counts.items())), '')
+        except Exception as exc:  # noqa: BLE001 - rosbags raises many types for a cut file
+            note = f'unreadable as a closed bag ({type(exc).__name__}: {exc}); '
+    else:
+        note = 'not closed (no metadata.yaml: the recorder was killed); '
+    rows = _raw_mcap(path) if storage == 'mcap' else _raw_sqlite(path)
+    rows.sort(key=lambda row: row[0])
+    counts = {}
+    for _, topic, _, _ in rows:
+        counts[topic] = counts.get(topic, 0) + 1
+    last = f' up to log time {rows[-1][0] / 1e9:.3f} s' if rows else ''
+    note += f'recovered {len(rows)} messages{last} from the {storage} data written'
+
+    def recovered():
+        for stamp, topic, kind, data in rows:
+            if topics is not None and topic not in topics:
+                continue
+            try:
+                yield topic, kind, stamp, typestore.deserialize_cdr(data, kind)
+            except Exception:  # noqa: BLE001 - a message cut in the middle: skip it
+                continue
+
+    return recovered(), BagContents(path, False, storage, dict(sorted(counts.items())), note)

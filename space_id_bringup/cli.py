@@ -111,7 +111,10 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         result = estimate_bag(args.bag, noise=args.noise)
     except BagError as exc:
         raise CliError(str(exc)) from None
+    if result.note:
+        print(f'space-id: bag {args.bag}: {result.note}', file=sys.stderr)
     report = {'bag': str(args.bag), 'samples': result.samples, 'noise': result.noise,
+              'recovered': result.note or None,
               'rejected': result.rejected,
               **estimate_report(result.estimate, result.truth)}
     if result.truth is None and result.estimate is not None:

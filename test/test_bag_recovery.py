@@ -1,0 +1,143 @@
+"""Bags cut short and wrong bags (issue 6, item 4): a recording killed with SIGKILL or a
+truncated file is opened with a message saying what was recovered, and `space-id
+estimate` uses it; a bag without a needed topic, or of another robot, is refused naming
+what is wrong."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+
+import pytest
+from rosgraph import SideNode, free_domain, short_scenario
+from rosgraph_msgs.msg import Clock
+
+from space_id_bringup.bags import BagWriter, TopicSpec, read_bag
+from space_id_bringup.graph import Graph, private_environment
+from space_id_bringup.offline import BagError, estimate_bag
+from space_id_common import contract
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def _estimate_cli(bag):
+    return subprocess.run([sys.executable, '-m', 'space_id_bringup.cli', 'estimate',
+                           str(bag), '--json'], capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope='module')
+def bags(tmp_path_factory):
+    """One 8 s run recorded three times: kept (MCAP), killed (MCAP), killed (sqlite3)."""
+    tmp = tmp_path_factory.mktemp('recovery')
+    scenario = short_scenario(tmp, 8.0)
+    domain = free_domain()
+    side = SideNode('recovery_clock', domain)
+    clock = [0.0]
+    side.node.create_subscription(Clock, '/clock', lambda m: clock.__setitem__(
+        0, m.clock.sec + m.clock.nanosec * 1e-9), 10)
+    paths = {'kept': tmp / 'kept', 'killed': tmp / 'killed', 'killed_sqlite': tmp / 'sq'}
+    try:
+        with Graph(private_environment(domain), tmp / 'logs') as graph:
+            graph.start('contact_controller', {'scenario': str(scenario)})
+            for name, path in paths.items():
+                graph.log_dir.mkdir(parents=True, exist_ok=True)
+                storage = 'sqlite3' if 'sqlite' in name else 'mcap'
+                graph.start('bag_recorder', {'output': str(path), 'storage': storage})
+                graph.procs[name] = graph.procs.pop('bag_recorder')
+            graph.start('sim', {'scenario': str(scenario), 'wait_for_subscribers': 4})
+            graph.expected_exit.add('sim')
+            assert side.wait_for(lambda: clock[0] >= 5.0, 120), graph.tail('sim')
+            for name in ('killed', 'killed_sqlite'):
+                os.kill(graph.procs[name][0].pid, signal.SIGKILL)
+                graph.procs[name][0].wait()
+            graph.expected_exit |= {'killed', 'killed_sqlite'}
+            assert graph.wait('sim', 120) == 0
+            assert graph.interrupt('kept') == 0
+    finally:
+        side.close()
+    return {**paths, 'tmp': tmp, 'steps': 1600}
+
+
+@pytest.mark.parametrize('name', ['killed', 'killed_sqlite'])
+def test_a_killed_recording_is_recovered_and_estimated(bags, name):
+    bag = bags[name]
+    assert not (bag / 'metadata.yaml').exists()
+    result = _estimate_cli(bag)
+    assert result.returncode == 0, result.stderr
+    assert 'not closed' in result.stderr and 'recovered' in result.stderr
+    report = json.loads(result.stdout)
+    # flushed every second: the run up to the kill at 5 s minus at most a second or so
+    assert 600 <= report['samples'] < bags['steps']
+    assert report['estimate']['physical']
+
+
+def test_a_truncated_file_is_recovered(bags):
+    cut = bags['tmp'] / 'cut'
+    shutil.copytree(bags['kept'], cut)
+    mcap = next(cut.glob('*.mcap'))
+    size = mcap.stat().st_size
+    with mcap.open('r+b') as f:
+        f.truncate(size // 2)
+    messages, contents = read_bag(cut)
+    assert not contents.complete
+    assert 'unreadable as a closed bag' in contents.note and 'recovered' in contents.note
+    full = estimate_bag(bags['kept'])
+    part = estimate_bag(cut)
+    assert full.note == '' and part.note
+    assert 0 < part.samples < full.samples == bags['steps']
+
+
+def _copy(source, target, drop=(), rename_joints=False):
+    """A bag with the source's messages but some topics left out or joints renamed."""
+    messages, contents = read_bag(source)
+    from rclpy.serialization import serialize_message
+
+    with BagWriter(target) as writer:
+        for topic, msgtype, stamp, msg in messages:
+            if topic in drop:
+                continue
+            kind = contract.message_class(msgtype)
+            out = kind()
+            if topic == '/joint_states' and rename_joints:
+                msg.name = [f'other_{n}' for n in msg.name]
+            _fill(out, msg)
+            writer.add_topic(TopicSpec(topic, msgtype, contract.qos_dict(
+                contract.MEASUREMENT_QOS)))
+            writer.write(topic, stamp, serialize_message(out))
+
+
+def _fill(out, msg):
+    """Copy a rosbags message into an rclpy one, field by field."""
+    for field in out.get_fields_and_field_types():
+        value = getattr(msg, field)
+        target = getattr(out, field)
+        if hasattr(target, 'get_fields_and_field_types'):
+            _fill(target, value)
+        elif isinstance(target, list) and target and hasattr(target[0],
+                                                            'get_fields_and_field_types'):
+            continue
+        else:
+            try:
+                setattr(out, field, value.tolist() if hasattr(value, 'tolist') else value)
+            except (TypeError, AssertionError):
+                setattr(out, field, type(target)(value))
+
+
+def test_a_bag_without_a_needed_topic_is_refused_naming_it(bags):
+    bag = bags['tmp'] / 'no_target'
+    _copy(bags['kept'], bag, drop={'/target/odom', '/sim/markers', '/estimator/markers',
+                                   '/diagnostics', '/robot_description'})
+    with pytest.raises(BagError, match=r"missing topics \['/target/odom'\]"):
+        estimate_bag(bag)
+    result = _estimate_cli(bag)
+    assert result.returncode == 2 and '/target/odom' in result.stderr
+
+
+def test_a_bag_of_another_robot_is_refused_naming_its_joints(bags):
+    bag = bags['tmp'] / 'other_robot'
+    _copy(bags['kept'], bag, drop={'/sim/markers', '/estimator/markers', '/diagnostics',
+                                   '/robot_description'}, rename_joints=True)
+    with pytest.raises(BagError, match=r"joints \['other_joint1'.*are not this robot's"):
+        estimate_bag(bag)
