@@ -28,6 +28,8 @@ PARAMS = (
     Param('start_delay', 0.5, 'wall seconds after discovery before the first message',
           low=0.0),
     Param('start_timeout', 60.0, 'wall seconds to wait for readers; 0: forever', low=0.0),
+    Param('start', 0.0, 'log time (s) of the first message played', low=0.0),
+    Param('end', 0.0, 'log time (s) after which nothing is played; 0: the end'),
 )
 
 FLOW_BATCH = 2000  # messages between waits for acknowledgement at rate 0
@@ -68,7 +70,10 @@ class PlayerNode(Node):
             if c.topic not in self.pubs:
                 kind = contract.message_class(c.msgtype)
                 self.pubs[c.topic] = self.create_publisher(kind, c.topic, qos)
-        self._messages = self.reader.messages(connections=self.connections)
+        start_ns = int(self.params['start'] * 1e9)
+        stop_ns = int(self.params['end'] * 1e9) if self.params['end'] > 0 else None
+        self._messages = self.reader.messages(connections=self.connections, start=start_ns,
+                                              stop=stop_ns)
         self._created = time.monotonic()
         self._discovered = None
         self._start_wall = None

@@ -27,7 +27,9 @@ The result is projected onto physical rigid bodies; its covariance is the invers
 information about theta.
 """
 
+import pickle
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -46,6 +48,7 @@ N_UNKNOWN = N_THETA + 6
 ROW_SELECTIONS = ('all', 'contact_only')
 _H = slice(N_THETA, N_UNKNOWN)
 ROUGHNESS_GAIN = 0.02  # per sample, of the running mean square of the wrench's change
+SNAPSHOT_VERSION = 1
 WEIGHT_UPDATE_BLOCKS = 4  # blocks between updates of the estimate the weights come from
 
 
@@ -202,6 +205,44 @@ class MomentumEstimator:
         self._dt = 0.0
         self._theta_weights: np.ndarray | None = None
         self.stamp = 0.0
+
+    # ------------------------------------------------------------------ snapshots
+    def __getstate__(self) -> dict:
+        """Everything learnt so far, without the robot model (rebuilt on load)."""
+        state = {k: v for k, v in self.__dict__.items() if k not in ('robot', 'model', 'data')}
+        state['_last_base'] = None if self._last_base is None else self._last_base.homogeneous
+        block = dict(self._block.__dict__)
+        block['base'] = None if block['base'] is None else block['base'].homogeneous
+        state['_block'] = block
+        return state
+
+    def save(self, path: str | Path) -> None:
+        """Write a snapshot (atomically: a crash while saving keeps the previous one)."""
+        path = Path(path)
+        tmp = path.with_suffix(path.suffix + '.tmp')
+        with tmp.open('wb') as f:
+            pickle.dump({'version': SNAPSHOT_VERSION, 'estimator': self.__getstate__()}, f)
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path, robot: RobotModel) -> 'MomentumEstimator':
+        """An estimator that continues from a snapshot written by `save`."""
+        with Path(path).open('rb') as f:
+            snapshot = pickle.load(f)  # noqa: S301 - our own file
+        if snapshot.get('version') != SNAPSHOT_VERSION:
+            raise ValueError(f'{path}: snapshot version {snapshot.get("version")!r}, '
+                             f'expected {SNAPSHOT_VERSION}')
+        state = snapshot['estimator']
+        estimator = cls(robot, state['config'])
+        block = _Block()
+        block.__dict__.update(state.pop('_block'))
+        if block.base is not None:
+            block.base = pin.SE3(block.base)
+        last = state.pop('_last_base')
+        estimator.__dict__.update(state)
+        estimator._block = block
+        estimator._last_base = None if last is None else pin.SE3(last)
+        return estimator
 
     def _about_origin(self, wrench_world: np.ndarray) -> np.ndarray:
         return shift_to_origin(wrench_world, -self._origin)

@@ -8,6 +8,7 @@ JSON in the Trigger message; estimator/reset forgets every row.
 """
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -38,6 +39,8 @@ PARAMS = (
     Param('control_dt', 0.005, 'measurement period, s', low=1e-6),
     Param('block', 0.5, 's of samples averaged into one row', low=1e-6),
     Param('publish_period', 1.0, 'simulated seconds between published estimates', low=1e-3),
+    Param('state_file', '', 'snapshot of the estimator: loaded at start if it exists, written '
+          'at shutdown (a restart continues where it stopped); empty: none'),
 )
 
 
@@ -61,12 +64,24 @@ class EstimatorNode(Node):
         self.params = declare(self, PARAMS)
         preset = PRESETS[self.params['noise']]
         self.robot = load_robot_model()
+        self.state_file = Path(self.params['state_file']) if self.params['state_file'] \
+            else None
         try:
             config = EstimatorConfig(rows=self.params['rows'], block=self.params['block'],
                                      wrench_sigma=(preset.base_force, preset.base_torque))
-            self.estimator = MomentumEstimator(self.robot, config)
-        except ValueError as exc:
+            if self.state_file is not None and self.state_file.is_file():
+                self.estimator = MomentumEstimator.load(self.state_file, self.robot)
+                if self.estimator.config != config:
+                    raise ValueError(f'{self.state_file}: the snapshot was made with '
+                                     f'{self.estimator.config}, not {config}')
+                self.get_logger().info(
+                    f'resumed from {self.state_file}: {self.estimator.samples} samples, '
+                    f't = {self.estimator.stamp:.3f} s')
+            else:
+                self.estimator = MomentumEstimator(self.robot, config)
+        except (ValueError, OSError, EOFError) as exc:
             raise StartupError(str(exc)) from None
+        self.stale = 0
         self.exit_code = 0
         self.period_ns = to_ns(self.params['control_dt'])
         self.publish_ns = to_ns(self.params['publish_period'])
@@ -83,13 +98,17 @@ class EstimatorNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               contract.DIAGNOSTICS_QOS)
         self.stream = MeasurementStream(self, self.robot.joint_names, self.period_ns,
-                                        self._on_measurement, self.estimator.ingest_wrench)
+                                        self._on_measurement, self._on_wrench)
         self.create_service(Trigger, contract.SOLVE_SERVICE, self._on_solve)
         self.create_service(Trigger, contract.RESET_SERVICE, self._on_reset)
         self.get_logger().info('estimator ready')
 
     def _on_measurement(self, m: Measurement) -> None:
-        self.estimator.ingest(m)
+        try:
+            self.estimator.ingest(m)
+        except ValueError:  # not after the last sample (e.g. replayed after a resume)
+            self.stale += 1
+            return
         self._last = m
         ns = self.stream.last_stamp_ns
         if self._next_publish_ns is None:
@@ -97,6 +116,19 @@ class EstimatorNode(Node):
         if ns >= self._next_publish_ns:
             self._next_publish_ns += self.publish_ns
             self.publish(ns)
+
+    def _on_wrench(self, *sample) -> None:
+        try:
+            self.estimator.ingest_wrench(*sample)
+        except ValueError:
+            self.stale += 1
+
+    def close(self) -> None:
+        """Write the snapshot at shutdown (SIGINT, SIGTERM), if one is configured."""
+        if self.state_file is not None:
+            self.estimator.save(self.state_file)
+            self.get_logger().info(f'snapshot written to {self.state_file} '
+                                   f'({self.estimator.samples} samples)')
 
     def publish(self, ns: int) -> None:
         """Solve and publish the estimate, its covariance, markers and diagnostics."""
@@ -119,7 +151,7 @@ class EstimatorNode(Node):
     def _publish_diagnostics(self, ns: int, estimate: Estimate | None) -> None:
         e = self.estimator
         values = {'samples': e.samples, 'rows': e.rows, 'blocks': e.blocks, 'gaps': e.gaps,
-                  'impulse_only_samples': self.stream.partial,
+                  'impulse_only_samples': self.stream.partial, 'rejected_stale': self.stale,
                   **self.stream.counters()}
         if estimate is not None:
             values.update({'condition': estimate.condition, 'converged': estimate.converged,
