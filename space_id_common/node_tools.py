@@ -87,7 +87,11 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
         until: Callable[[Node], bool] | None = None) -> int:
     """Create the node, spin it until shutdown (Ctrl-C, SIGTERM, or `until(node)`), clean up;
     returns the exit status: 0, 2 for a start-up error, or the node's `exit_code`."""
-    rclpy.init(args=args if args is not None else sys.argv)
+    try:
+        rclpy.init(args=args if args is not None else sys.argv)
+    except Exception as exc:  # rcl refuses malformed --ros-args with its own error types
+        print(f'[space_id] error: command line: {str(exc).splitlines()[0]}', file=sys.stderr)
+        return 2
     signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     node = None
     code = 0
