@@ -1,0 +1,151 @@
+"""Bad messages to live nodes (issue 6, item 1, over DDS): each is refused and counted in
+/diagnostics with its reason, the node keeps running and takes the next good message."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rosgraph import SideNode, free_domain, short_scenario
+from sensor_msgs.msg import JointState
+from test_bad_messages import _measurement as clean_measurement
+
+from space_id_bringup.graph import Graph, private_environment
+from space_id_common import contract
+from space_id_common.conversions import command_messages, measurement_messages
+from space_id_common.diagnostics import values_of
+from space_id_common.measurements import Command
+from space_id_common.robot import load_robot_model
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+ROBOT = load_robot_model()
+
+
+def _diagnostics(side, suffix, store):
+    def receive(msg):
+        values = values_of(msg, suffix)
+        if values is not None:
+            with side.lock:
+                store.append(values)
+    side.node.create_subscription(DiagnosticArray, '/diagnostics', receive, 100)
+
+
+def _measurement_publishers(side):
+    kinds = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
+             contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
+    return kinds, {t: side.node.create_publisher(k, t, contract.MEASUREMENT_QOS)
+                   for t, k in kinds.items()}
+
+
+def _send(pubs, kinds, step, corrupt=None):
+    msgs = measurement_messages(clean_measurement(step), step * 5_000_000, ROBOT.joint_names,
+                                {t: k() for t, k in kinds.items()})
+    if corrupt:
+        corrupt(msgs)
+    for topic, msg in msgs.items():
+        pubs[topic].publish(msg)
+
+
+def _nan_joint(msgs):
+    msgs[contract.JOINT_STATES].position = [math.nan] + [0.0] * 5
+
+
+def _bad_quaternion(msgs):
+    msgs[contract.TARGET_ODOM].pose.pose.orientation.w = 3.0
+
+
+def _wrong_joints(msgs):
+    msgs[contract.JOINT_STATES].name = list(reversed(ROBOT.joint_names))
+
+
+@pytest.mark.parametrize('node', ['estimator', 'contact_controller'])
+def test_measurement_consumers_refuse_bad_input_and_keep_running(tmp_path, node):
+    domain = free_domain()
+    side = SideNode('bad_input', domain)
+    kinds, pubs = _measurement_publishers(side)
+    store = []
+    _diagnostics(side, f'/{node}', store)
+    scenario = short_scenario(tmp_path, 5.0)
+    try:
+        with Graph(private_environment(domain), tmp_path / 'logs') as graph:
+            params = {'scenario': str(scenario), 'diagnostics_period': 0.05} \
+                if node == 'contact_controller' else {'publish_period': 0.05}
+            graph.start(node, params)
+            assert side.wait_for(lambda: all(p.get_subscription_count() >= 1
+                                             for p in pubs.values()), 30)
+            time.sleep(0.5)
+            step = 0
+            for corrupt in (None, _nan_joint, None, _bad_quaternion, None, _wrong_joints):
+                for _ in range(5):
+                    _send(pubs, kinds, step, corrupt)
+                    step += 1
+            _send(pubs, kinds, step)  # a duplicate stamp
+            _send(pubs, kinds, step)
+            for _ in range(40):  # then good ones, so the node publishes its diagnostics
+                step += 1
+                _send(pubs, kinds, step)
+            assert side.wait_for(lambda: store and int(store[-1].get('rejected_not_finite', 0))
+                                 == 5 and int(store[-1].get('rejected_duplicate', 0)) >= 1, 30)
+            graph.check()  # still running
+            last = store[-1]
+    finally:
+        side.close()
+    assert int(last['rejected_quaternion']) == 5
+    assert int(last['rejected_joint_names']) == 5
+    accepted = int(last.get('samples', last.get('measurements', 0)))
+    assert accepted >= 30  # the good ones, before and after
+
+
+def test_sim_refuses_bad_commands_and_keeps_stepping(tmp_path):
+    domain = free_domain()
+    side = SideNode('bad_commands', domain)
+    joint_pub = side.node.create_publisher(JointState, contract.JOINT_COMMAND,
+                                           contract.COMMAND_QOS)
+    wrench_pub = side.node.create_publisher(WrenchStamped, contract.WRENCH_COMMAND,
+                                            contract.COMMAND_QOS)
+    stamps = []
+    side.node.create_subscription(JointState, contract.JOINT_STATES, lambda m: stamps.append(
+        m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), contract.MEASUREMENT_QOS)
+    for topic, kind in ((contract.BASE_ODOM, Odometry), (contract.BASE_WRENCH, WrenchStamped),
+                        (contract.TARGET_ODOM, Odometry)):  # the sim waits for every reader
+        side.node.create_subscription(kind, topic, lambda m: None, contract.MEASUREMENT_QOS)
+    store = []
+    _diagnostics(side, '/sim', store)
+    scenario = short_scenario(tmp_path, 5.0)
+    try:
+        with Graph(private_environment(domain), tmp_path / 'logs') as graph:
+            graph.start('sim', {'scenario': str(scenario), 'diagnostics_period': 0.01})
+            for k in range(20):
+                assert side.wait_for(lambda k=k: len(stamps) > k, 30), graph.tail('sim')
+                ns = stamps[k]
+                joint, wrench = JointState(), WrenchStamped()
+                command = Command(k, ns / 1e9, np.zeros(6), np.zeros(6))
+                command_messages(command, ns, ROBOT.joint_names, joint, wrench)
+                if k % 4 == 1:
+                    joint.effort = [math.inf] + [0.0] * 5
+                    joint_pub.publish(joint)  # refused: the step waits for a good one
+                    joint.effort = [0.0] * 6
+                if k % 4 == 2:
+                    bad = WrenchStamped()
+                    command_messages(command, ns, ROBOT.joint_names, JointState(), bad)
+                    bad.header.frame_id = 'world'
+                    wrench_pub.publish(bad)
+                if k % 4 == 3:
+                    old = JointState()
+                    command_messages(command, ns - 5_000_000, ROBOT.joint_names, old,
+                                     WrenchStamped())
+                    joint_pub.publish(old)  # a command for a step already done
+                joint_pub.publish(joint)
+                wrench_pub.publish(wrench)
+            assert side.wait_for(lambda: store and int(store[-1]['step']) >= 20, 30)
+            graph.check()
+            last = store[-1]
+    finally:
+        side.close()
+    assert int(last['rejected_not_finite']) == 5
+    assert int(last['rejected_frame']) == 5
+    assert int(last['rejected_stale']) >= 4
+    assert int(last['deadline_misses']) == 0
