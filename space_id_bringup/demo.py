@@ -53,6 +53,7 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
     env = private_environment(domain)
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = env['FASTRTPS_DEFAULT_PROFILES_FILE']
     import rclpy
     from rosgraph_msgs.msg import Clock
     from std_srvs.srv import Trigger

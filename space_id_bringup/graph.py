@@ -12,6 +12,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from space_id_common.node_tools import use_dds_profile
 from space_id_common.paths import config_dir
 
 NODES = {  # process name -> module with main()
@@ -34,6 +35,7 @@ def private_environment(domain: int | None = None) -> dict[str, str]:
                                else random.SystemRandom().randint(1, 101))
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.setdefault('PYTHONUNBUFFERED', '1')
+    use_dds_profile(env)
     return env
 
 

@@ -16,7 +16,14 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from space_id_common import contract
-from space_id_common.node_tools import STEADY, Param, StartupError, declare, run
+from space_id_common.node_tools import (
+    STEADY,
+    Param,
+    StartupError,
+    declare,
+    publish_reliably,
+    run,
+)
 
 PARAMS = (
     Param('bag', '', 'bag folder to play'),
@@ -32,7 +39,6 @@ PARAMS = (
     Param('end', 0.0, 'log time (s) after which nothing is played; 0: the end'),
 )
 
-FLOW_BATCH = 2000  # messages between waits for acknowledgement at rate 0
 ACK_TIMEOUT = 120.0  # s a reader may take to acknowledge what was sent
 
 SKIPPED = (contract.DIAGNOSTICS, contract.JOINT_COMMAND, contract.WRENCH_COMMAND)
@@ -116,13 +122,9 @@ class PlayerNode(Node):
             if rate > 0 and self._start_wall + (log_ns - self._start_log) / 1e9 / rate > \
                     time.monotonic():
                 return  # not due yet
-            self.pubs[connection.topic].publish(bytes(raw))
+            publish_reliably(self.pubs[connection.topic], bytes(raw))
             self.published += 1
             self._next = None
-            if rate == 0 and self.published % FLOW_BATCH == 0:
-                # as fast as the readers take them: let them catch up now and then, so the
-                # writers' histories stay bounded
-                self._wait_acked()
 
     def _wait_acked(self) -> None:
         for pub in self.pubs.values():

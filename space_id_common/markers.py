@@ -64,6 +64,8 @@ def sim_markers(stamp_ns: int, target: pin.SE3, size, fingertips: np.ndarray,
 def equivalent_box(mass: float, inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Edge lengths and axes (columns) of the homogeneous box with this mass and inertia
     about its centre; a non-physical inertia gives zero-length edges."""
+    if not (np.all(np.isfinite(inertia)) and np.isfinite(mass)):
+        return np.zeros(3), np.eye(3)
     moments, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
     if np.linalg.det(axes) < 0:
         axes[:, 0] = -axes[:, 0]

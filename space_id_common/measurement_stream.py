@@ -5,6 +5,7 @@ QoS, synchronises them by stamp and hands complete, checked Measurements to a ca
 Refused messages are counted by reason; nothing of a refused message reaches the core.
 """
 
+import time
 from collections import Counter
 from collections.abc import Callable
 
@@ -22,6 +23,9 @@ from space_id_common.conversions import (
 )
 from space_id_common.measurements import Measurement
 from space_id_common.sync import StampSynchronizer
+
+OVERLOAD_FACTOR = 3.0  # input above this multiple of the nominal rate is reported
+BUSY_LIMIT = 0.8  # share of wall time spent in the measurement callbacks
 
 TYPES = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
          contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
@@ -98,6 +102,42 @@ class MeasurementAssembler:
         return {f'rejected_{k}': v for k, v in sorted(out.items())}
 
 
+class InputRate:
+    """Measurements per wall second and the share of that second spent taking them, over
+    whole seconds. Input faster than `limit` times the nominal rate, or a node busy more
+    than `busy_limit` of the time (its queues are filling), is an overload."""
+
+    def __init__(self, nominal_hz: float, limit: float = OVERLOAD_FACTOR,
+                 busy_limit: float = BUSY_LIMIT) -> None:
+        self.nominal_hz, self.limit, self.busy_limit = nominal_hz, limit, busy_limit
+        self.rate = 0.0
+        self.busy = 0.0
+        self.overloaded_seconds = 0
+        self._start = time.monotonic()
+        self._count = 0
+        self._spent = 0.0
+
+    def tick(self) -> None:
+        self._count += 1
+
+    def spent(self, seconds: float) -> None:
+        self._spent += seconds
+        now = time.monotonic()
+        if now - self._start >= 1.0:
+            elapsed = now - self._start
+            self.rate, self.busy = self._count / elapsed, self._spent / elapsed
+            self.overloaded_seconds += int(self.overloaded)
+            self._start, self._count, self._spent = now, 0, 0.0
+
+    @property
+    def overloaded(self) -> bool:
+        return self.rate > self.limit * self.nominal_hz or self.busy > self.busy_limit
+
+    def values(self) -> dict:
+        return {'input_rate_hz': round(self.rate, 1), 'busy': round(self.busy, 3),
+                'overloaded': self.overloaded, 'overloaded_seconds': self.overloaded_seconds}
+
+
 class MeasurementStream(MeasurementAssembler):
     """The assembler fed by subscriptions of `node` to the four measurement topics."""
 
@@ -105,11 +145,19 @@ class MeasurementStream(MeasurementAssembler):
                  on_measurement: Callable[[Measurement], None],
                  on_wrench: Callable | None = None) -> None:
         super().__init__(joint_names, period_ns, on_measurement, node.get_logger(), on_wrench)
+        self.input = InputRate(1e9 / period_ns)
         for topic, kind in TYPES.items():
             node.create_subscription(kind, topic, self._callback(topic),
                                      contract.MEASUREMENT_QOS)
 
     def _callback(self, topic: str):
         def receive(msg) -> None:
+            start = time.perf_counter()
+            if topic == contract.JOINT_STATES:
+                self.input.tick()
             self.add(topic, msg)
+            self.input.spent(time.perf_counter() - start)
         return receive
+
+    def counters(self) -> dict:
+        return {**super().counters(), **self.input.values()}

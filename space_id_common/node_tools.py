@@ -4,6 +4,7 @@ errors, signal handling and the main loop (the shape of ros2/demos demo_nodes_py
 import os
 import signal
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -70,6 +71,15 @@ def scenario_from_parameter(value: str) -> Scenario:
         raise StartupError(str(exc)) from None
 
 
+def use_dds_profile(env: dict | None = None) -> None:
+    """Point Fast DDS at config/fastdds.xml (10 ms heartbeats for reliable writers) unless
+    the caller chose a profile; must run before rclpy.init."""
+    from space_id_common.paths import config_dir
+
+    env = os.environ if env is None else env
+    env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(config_dir() / 'fastdds.xml'))
+
+
 def _executor():
     """rclpy's C++ events executor (a fraction of the per-callback cost of the Python
     one; README, "Node graph"), unless SPACE_ID_EXECUTOR=single asks for the classic one."""
@@ -87,6 +97,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
         until: Callable[[Node], bool] | None = None) -> int:
     """Create the node, spin it until shutdown (Ctrl-C, SIGTERM, or `until(node)`), clean up;
     returns the exit status: 0, 2 for a start-up error, or the node's `exit_code`."""
+    use_dds_profile()
     try:
         rclpy.init(args=args if args is not None else sys.argv)
     except Exception as exc:  # rcl refuses malformed --ros-args with its own error types
@@ -116,3 +127,24 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def publish_reliably(publisher, msg, timeout: float = 30.0) -> int:
+    """Publish on a reliable keep-all writer whose readers may be behind: when the writer's
+    history is full the middleware refuses the sample; wait and try again (back-pressure
+    slows the source down instead of losing samples). Returns the number of retries."""
+    from rclpy._rclpy_pybind11 import RCLError
+
+    deadline = None
+    retries = 0
+    while True:
+        try:
+            publisher.publish(msg)
+            return retries
+        except RCLError:
+            now = time.monotonic()
+            deadline = deadline or now + timeout
+            if now > deadline:
+                raise
+            retries += 1
+            time.sleep(0.001)

@@ -81,7 +81,8 @@ class ControllerNode(Node):
                   'measurements': self.stream.accepted, **self.stream.counters()}
         if self.failure:
             level, message = ERROR, self.failure
-        elif status.saturated or any(k.startswith('rejected') for k in values):
+        elif status.saturated or self.stream.input.overloaded or any(
+                k.startswith('rejected') for k in values):
             level, message = WARN, status.phase
         else:
             level, message = OK, status.phase

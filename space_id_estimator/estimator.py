@@ -470,12 +470,15 @@ class MomentumEstimator:
             x = np.linalg.lstsq(a, self.vector, rcond=None)[0]
         theta_lin = x[:N_THETA]
         info = self._theta_information(a)
+        if not (np.all(np.isfinite(theta_lin)) and np.all(np.isfinite(info))):
+            return None  # nothing identifiable yet (e.g. no excitation at all)
         theta = theta_lin if is_physical(theta_lin) else project(theta_lin, info)[0]
         if not (np.all(np.isfinite(theta)) and is_physical(theta)):
             # the projection failed in the information metric (a wild early solution):
             # project in a plain metric instead, never publish a non-physical body
-            theta = project(np.where(np.isfinite(theta_lin), theta_lin, 0.0),
-                            np.eye(N_THETA))[0]
+            theta = project(theta_lin, np.eye(N_THETA))[0]
+        if not (np.all(np.isfinite(theta)) and is_physical(theta)):
+            return None
         scale = np.sqrt(np.maximum(np.abs(np.diag(info)), 1e-300))
         eig = np.linalg.eigvalsh(info / np.outer(scale, scale))
         condition = float(eig[-1] / max(eig[0], 1e-300))

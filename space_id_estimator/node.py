@@ -82,6 +82,7 @@ class EstimatorNode(Node):
         except (ValueError, OSError, EOFError) as exc:
             raise StartupError(str(exc)) from None
         self.stale = 0
+        self.numerical_failures = 0
         self.exit_code = 0
         self.period_ns = to_ns(self.params['control_dt'])
         self.publish_ns = to_ns(self.params['publish_period'])
@@ -131,7 +132,16 @@ class EstimatorNode(Node):
                                    f'({self.estimator.samples} samples)')
 
     def publish(self, ns: int) -> None:
-        """Solve and publish the estimate, its covariance, markers and diagnostics."""
+        """Solve and publish the estimate, its covariance, markers and diagnostics; a
+        numerical failure of one solve is counted, never fatal (the rows are kept)."""
+        try:
+            self._publish(ns)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+            self.numerical_failures += 1
+            self.get_logger().error(f'solve at {ns / 1e9:.3f} s failed: {exc}',
+                                    throttle_duration_sec=5.0)
+
+    def _publish(self, ns: int) -> None:
         estimate = self.estimator.solve()
         self.latest = estimate
         if estimate is not None:
@@ -152,19 +162,26 @@ class EstimatorNode(Node):
         e = self.estimator
         values = {'samples': e.samples, 'rows': e.rows, 'blocks': e.blocks, 'gaps': e.gaps,
                   'impulse_only_samples': self.stream.partial, 'rejected_stale': self.stale,
+                  'numerical_failures': self.numerical_failures,
                   **self.stream.counters()}
         if estimate is not None:
             values.update({'condition': estimate.condition, 'converged': estimate.converged,
                            'physical': estimate.physical, 'chi2_dof': estimate.chi2_dof,
                            'mass': estimate.mass, 'mass_std': float(estimate.std[0])})
         converged = estimate is not None and estimate.converged
-        level = OK if converged else WARN
+        level = OK if converged and not self.stream.input.overloaded else WARN
         message = 'converged' if converged else 'not converged'
+        if self.stream.input.overloaded:
+            message += f', input overload ({self.stream.input.rate:.0f} Hz)'
         self.diag_pub.publish(diagnostic_array(ns, self.get_fully_qualified_name(),
                                                'space_id_estimator', level, message, values))
 
     def _on_solve(self, request, response):
-        estimate = self.estimator.solve()
+        try:
+            estimate = self.estimator.solve()
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            response.success, response.message = False, json.dumps({'error': str(exc)})
+            return response
         response.success = estimate is not None
         response.message = estimate_json(estimate, self.estimator.samples,
                                          self.stream.last_stamp_ns)

@@ -33,7 +33,14 @@ from space_id_common.conversions import (
 )
 from space_id_common.diagnostics import ERROR, OK, WARN, diagnostic_array
 from space_id_common.measurements import Command
-from space_id_common.node_tools import STEADY, Param, declare, run, scenario_from_parameter
+from space_id_common.node_tools import (
+    STEADY,
+    Param,
+    declare,
+    publish_reliably,
+    run,
+    scenario_from_parameter,
+)
 from space_id_common.robot import load_robot_model, urdf_path
 from space_id_common.timebase import split, to_ns
 from space_id_sim.simulator import DivergenceError, Simulator
@@ -91,6 +98,7 @@ class SimNode(Node):
         self._next_diagnostics_ns = 0
         self._wall_start = None
         self.overruns = 0
+        self.backpressure = 0  # publishes retried because a reader was behind
 
         self._msgs = {contract.JOINT_STATES: JointState(), contract.BASE_ODOM: Odometry(),
                       contract.BASE_WRENCH: WrenchStamped(),
@@ -274,7 +282,7 @@ class SimNode(Node):
         m = sim.measure()
         measurement_messages(m, ns, self.joint_names, self._msgs)
         for topic, msg in self._msgs.items():
-            self.pubs[topic].publish(msg)
+            self.backpressure += publish_reliably(self.pubs[topic], msg)
         self._published_at = time.monotonic()
         period = self.params['marker_period']
         if period > 0 and ns >= self._next_marker_ns:
@@ -304,7 +312,7 @@ class SimNode(Node):
                 'scenario':
                 self.scenario.name, 'sim_time': sim.time, 'step': sim.step_index,
                 'steps': self.scenario.steps, 'deadline_misses': self.deadline_misses,
-                'overruns': self.overruns,
+                'overruns': self.overruns, 'backpressure_retries': self.backpressure,
                 'real_time_factor': sim.time / wall if wall > 0 else 0.0,
                 'impacts': sim.monitor.impacts, 'separations': sim.monitor.separations,
                 'separations_after_settle': self._separations_after_settle(),

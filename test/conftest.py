@@ -15,6 +15,9 @@ import pytest
 if not os.environ.get('SPACE_ID_KEEP_DOMAIN'):
     os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 101))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+# the graph's Fast DDS profile (10 ms heartbeats), as the nodes themselves use it
+os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
+                      str(Path(__file__).resolve().parent.parent / 'config' / 'fastdds.xml'))
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
