@@ -397,7 +397,7 @@ def test_exception_in_with_block_keeps_the_bag(tmp_path, storage):
     assert [m.clock.nanosec for _, _, _, m in read_messages(path)] == list(range(10))
 
 
-class _StopError(Exception):
+class _StopError(BaseException):  # as KeyboardInterrupt: no `except Exception` hides it
     pass
 
 

@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 import pytest
+from streams import record_measurements
 
 from space_id_bringup.closed_loop import estimator_config, run_closed_loop
 from space_id_bringup.plots import truth_parameters
@@ -69,20 +70,10 @@ def clean_stream(repo_root):
                        noise='none', duration=20.0)
     robot = load_robot_model()
 
-    class Recorder:
-        samples = []
-
-        def ingest(self, m, in_contact):
-            self.samples.append((m, in_contact))
-
-        def solve(self):
-            return None
-
-    recorder = Recorder()
-    result = run_closed_loop(scenario, robot, estimator=recorder, progress=False)
+    samples, result = record_measurements(scenario, robot)
     theta = pin.Inertia(result.truth.mass, np.asarray(result.truth.com),
                         np.asarray(result.truth.inertia)).toDynamicParameters()
-    return robot, recorder.samples, theta, result.truth
+    return robot, samples, theta, result.truth
 
 
 def _noisy(samples, preset, seed, wrench=True):

@@ -9,8 +9,8 @@ import pytest
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
+from streams import record_measurements
 
-from space_id_bringup.closed_loop import run_closed_loop
 from space_id_bringup.plots import truth_parameters
 from space_id_common import contract
 from space_id_common.conversions import measurement_messages
@@ -30,19 +30,9 @@ def stream(repo_root):
                        duration=30.0)
     robot = load_robot_model()
 
-    class Recorder:
-        samples = []
-
-        def ingest(self, m, in_contact):
-            self.samples.append(m)
-
-        def solve(self):
-            return None
-
-    recorder = Recorder()
-    result = run_closed_loop(scenario, robot, estimator=recorder, progress=False)
+    samples, result = record_measurements(scenario, robot)
     groups = []
-    for m in recorder.samples:
+    for m, _ in samples:
         msgs = {contract.JOINT_STATES: JointState(), contract.BASE_ODOM: Odometry(),
                 contract.BASE_WRENCH: WrenchStamped(), contract.TARGET_ODOM: Odometry()}
         groups.append(measurement_messages(m, to_ns(m.stamp), robot.joint_names, msgs))

@@ -14,9 +14,9 @@ from rclpy.serialization import serialize_message
 from rosgraph import SideNode, free_domain, short_scenario
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
+from streams import record_measurements
 
 from space_id_bringup.bags import BagWriter, TopicSpec
-from space_id_bringup.closed_loop import run_closed_loop
 from space_id_bringup.graph import Graph, private_environment
 from space_id_bringup.offline import estimate_bag
 from space_id_common import contract
@@ -33,17 +33,7 @@ def write_measurement_bag(path, scenario_path) -> int:
     scenario = load_scenario(scenario_path)
     robot = load_robot_model()
 
-    class Recorder:
-        samples = []
-
-        def ingest(self, m, in_contact):
-            self.samples.append(m)
-
-        def solve(self):
-            return None
-
-    recorder = Recorder()
-    run_closed_loop(scenario, robot, estimator=recorder, progress=False)
+    samples, _ = record_measurements(scenario, robot)
     kinds = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
              contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
     with BagWriter(path) as writer:
@@ -51,13 +41,13 @@ def write_measurement_bag(path, scenario_path) -> int:
             if topic.name in kinds:
                 writer.add_topic(TopicSpec('/' + topic.name, topic.msgtype,
                                            contract.qos_dict(topic.qos)))
-        for m in recorder.samples:
+        for m, _ in samples:
             ns = to_ns(m.stamp)
             msgs = measurement_messages(m, ns, robot.joint_names,
                                         {t: k() for t, k in kinds.items()})
             for topic, msg in msgs.items():
                 writer.write('/' + topic, ns, serialize_message(msg))
-    return len(recorder.samples)
+    return len(samples)
 
 
 def _solve(side):
