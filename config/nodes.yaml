@@ -12,6 +12,7 @@ sim:
     start_delay: 0.5         # wall s between discovering the graph and step 0
     wait_for_subscribers: 1  # readers of every measurement topic before step 0
     start_timeout: 60.0      # wall s; 0: forever
+    wait_for_all_readers: 0  # readers of /clock, sim/contact, sim/markers too (a recorder)
     marker_period: 0.1       # simulated s; 0: no markers
     diagnostics_period: 1.0  # simulated s
     brake_damping: 2000.0    # N m s/rad, arm joint brakes in the safe state
@@ -23,6 +24,8 @@ contact_controller:
     use_sim_time: true
     scenario: paper_cube     # its controller section gives the gains
     diagnostics_period: 1.0
+    wait_for_command_readers: 1  # sim (2 with a recorder) before the first command
+    start_timeout: 60.0
 
 estimator:
   ros__parameters:

@@ -35,7 +35,8 @@ def generate_launch_description() -> LaunchDescription:
     nodes = [
         Node(package='space_id', executable='contact_controller_node',
              name='contact_controller', namespace=namespace,
-             parameters=[params, sim_time, {'scenario': scenario}]),
+             parameters=[params, sim_time, {'scenario': scenario,
+                                            'wait_for_command_readers': 2}]),
         Node(package='space_id', executable='estimator_node', name='estimator',
              namespace=namespace,
              parameters=[params, sim_time, {'noise': LaunchConfiguration('noise')}]),
@@ -45,6 +46,6 @@ def generate_launch_description() -> LaunchDescription:
                                             'storage': LaunchConfiguration('storage')}]),
         Node(package='space_id', executable='sim_node', name='sim', namespace=namespace,
              parameters=[params, {'scenario': scenario, 'mode': LaunchConfiguration('mode'),
-                                  'wait_for_subscribers': 3}]),
+                                  'wait_for_subscribers': 3, 'wait_for_all_readers': 1}]),
     ]
     return LaunchDescription(arguments + nodes)

@@ -71,13 +71,15 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
     try:
         with Graph(env, out / 'logs') as graph:
             common = {'use_sim_time': True}
-            graph.start('contact_controller', {**common, 'scenario': str(path)}, namespace)
+            graph.start('contact_controller', {**common, 'scenario': str(path),
+                                               'wait_for_command_readers': 2}, namespace)
             graph.start('estimator', {**common, 'noise': scenario.noise,
                                       'control_dt': scenario.control_dt}, namespace)
             graph.start('bag_recorder', {**common, 'output': str(bag), 'storage': storage},
                         namespace)
             graph.start('sim', {'scenario': str(path), 'mode': mode,
-                                'wait_for_subscribers': 3}, namespace)
+                                'wait_for_subscribers': 3, 'wait_for_all_readers': 1},
+                        namespace)
             graph.expected_exit.add('sim')
             while graph.alive('sim'):
                 rclpy.spin_once(node, timeout_sec=0.1)

@@ -39,6 +39,7 @@ PARAMS = (
     Param('end', 0.0, 'log time (s) after which nothing is played; 0: the end'),
 )
 
+FLOW_BATCH = 400  # messages between waits for acknowledgement at rate 0
 ACK_TIMEOUT = 120.0  # s a reader may take to acknowledge what was sent
 
 SKIPPED = (contract.DIAGNOSTICS, contract.JOINT_COMMAND, contract.WRENCH_COMMAND)
@@ -125,6 +126,10 @@ class PlayerNode(Node):
             publish_reliably(self.pubs[connection.topic], bytes(raw))
             self.published += 1
             self._next = None
+            if rate == 0 and self.published % FLOW_BATCH == 0:
+                # as fast as the readers take them, but all readers together: each topic is
+                # its own reader, and one far behind the others makes a synchroniser wait
+                self._wait_acked()
 
     def _wait_acked(self) -> None:
         for pub in self.pubs.values():

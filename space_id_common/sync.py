@@ -1,34 +1,27 @@
 """Exact-stamp synchronisation of several topics (message_filters is not available here).
 
 Messages are grouped by stamp and released strictly in increasing stamp order: the oldest
-waiting group as soon as every topic has delivered for it, or, incomplete, once it has
-waited `lag` seconds of wall time with newer groups behind it, or when more than
-`max_pending` groups wait. The topics are separate readers, so one may run well behind the
-others (a bag replayed at full speed): waiting for it costs nothing but delay, and a
-message really lost on one topic must not hide the others of its stamp (the estimator
-still needs that step's base wrench). A message older than or
+waiting group as soon as every topic has delivered for it, or, incomplete, as soon as
+every topic it lacks has delivered a later stamp (each topic arrives in order, so the
+missing message will not come), or when more than `max_pending` groups wait. The topics
+are separate readers, so one may run well behind the others (a bag replayed at full speed):
+waiting for it costs only delay; and a message really lost on one topic does not hide the
+others of its stamp (the estimator still needs that step's base wrench). A message older than or
 equal to the last one of its topic is refused (duplicate or out of order), one for a
 stamp already released is refused as stale, and at most `max_pending` groups wait:
 memory stays bounded under any input.
 """
 
-import time
 from collections import Counter
-
-DEFAULT_LAG = 1.0  # s of wall time an incomplete group may hold the ones behind it
 
 
 class StampSynchronizer:
     """Collects messages per (stamp, topic); returns the groups it releases."""
 
-    def __init__(self, topics: tuple[str, ...], max_pending: int = 1000,
-                 lag: float = DEFAULT_LAG, clock=time.monotonic) -> None:
+    def __init__(self, topics: tuple[str, ...], max_pending: int = 5000) -> None:
         self.topics = tuple(topics)
         self.max_pending = max_pending
-        self.lag = lag
-        self._clock = clock
         self._pending: dict[int, dict] = {}
-        self._seen: dict[int, float] = {}  # wall time each waiting group was started
         self._last: dict[str, int] = {}
         self._released = -1
         self.rejected: Counter = Counter()
@@ -44,28 +37,21 @@ class StampSynchronizer:
             self.rejected['stale'] += 1
             return []
         self._last[topic] = stamp_ns
-        if stamp_ns not in self._pending:
-            self._pending[stamp_ns] = {}
-            self._seen[stamp_ns] = self._clock()
-        self._pending[stamp_ns][topic] = msg
+        self._pending.setdefault(stamp_ns, {})[topic] = msg
         out = []
-        now = None
         while self._pending:
             oldest = min(self._pending)
             group = self._pending[oldest]
             if len(group) < len(self.topics) and len(self._pending) <= self.max_pending:
-                now = self._clock() if now is None else now
-                if len(self._pending) == 1 or now - self._seen[oldest] < self.lag:
-                    break
+                if any(self._last.get(t, -1) <= oldest for t in self.topics if t not in group):
+                    break  # a topic it lacks may still deliver it
             out.append((oldest, self._pending.pop(oldest)))
-            del self._seen[oldest]
             self._released = oldest
         return out
 
     def flush(self) -> list[tuple[int, dict]]:
         """Release every waiting group (end of a bag)."""
         out = [(stamp, self._pending.pop(stamp)) for stamp in sorted(self._pending)]
-        self._seen.clear()
         if out:
             self._released = out[-1][0]
         return out
@@ -74,4 +60,3 @@ class StampSynchronizer:
         self._pending.clear()
         self._last.clear()
         self._released = -1
-        self._seen.clear()

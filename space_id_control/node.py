@@ -6,6 +6,8 @@ the measurement time they answer. The gains come from the scenario's controller 
 as in the in-process loop, so both give the same commands.
 """
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
@@ -25,6 +27,9 @@ from space_id_control.kinematics import ArmLimitError
 PARAMS = (
     Param('scenario', 'paper_cube', 'scenario YAML whose controller section gives the gains'),
     Param('diagnostics_period', 1.0, 'simulated seconds between diagnostics', low=0.01),
+    Param('wait_for_command_readers', 1, 'readers of each command topic (sim, recorder) to '
+          'wait for before the first command, so that none of them misses it', low=0),
+    Param('start_timeout', 60.0, 'wall seconds to wait for them', low=0.0),
 )
 
 
@@ -50,7 +55,21 @@ class ControllerNode(Node):
                                         to_ns(self.scenario.control_dt), self._on_measurement)
         self._joint_msg, self._wrench_msg = JointState(), WrenchStamped()
         self._next_diagnostics_ns = 0
+        self._readers_matched = False
         self.get_logger().info(f'controller for {self.scenario.name} ready')
+
+    def _wait_for_readers(self) -> None:
+        """Before the first command: every command topic has its readers matched (a
+        reliable volatile writer keeps nothing for readers that match later)."""
+        wanted = self.params['wait_for_command_readers']
+        deadline = time.monotonic() + self.params['start_timeout']
+        while not all(p.get_subscription_count() >= wanted
+                      for p in (self.joint_pub, self.wrench_pub)):
+            if time.monotonic() > deadline:
+                self.get_logger().warn(f'fewer than {wanted} readers of the commands')
+                break
+            time.sleep(0.01)  # discovery runs on the middleware's threads
+        self._readers_matched = True
 
     def _on_measurement(self, m: Measurement) -> None:
         if self.failure is not None:
@@ -64,6 +83,8 @@ class ControllerNode(Node):
             self.get_logger().error(f'stopped commanding: {exc}')
             self._publish_diagnostics(ns)
             return
+        if not self._readers_matched:
+            self._wait_for_readers()
         command_messages(command, ns, self.robot.joint_names, self._joint_msg,
                          self._wrench_msg)
         self.joint_pub.publish(self._joint_msg)

@@ -60,6 +60,8 @@ PARAMS = (
     Param('wait_for_subscribers', 1, 'readers of joint_states to wait for before step 0 '
           '(controller, estimator, recorder)', low=0),
     Param('start_timeout', 60.0, 'wall seconds to wait for the graph; 0: forever', low=0.0),
+    Param('wait_for_all_readers', 0, 'readers of /clock, sim/contact and sim/markers too '
+          '(a recorder) to wait for before step 0', low=0),
     Param('marker_period', 0.1, 'simulated seconds between marker arrays; 0: none', low=0.0),
     Param('diagnostics_period', 1.0, 'simulated seconds between diagnostics', low=0.01),
     Param('brake_damping', 2000.0, 'N m s/rad of the arm joint brakes in the safe state',
@@ -137,7 +139,10 @@ class SimNode(Node):
 
     def _graph_ready(self) -> bool:
         wanted = self.params['wait_for_subscribers']
+        others = self.params['wait_for_all_readers']
         return (all(self.pubs[t].get_subscription_count() >= wanted for t in self.pubs)
+                and all(p.get_subscription_count() >= others
+                        for p in (self.clock_pub, self.contact_pub, self.marker_pub))
                 and all(sub.get_publisher_count() >= 1 for sub in self.command_subs))
 
     def _on_timer(self) -> None:

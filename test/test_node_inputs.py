@@ -71,7 +71,8 @@ def test_measurement_consumers_refuse_bad_input_and_keep_running(tmp_path, node)
     scenario = short_scenario(tmp_path, 5.0)
     try:
         with Graph(private_environment(domain), tmp_path / 'logs') as graph:
-            params = {'scenario': str(scenario), 'diagnostics_period': 0.05} \
+            params = {'scenario': str(scenario), 'diagnostics_period': 0.05,
+                      'wait_for_command_readers': 0} \
                 if node == 'contact_controller' else {'publish_period': 0.05}
             graph.start(node, params)
             assert side.wait_for(lambda: all(p.get_subscription_count() >= 1
