@@ -88,8 +88,13 @@ def test_measurement_consumers_refuse_bad_input_and_keep_running(tmp_path, node)
             for _ in range(40):  # then good ones, so the node publishes its diagnostics
                 step += 1
                 _send(pubs, kinds, step)
-            assert side.wait_for(lambda: store and int(store[-1].get('rejected_not_finite', 0))
-                                 == 5 and int(store[-1].get('rejected_duplicate', 0)) >= 1, 30)
+            def settled():
+                last = store[-1] if store else {}
+                accepted = int(last.get('samples', last.get('measurements', 0)))
+                return (int(last.get('rejected_not_finite', 0)) == 5 and accepted >= 30
+                        and int(last.get('rejected_duplicate', 0)) >= 1)
+
+            assert side.wait_for(settled, 30)
             graph.check()  # still running
             last = store[-1]
     finally:
