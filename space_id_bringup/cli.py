@@ -85,8 +85,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from space_id_bringup.demo import run_demo
     from space_id_bringup.graph import GraphError
 
-    scenario = _load(args.scenario)
-    del scenario  # validated before any process starts
+    _load(args.scenario)  # validated before any process starts
     try:
         report = run_demo(args.scenario, Path(args.out) if args.out else None, args.storage,
                           args.mode, args.namespace, progress=not args.json)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from space_id_bringup.bags import read_bag
 from space_id_bringup.closed_loop import Progress, estimate_report
 from space_id_bringup.graph import Graph, GraphError, private_environment, wait_for_samples
 from space_id_bringup.offline import estimate_bag
@@ -26,16 +27,12 @@ AGREEMENT = 1e-9  # relative difference allowed between the live and the offline
 
 def _sim_status(bag: Path) -> dict:
     """The last diagnostics the sim published, from the bag."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
     last = {}
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        conns = [c for c in reader.connections if c.topic == contract.DIAGNOSTICS]
-        for c, _, raw in reader.messages(connections=conns):
-            for status in reader.deserialize(raw, c.msgtype).status:
-                if status.name.endswith('/sim'):
-                    last = {kv.key: kv.value for kv in status.values}
+    messages, _ = read_bag(bag, topics={contract.DIAGNOSTICS})
+    for _, _, _, msg in messages:
+        for status in msg.status:
+            if status.name.endswith('/sim'):
+                last = {kv.key: kv.value for kv in status.values}
     return last
 
 

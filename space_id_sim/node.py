@@ -32,6 +32,7 @@ from space_id_common.conversions import (
     wrench_command_from_message,
 )
 from space_id_common.diagnostics import ERROR, OK, WARN, diagnostic_array
+from space_id_common.markers import sim_markers
 from space_id_common.measurements import Command
 from space_id_common.node_tools import (
     STEADY,
@@ -298,8 +299,6 @@ class SimNode(Node):
             self._publish_diagnostics()
 
     def _publish_markers(self, ns: int, m) -> None:
-        from space_id_common.markers import sim_markers
-
         world = self.sim.world
         target = pin.XYZQUATToSE3(np.concatenate([m.target_position, m.target_orientation]))
         model, data = world.model, world.data
