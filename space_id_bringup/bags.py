@@ -262,7 +262,8 @@ class BagWriter:
 
         Safe from a signal handler, also one that interrupts write() or close() itself:
         the handler's call waits for the writer thread, which needs nothing from the
-        interrupted code. Messages still handed to write() afterwards are dropped.
+        interrupted code. A write() it interrupted past its open check is dropped;
+        later ones raise RuntimeError.
         """
         if not self._closed:
             self._closed = True

@@ -397,29 +397,25 @@ def test_exception_in_with_block_keeps_the_bag(tmp_path, storage):
     assert [m.clock.nanosec for _, _, _, m in read_messages(path)] == list(range(10))
 
 
-class _StopError(BaseException):  # as KeyboardInterrupt: no `except Exception` hides it
-    pass
-
-
 @pytest.mark.parametrize('storage', STORAGES)
 def test_close_from_signal_handler(tmp_path, storage):
-    """A handler that closes the bag at a random point of a busy write loop, then unwinds
-    the loop with an exception: the bag is complete and holds exactly `counts`."""
+    """A signal handler closes the bag at a random point of a busy write loop: the bag is
+    complete, holds exactly `counts`, and the loop's next write is refused.
+
+    The handler only closes, as the nodes' handlers do (they shut rclpy down). An exception
+    raised from a Python signal handler is not a reliable way to stop a loop: the handler
+    may run inside a gc callback or a finaliser, where the exception is discarded.
+    """
     path = tmp_path / 'bag'
     writer = BagWriter(path, storage)
     writer.add_topic(JOINTS)
     data = serialize_message(_joint_state(1, T0))
-
-    def handler(signum, frame):
-        writer.close()
-        raise _StopError
-
-    previous = signal.signal(signal.SIGALRM, handler)
+    previous = signal.signal(signal.SIGALRM, lambda signum, frame: writer.close())
     written = 0
     try:
         signal.setitimer(signal.ITIMER_REAL, 0.05)
         deadline = time.monotonic() + 5.0
-        with pytest.raises(_StopError):
+        with pytest.raises(RuntimeError, match='closed'):
             while time.monotonic() < deadline:
                 writer.write(JOINTS.name, T0 + written, data)
                 written += 1
@@ -428,12 +424,10 @@ def test_close_from_signal_handler(tmp_path, storage):
         signal.signal(signal.SIGALRM, previous)
     assert writer.closed
     counts = writer.counts
-    assert 0 < counts[JOINTS.name] <= written + 1
+    assert 0 < counts[JOINTS.name] <= written + 1  # the signal may land before the += 1
     assert topic_counts(path) == counts
     if storage == 'mcap':
         assert mcap_topic_counts(path) == counts
-    with pytest.raises(RuntimeError, match='closed'):
-        writer.write(JOINTS.name, 0, data)
 
 
 _CHILD = textwrap.dedent("""
