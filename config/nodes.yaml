@@ -11,7 +11,7 @@ sim:
     hold_timeout: 0.25       # simulated s a held command is kept before the safe state
     start_delay: 0.5         # wall s between discovering the graph and step 0
     wait_for_subscribers: 1  # readers of every measurement topic before step 0
-    start_timeout: 60.0      # wall s; 0: forever
+    start_timeout: 60.0      # wall s for the graph, then for the first command; 0: forever
     wait_for_all_readers: 0  # readers of /clock, sim/contact, sim/markers too (a recorder)
     marker_period: 0.1       # simulated s; 0: no markers
     diagnostics_period: 1.0  # simulated s

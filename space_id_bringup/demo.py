@@ -61,7 +61,7 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
     node.create_subscription(Clock, contract.CLOCK,
                              lambda m: sim_time.__setitem__(0, m.clock.sec
                                                             + m.clock.nanosec * 1e-9),
-                             contract.CLOCK_QOS)
+                             contract.CLOCK_READER_QOS)
     client = node.create_client(Trigger, contract.SOLVE_SERVICE)
     bar = Progress(scenario.duration, f'{scenario.name} (graph)') if progress else None
     start = time.perf_counter()

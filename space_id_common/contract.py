@@ -50,9 +50,10 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 ESTIMATE_QOS = LATCHED_QOS  # reliable; the latest one kept for late joiners
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+# keep-all as the measurements: a recorder that falls behind slows the sim instead of losing
+# ticks (rclpy's own time source reads it best-effort, depth 1, and never holds it back)
+CLOCK_QOS = MEASUREMENT_QOS
+CLOCK_READER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 DIAGNOSTICS_QOS = qos_profile_system_default
 
 

@@ -3,9 +3,11 @@ of DESIGN.md, applies the commands.
 
 `lockstep` (default): publish the measurements of step k, wait for both commands stamped
 with step k (after `command_timeout` s of wall time the last command is held and a
-deadline miss counted), integrate to step k + 1. `realtime`: step at wall-clock rate with a
-zero-order hold of the latest command. A controller silent for `hold_timeout` s of
-simulated time puts the robot in a safe state (arm joints braked, base thrusters off).
+deadline miss counted), integrate to step k + 1. The controller's first answer completes
+the start handshake: it is awaited for up to `start_timeout` s, not `command_timeout`.
+`realtime`: step at wall-clock rate with a zero-order hold of the latest command. A
+controller silent for `hold_timeout` s of simulated time puts the robot in a safe state
+(arm joints braked, base thrusters off).
 """
 
 import time
@@ -60,7 +62,8 @@ PARAMS = (
           'every reliable reader match)', low=0.0),
     Param('wait_for_subscribers', 1, 'readers of joint_states to wait for before step 0 '
           '(controller, estimator, recorder)', low=0),
-    Param('start_timeout', 60.0, 'wall seconds to wait for the graph; 0: forever', low=0.0),
+    Param('start_timeout', 60.0, 'wall seconds to wait for the graph, then for the first '
+          'command of the controller; 0: forever', low=0.0),
     Param('wait_for_all_readers', 0, 'readers of /clock, sim/contact and sim/markers too '
           '(a recorder) to wait for before step 0', low=0),
     Param('marker_period', 0.1, 'simulated seconds between marker arrays; 0: none', low=0.0),
@@ -94,6 +97,7 @@ class SimNode(Node):
         self._commands: dict[int, dict] = {}
         self._held = Command(0, 0.0, np.zeros(6), np.zeros(6))
         self._held_since_ns: int | None = None
+        self._answered = False  # the controller's first commands have arrived
         self._published_at = 0.0
         self._created = time.monotonic()
         self._discovered: float | None = None
@@ -174,7 +178,10 @@ class SimNode(Node):
                 now - self._published_at > self.params['command_timeout']:
             # once a deadline has been missed, the held command runs at the timer's pace
             # until an answer comes back or the hold times out
-            self._miss()
+            if self._answered:
+                self._miss()
+            else:
+                self._await_first_answer(now)
 
     # ------------------------------------------------------------------ commands
     def _reject(self, reason: str, detail: str) -> None:
@@ -219,7 +226,17 @@ class SimNode(Node):
         self._held = Command(self.sim.step_index, self.sim.time, entry['joint'],
                              entry['wrench'])
         self._held_since_ns = None
+        self._answered = True
         self._advance(self._held)
+
+    def _await_first_answer(self, now: float) -> None:
+        """Lockstep start: no command to hold yet, so a slow first answer (a controller
+        still matching its readers on a loaded machine) is waited for, not a deadline miss."""
+        timeout = self.params['start_timeout']
+        if timeout and now - self._wall_start > timeout:
+            self.get_logger().error(f'no command from the controller within {timeout} s '
+                                    'of the first measurements')
+            self.exit_code, self.finished = 4, True
 
     def _miss(self) -> None:
         """No answer in time: hold the last command, or brake once held too long."""
@@ -273,7 +290,7 @@ class SimNode(Node):
             return
         contact = WrenchStamped()
         fill_wrench(contact, sim.time_ns, contract.TOOL_FRAME, sim.contact_wrench_tool())
-        self.contact_pub.publish(contact)
+        self.backpressure += publish_reliably(self.contact_pub, contact)
         if sim.done:
             self._finish()
             return
@@ -284,7 +301,7 @@ class SimNode(Node):
         ns = sim.time_ns
         clock = Clock()
         clock.clock.sec, clock.clock.nanosec = split(ns)
-        self.clock_pub.publish(clock)
+        self.backpressure += publish_reliably(self.clock_pub, clock)
         m = sim.measure()
         measurement_messages(m, ns, self.joint_names, self._msgs)
         for topic, msg in self._msgs.items():
@@ -306,8 +323,9 @@ class SimNode(Node):
         tips = np.array([data.oMf[f].translation for f in self.robot.fingertip_frames])
         radius = float(self.robot.spheres.radius[self.robot.spheres.is_fingertip][0])
         sample = self.sim.last_contact
-        self.marker_pub.publish(sim_markers(ns, target, self.scenario.target.size, tips,
-                                            radius, sample.points, sample.forces))
+        markers = sim_markers(ns, target, self.scenario.target.size, tips, radius,
+                              sample.points, sample.forces)
+        self.backpressure += publish_reliably(self.marker_pub, markers)
 
     def status(self) -> dict:
         sim = self.sim

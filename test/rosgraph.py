@@ -39,6 +39,7 @@ class SideNode:
     """An rclpy node with its own context, spinning in a thread until closed."""
 
     def __init__(self, name: str, domain: int, namespace: str | None = None) -> None:
+        self.domain = domain
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node(name, context=self.context, namespace=namespace)

@@ -105,9 +105,11 @@ def test_measurement_consumers_refuse_bad_input_and_keep_running(tmp_path, node)
     assert accepted >= 30  # the good ones, before and after
 
 
-def test_sim_refuses_bad_commands_and_keeps_stepping(tmp_path):
-    domain = free_domain()
-    side = SideNode('bad_commands', domain)
+def _stand_in_controller(name, store):
+    """A side node in the controller's place: command writers, a reader of every measurement
+    topic (the sim waits for them all), the joint_states stamps it has seen, and the sim's
+    diagnostics in `store`."""
+    side = SideNode(name, free_domain())
     joint_pub = side.node.create_publisher(JointState, contract.JOINT_COMMAND,
                                            contract.COMMAND_QOS)
     wrench_pub = side.node.create_publisher(WrenchStamped, contract.WRENCH_COMMAND,
@@ -116,10 +118,24 @@ def test_sim_refuses_bad_commands_and_keeps_stepping(tmp_path):
     side.node.create_subscription(JointState, contract.JOINT_STATES, lambda m: stamps.append(
         m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), contract.MEASUREMENT_QOS)
     for topic, kind in ((contract.BASE_ODOM, Odometry), (contract.BASE_WRENCH, WrenchStamped),
-                        (contract.TARGET_ODOM, Odometry)):  # the sim waits for every reader
+                        (contract.TARGET_ODOM, Odometry)):
         side.node.create_subscription(kind, topic, lambda m: None, contract.MEASUREMENT_QOS)
-    store = []
     _diagnostics(side, '/sim', store)
+    return side, joint_pub, wrench_pub, stamps
+
+
+def _answer(joint_pub, wrench_pub, step, ns):
+    joint, wrench = JointState(), WrenchStamped()
+    command_messages(Command(step, ns / 1e9, np.zeros(6), np.zeros(6)), ns, ROBOT.joint_names,
+                     joint, wrench)
+    joint_pub.publish(joint)
+    wrench_pub.publish(wrench)
+
+
+def test_sim_refuses_bad_commands_and_keeps_stepping(tmp_path):
+    store = []
+    side, joint_pub, wrench_pub, stamps = _stand_in_controller('bad_commands', store)
+    domain = side.domain
     scenario = short_scenario(tmp_path, 5.0)
     try:
         with Graph(private_environment(domain), tmp_path / 'logs') as graph:
@@ -155,3 +171,32 @@ def test_sim_refuses_bad_commands_and_keeps_stepping(tmp_path):
     assert int(last['rejected_frame']) == 5
     assert int(last['rejected_stale']) >= 4
     assert int(last['deadline_misses']) == 0
+
+
+def test_the_first_answer_is_part_of_the_start_handshake(tmp_path):
+    """A controller whose first commands come later than `command_timeout` (still matching
+    its readers on a loaded machine): the sim waits, counts no deadline miss and holds
+    nothing; one that never answers stops the sim after `start_timeout`, exit 4."""
+    store = []
+    side, joint_pub, wrench_pub, stamps = _stand_in_controller('late_controller', store)
+    scenario = short_scenario(tmp_path, 5.0)
+    params = {'scenario': str(scenario), 'diagnostics_period': 0.01, 'command_timeout': 0.05}
+    try:
+        with Graph(private_environment(side.domain), tmp_path / 'logs') as graph:
+            graph.start('sim', params)
+            assert side.wait_for(lambda: stamps, 30), graph.tail('sim')
+            time.sleep(0.5)  # ten command timeouts
+            assert stamps == [0]  # nothing held, no step taken
+            for k in range(10):
+                assert side.wait_for(lambda k=k: len(stamps) > k, 30), graph.tail('sim')
+                _answer(joint_pub, wrench_pub, k, stamps[k])
+            assert side.wait_for(lambda: store and int(store[-1]['step']) >= 10, 30)
+            graph.check()
+            assert int(store[-1]['deadline_misses']) == 0
+
+        with Graph(private_environment(side.domain), tmp_path / 'logs_silent') as graph:
+            graph.start('sim', {**params, 'start_timeout': 5.0})  # discovery takes < 5 s
+            assert graph.wait('sim', 30) == 4, graph.tail('sim')
+            assert 'no command from the controller within 5.0 s' in graph.tail('sim', 10)
+    finally:
+        side.close()
