@@ -5,7 +5,8 @@ Subscriptions take the serialized messages (raw) with the QoS each topic is publ
 description and the latest estimate), and write them unchanged. A message's log time is its
 own stamp (the header, or the clock of /clock) read straight from the CDR bytes, else the
 latest stamp seen: a bag replays in simulated time whatever the order of arrival. The bag
-is closed, so complete and readable, on SIGINT, SIGTERM and when the node is destroyed.
+is closed, so complete and readable, on SIGINT, SIGTERM and when the node is destroyed; on a
+signal it first takes what the middleware already holds (until 0.2 s pass without a message).
 """
 
 import struct
@@ -54,6 +55,7 @@ class RecorderNode(Node):
             raise StartupError(str(exc)) from None
         self.exit_code = 0
         self._closed = False
+        self.received = 0  # messages taken (the drain on stop watches it)
         self.sim_time_ns: int | None = None
         namespace = self.get_namespace()
         self.topics = {}
@@ -74,6 +76,7 @@ class RecorderNode(Node):
         def write(data: bytes) -> None:
             if self._closed:
                 return
+            self.received += 1
             if stamped and len(data) >= 12:
                 stamp = cdr_stamp_ns(data)
                 self.sim_time_ns = max(stamp, self.sim_time_ns or 0)
@@ -101,7 +104,7 @@ class RecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run(RecorderNode, args)
+    return run(RecorderNode, args, drain=True)
 
 
 __all__ = ['RecorderNode', 'cdr_stamp_ns', 'main']

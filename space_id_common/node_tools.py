@@ -12,8 +12,10 @@ from typing import Any
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import Scenario, ScenarioError, load_scenario
@@ -93,26 +95,50 @@ def _executor():
     return SingleThreadedExecutor()
 
 
+ACK_WAIT = 1.0  # wall s a node that ends by itself waits for its readers to take the last words
+QUIET = 0.2  # wall s without a new message that ends a drain
+DRAIN_LIMIT = 3.0  # wall s a drain may take at most
+
+
 def run(factory: Callable[[], Node], args: list[str] | None = None,
-        until: Callable[[Node], bool] | None = None) -> int:
+        until: Callable[[Node], bool] | None = None, drain: bool = False) -> int:
     """Create the node, spin it until shutdown (Ctrl-C, SIGTERM, or `until(node)`), clean up;
-    returns the exit status: 0, 2 for a start-up error, or the node's `exit_code`."""
+    returns the exit status: 0, 2 for a start-up error, or the node's `exit_code`.
+
+    A node that ends by itself first waits (up to ACK_WAIT) until its reliable readers have
+    acknowledged what it published, so its final diagnostics are not lost with the process.
+    With `drain` (the recorder), SIGINT and SIGTERM only request a stop: the node keeps
+    taking what has already arrived until its `received` count is quiet for QUIET s.
+    """
     use_dds_profile()
+    stop: list[int] = []
     try:
-        rclpy.init(args=args if args is not None else sys.argv)
+        if drain:
+            rclpy.init(args=args if args is not None else sys.argv,
+                       signal_handler_options=SignalHandlerOptions.NO)
+        else:
+            rclpy.init(args=args if args is not None else sys.argv)
     except Exception as exc:  # rcl refuses malformed --ros-args with its own error types
         print(f'[space_id] error: command line: {str(exc).splitlines()[0]}', file=sys.stderr)
         return 2
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    if drain:
+        signal.signal(signal.SIGINT, lambda signum, _: stop.append(signum))
+        signal.signal(signal.SIGTERM, lambda signum, _: stop.append(signum))
+    else:
+        signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     node = None
     code = 0
     try:
         node = factory()
         executor = _executor()
         executor.add_node(node)
-        while rclpy.ok() and not (until is not None and until(node)):
+        while rclpy.ok() and not stop and not (until is not None and until(node)):
             executor.spin_once(timeout_sec=0.05)
         code = getattr(node, 'exit_code', 0)
+        if stop:
+            _drain(executor, node)
+        elif rclpy.ok():
+            _wait_for_acks(node)
     except StartupError as exc:
         name = node.get_name() if node is not None else 'space_id'
         print(f'[{name}] error: {exc}', file=sys.stderr)
@@ -127,6 +153,25 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _drain(executor, node: Node) -> None:
+    """Take what the middleware already holds for `node` (messages sent before the stop)."""
+    deadline = time.monotonic() + DRAIN_LIMIT
+    last, quiet_since = node.received, time.monotonic()
+    while (now := time.monotonic()) < deadline and now - quiet_since < QUIET:
+        executor.spin_once(timeout_sec=0.02)
+        if node.received != last:
+            last, quiet_since = node.received, time.monotonic()
+
+
+def _wait_for_acks(node: Node) -> None:
+    deadline = time.monotonic() + ACK_WAIT
+    for publisher in node.publishers:
+        left = deadline - time.monotonic()
+        if left <= 0 or not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            node.get_logger().warn('some readers did not acknowledge the last messages')
+            return
 
 
 def publish_reliably(publisher, msg, timeout: float = 30.0) -> int:

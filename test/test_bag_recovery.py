@@ -9,8 +9,10 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
+from rclpy.duration import Duration
 from rosgraph import SideNode, free_domain, short_scenario
 from rosgraph_msgs.msg import Clock
 
@@ -141,3 +143,34 @@ def test_a_bag_of_another_robot_is_refused_naming_its_joints(bags):
                                    '/robot_description'}, rename_joints=True)
     with pytest.raises(BagError, match=r"joints \['other_joint1'.*are not this robot's"):
         estimate_bag(bag)
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_a_stopped_recorder_keeps_what_was_sent_before(tmp_path, signum):
+    """Messages the recorder's middleware has acknowledged when the signal comes are in the
+    bag: on a stop it takes what already arrived before it closes (a graph whose sim has
+    just exited sends its last diagnostics that way)."""
+    from space_id_bringup.bags import topic_counts
+    from space_id_common.node_tools import publish_reliably
+    from space_id_common.timebase import split
+
+    side = SideNode('recorder_feed', free_domain())
+    pub = side.node.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
+    bag = tmp_path / 'bag'
+    sent = 3000
+    try:
+        with Graph(private_environment(side.domain), tmp_path / 'logs') as graph:
+            graph.start('bag_recorder', {'output': str(bag)})
+            assert side.wait_for(lambda: pub.get_subscription_count() >= 1, 30)
+            time.sleep(0.5)  # the recorder's side of the match too
+            msg = Clock()
+            for k in range(sent):
+                msg.clock.sec, msg.clock.nanosec = split(k * 5_000_000)
+                publish_reliably(pub, msg)
+            assert pub.wait_for_all_acked(Duration(seconds=30))
+            proc = graph.procs['bag_recorder'][0]
+            proc.send_signal(signum)
+            assert proc.wait(30) == 0
+    finally:
+        side.close()
+    assert topic_counts(bag)[contract.CLOCK] == sent

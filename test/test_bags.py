@@ -285,7 +285,9 @@ def test_qos_round_trip(recorded):
     assert offered[DESCRIPTION.name][0].durability == QosDurability.TRANSIENT_LOCAL
     assert offered[JOINTS.name][0].reliability == QosReliability.RELIABLE
     assert offered[JOINTS.name][0].history == QosHistory.KEEP_ALL
-    assert offered[CLOCK.name][0].depth == 100
+    assert offered[CLOCK.name][0].history == QosHistory.KEEP_ALL
+    assert offered[DESCRIPTION.name][0].history == QosHistory.KEEP_LAST
+    assert offered[DESCRIPTION.name][0].depth == 1
 
 
 def test_type_hashes_match_installed_interfaces(recorded):

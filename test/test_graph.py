@@ -151,7 +151,12 @@ def _sim_diagnostics(side: SideNode, store: list) -> None:
 
 
 def test_realtime_mode_runs_at_wall_clock_rate(tmp_path):
+    """The pacing of `realtime`, on a run that makes no contact in its 12 s (the target
+    starts 2 m away): on a loaded machine the controller falls behind and the sim holds its
+    stale commands (deadline misses), which at an impact can drive a fingertip past the
+    penetration bound. That is what realtime means under overload; the pacing is tested."""
     scenario = short_scenario(tmp_path, 12.0)
+    scenario.write_text(scenario.read_text().replace('gap: 0.05', 'gap: 2.0'))
     domain = free_domain()
     side = SideNode('clock_watch', domain)
     clocks, diagnostics = [], []
