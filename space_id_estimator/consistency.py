@@ -35,7 +35,8 @@ def _start(theta: np.ndarray) -> np.ndarray:
 
 
 def project(theta_hat: np.ndarray, information: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Nearest physical parameters to theta_hat in the metric of `information`."""
+    """Nearest physical parameters to theta_hat in the metric of `information` (possibly
+    non-finite or non-physical when theta_hat is far from any body: callers check)."""
     theta_hat = np.asarray(theta_hat, float)
     try:
         root = np.linalg.cholesky(information + 1e-12 * np.trace(information) * np.eye(10)).T
@@ -54,6 +55,10 @@ def project(theta_hat: np.ndarray, information: np.ndarray) -> tuple[np.ndarray,
     lower = np.full(10, -np.inf)
     lower[1:4] = MIN_LOG_SPREAD
     phi0 = np.maximum(_start(theta_hat), lower + 1e-9)
-    sol = least_squares(residual, phi0, jac=jacobian, method='trf', bounds=(lower, np.inf),
-                        xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=2000)
+    # a wild theta_hat (a stream with no excitation) can send trial steps of exp() to
+    # overflow; such a result is not finite or not physical, and the caller refuses it
+    with np.errstate(over='ignore', invalid='ignore'):
+        sol = least_squares(residual, phi0, jac=jacobian, method='trf',
+                            bounds=(lower, np.inf), xtol=1e-14, ftol=1e-14, gtol=1e-14,
+                            max_nfev=2000)
     return theta_from_log_cholesky(sol.x), bool(sol.success)
