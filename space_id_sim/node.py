@@ -76,6 +76,9 @@ PARAMS = (
 )
 
 
+CATCH_UP = 20  # realtime: most steps one late tick takes
+
+
 class SimNode(Node):
     """Thin ROS wrapper around space_id_sim.Simulator."""
 
@@ -261,20 +264,21 @@ class SimNode(Node):
         return Command(self.sim.step_index, self.sim.time, torque, np.zeros(6))
 
     def _realtime_tick(self, now: float) -> None:
-        """Advance to the step wall-clock time has reached, holding the latest command."""
+        """Advance to the step wall-clock time has reached, holding the latest command: a
+        tick that comes late takes the steps it missed (up to CATCH_UP per tick, so the
+        commands that answer them still get a turn), so simulated time keeps to wall time."""
         due = int((now - self._wall_start) / self.scenario.control_dt)
-        if due <= self.sim.step_index:
-            return
-        if self.state == 'safe':
-            self._advance(self._safe_command())
-            return
-        answered = self._commands.get(self.sim.time_ns, {})
-        if len(answered) == 2:
-            self._apply_answer()
-        else:
-            self._miss()
         if due > self.sim.step_index + 1:
             self.overruns += 1
+        for _ in range(min(due - self.sim.step_index, CATCH_UP)):
+            if self.state == 'safe':
+                self._advance(self._safe_command())
+            elif len(self._commands.get(self.sim.time_ns, {})) == 2:
+                self._apply_answer()
+            else:
+                self._miss()
+            if self.state in ('done', 'diverged') or self.finished:
+                return
 
     # ------------------------------------------------------------------ stepping
     def _advance(self, command: Command) -> None:
