@@ -1,9 +1,16 @@
 """Load (issue 6, item 5): measurements at 10x the nominal rate for 60 s. The estimator
 node's memory stays bounded, its estimate is the one the core computes from the same
-samples, and it reports the overload."""
+samples and still the target's, and it reports the overload.
+
+The stream is a real closed-loop run of the paper cube (20 s, nominal noise), replayed in a
+loop with its stamps running on and a 100 ms hole between laps: the hole is more than the
+estimator bridges, so each lap is its own chain of rows and all of them are true of the
+same target. (A stream of unrelated states made every solve a 0.6 s projection of a wild
+estimate, so the test measured the projection instead of the node's intake.)"""
 
 import json
 import os
+import struct
 import time
 
 import numpy as np
@@ -11,10 +18,11 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from rosgraph import SideNode, free_domain
+from rclpy.serialization import serialize_message
+from rosgraph import SideNode, free_domain, short_scenario
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from test_bad_messages import _measurement
+from streams import record_measurements
 
 from space_id_bringup.graph import Graph, private_environment
 from space_id_common import contract
@@ -23,6 +31,8 @@ from space_id_common.diagnostics import values_of
 from space_id_common.measurement_stream import MeasurementAssembler
 from space_id_common.node_tools import publish_reliably
 from space_id_common.robot import load_robot_model
+from space_id_common.scenario import load_scenario
+from space_id_common.timebase import split
 from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -31,6 +41,29 @@ LOAD = 10.0
 # the issue's 60 s in a full run (SPACE_ID_LOAD_SECONDS=60, figures in the README); the
 # suite runs 20 s to stay within its time budget
 SECONDS = float(os.environ.get('SPACE_ID_LOAD_SECONDS', '20'))
+HOLE = 20  # stamps left out between laps: 100 ms, more than the estimator bridges
+
+
+def _lap_sample(stream, step):
+    """The measurement published at `step` (None inside the hole between laps)."""
+    k = step % (len(stream) + HOLE)
+    return stream[k][0] if k < len(stream) else None
+
+
+def _serialized_laps(stream, joint_names, kinds):
+    """Every sample's four messages as CDR, once: a lap is published by writing the step's
+    stamp into the header (the first field of each), so the source costs little CPU."""
+    frames = []
+    for m, _ in stream:
+        msgs = measurement_messages(m, 0, joint_names, {t: k() for t, k in kinds.items()})
+        frames.append({t: bytearray(serialize_message(msg)) for t, msg in msgs.items()})
+    assert all(data[1] == 1 for data in frames[0].values())  # little-endian CDR
+    return frames
+
+
+def _stamped(data: bytearray, ns: int) -> bytes:
+    struct.pack_into('<iI', data, 4, *split(ns))
+    return bytes(data)
 
 
 def _rss_kib(pid: int) -> int:
@@ -40,6 +73,8 @@ def _rss_kib(pid: int) -> int:
 
 def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
     robot = load_robot_model()
+    scenario = load_scenario(short_scenario(tmp_path, 20.0))
+    stream, _ = record_measurements(scenario, robot)
     domain = free_domain()
     side = SideNode('load', domain)
     kinds = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
@@ -57,23 +92,25 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
             assert side.wait_for(lambda: all(p.get_subscription_count() >= 1
                                              for p in pubs.values()), 30)
             time.sleep(0.5)
-            msgs = {t: k() for t, k in kinds.items()}
+            frames = _serialized_laps(stream, robot.joint_names, kinds)
             start = time.monotonic()
-            step = retries = 0
+            step = retries = sent = 0
             next_sample = start + 10.0
             while (now := time.monotonic()) < start + SECONDS:
                 due = int((now - start) * NOMINAL_HZ * LOAD)
                 while step < due:
-                    measurement_messages(_measurement(step), step * 5_000_000,
-                                         robot.joint_names, msgs)
-                    for topic, msg in msgs.items():
-                        retries += publish_reliably(pubs[topic], msg)
+                    k = step % (len(stream) + HOLE)
+                    if k < len(stream):
+                        for topic, data in frames[k].items():
+                            retries += publish_reliably(pubs[topic],
+                                                        _stamped(data, step * 5_000_000))
+                        sent += 1
                     step += 1
                 if now >= next_sample:
                     rss.append(_rss_kib(pid))
                     next_sample += 10.0
                 time.sleep(0.001)
-            published, wall = step, time.monotonic() - start
+            published, wall = sent, time.monotonic() - start
             answer = None
             for _ in range(600):
                 result = side.call(Trigger, 'estimator/solve')
@@ -81,16 +118,16 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
                 if answer and answer['samples'] >= published:
                     break
                 time.sleep(0.2)
+            behind = time.monotonic() - start - wall  # the estimator's backlog at the end
             rss.append(_rss_kib(pid))
             graph.check()
     finally:
         side.close()
     # reliable keep-all: the estimator's back-pressure holds the source to what it takes
-    # (README: about 2x the nominal rate on this machine, not the 10x attempted)
-    achieved = published / wall / NOMINAL_HZ
+    achieved = step / wall / NOMINAL_HZ
     print(f'source attempted {LOAD:.0f}x, achieved {achieved:.2f}x the nominal rate; '
           f'estimator RSS {rss[0] / 1024:.1f} -> {max(rss) / 1024:.1f} MiB; '
-          f'{retries} publishes retried')
+          f'{retries} publishes retried; estimator done {behind:.1f} s after the source')
     # (the achieved rate is a property of the machine, reported, not asserted)
     assert answer['samples'] == published  # nothing lost
     # memory: after the first 10 s, no growth worth the name (bounded queues)
@@ -101,14 +138,16 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
     core = MomentumEstimator(robot, EstimatorConfig(wrench_sigma=(0.5, 0.5)))
     assembler = MeasurementAssembler(robot.joint_names, 5_000_000, core.ingest,
                                      on_wrench=core.ingest_wrench)
-    for k in range(published):  # through the same conversions as the node
-        measurement_messages(_measurement(k), k * 5_000_000, robot.joint_names, msgs)
-        for topic, msg in msgs.items():
-            assembler.add(topic, msg)
-    estimate = core.solve()
-    if estimate is None:  # nothing identifiable in this synthetic motion: neither says one
-        assert 'theta' not in answer
-    else:
-        theta = estimate.theta
-        assert np.max(np.abs(np.asarray(answer['theta']) - theta)) <= 1e-9 * np.max(
-            np.abs(theta))
+    msgs = {t: k() for t, k in kinds.items()}
+    for k in range(step):  # through the same conversions as the node
+        m = _lap_sample(stream, k)
+        if m is not None:
+            measurement_messages(m, k * 5_000_000, robot.joint_names, msgs)
+            for topic, msg in msgs.items():
+                assembler.add(topic, msg)
+    theta = core.solve().theta
+    assert np.max(np.abs(np.asarray(answer['theta']) - theta)) <= 1e-9 * np.max(np.abs(theta))
+    # and still the target's: the nominal mass and CoM bounds of the estimator issue
+    target = scenario.target
+    assert abs(theta[0] - target.mass) <= 0.005 * target.mass
+    assert np.linalg.norm(theta[1:4] / theta[0] - np.asarray(target.com)) <= 0.005
