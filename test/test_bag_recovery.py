@@ -16,10 +16,12 @@ from rclpy.duration import Duration
 from rosgraph import SideNode, free_domain, short_scenario
 from rosgraph_msgs.msg import Clock
 
-from space_id_bringup.bags import BagWriter, TopicSpec, read_bag
+from space_id_bringup.bags import BagWriter, TopicSpec, read_bag, topic_counts
 from space_id_bringup.graph import Graph, private_environment
 from space_id_bringup.offline import BagError, estimate_bag
 from space_id_common import contract
+from space_id_common.node_tools import publish_reliably
+from space_id_common.timebase import split
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -150,10 +152,6 @@ def test_a_stopped_recorder_keeps_what_was_sent_before(tmp_path, signum):
     """Messages the recorder's middleware has acknowledged when the signal comes are in the
     bag: on a stop it takes what already arrived before it closes (a graph whose sim has
     just exited sends its last diagnostics that way)."""
-    from space_id_bringup.bags import topic_counts
-    from space_id_common.node_tools import publish_reliably
-    from space_id_common.timebase import split
-
     side = SideNode('recorder_feed', free_domain())
     pub = side.node.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
     bag = tmp_path / 'bag'
