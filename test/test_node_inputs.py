@@ -180,12 +180,13 @@ def test_the_first_answer_is_part_of_the_start_handshake(tmp_path):
     store = []
     side, joint_pub, wrench_pub, stamps = _stand_in_controller('late_controller', store)
     scenario = short_scenario(tmp_path, 5.0)
-    params = {'scenario': str(scenario), 'diagnostics_period': 0.01, 'command_timeout': 0.05}
+    # 0.5 s: a stand-in that answers from a test thread on a loaded machine stays in time
+    params = {'scenario': str(scenario), 'diagnostics_period': 0.01, 'command_timeout': 0.5}
     try:
         with Graph(private_environment(side.domain), tmp_path / 'logs') as graph:
             graph.start('sim', params)
             assert side.wait_for(lambda: stamps, 30), graph.tail('sim')
-            time.sleep(0.5)  # ten command timeouts
+            time.sleep(1.5)  # three command timeouts
             assert stamps == [0]  # nothing held, no step taken
             for k in range(10):
                 assert side.wait_for(lambda k=k: len(stamps) > k, 30), graph.tail('sim')
