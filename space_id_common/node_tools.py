@@ -95,7 +95,9 @@ def _executor():
     return SingleThreadedExecutor()
 
 
-ACK_WAIT = 1.0  # wall s a node that ends by itself waits for its readers to take the last words
+# wall s a node that ends by itself waits, in all, for its readers to acknowledge its last
+# messages (a recorder a few seconds behind the sim still gets the end of the run)
+ACK_WAIT = 10.0
 QUIET = 0.2  # wall s without a new message that ends a drain
 DRAIN_LIMIT = 3.0  # wall s a drain may take at most
 

@@ -17,7 +17,6 @@ import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -277,7 +276,7 @@ class SimNode(Node):
                 self._apply_answer()
             else:
                 self._miss()
-            if self.state in ('done', 'diverged') or self.finished:
+            if self.state in ('done', 'diverged'):
                 return
 
     # ------------------------------------------------------------------ stepping
@@ -366,8 +365,6 @@ class SimNode(Node):
     def _finish(self) -> None:
         self.state = 'done'
         self._publish_diagnostics()
-        for pub in (*self.pubs.values(), self.contact_pub):
-            pub.wait_for_all_acked(Duration(seconds=10.0))
         self.get_logger().info(
             f'scenario done at t = {self.sim.time:.3f} s: {self.deadline_misses} deadline '
             f'misses, {self.sim.monitor.impacts} impacts')
