@@ -18,7 +18,13 @@ from space_id_common.conversions import command_messages
 from space_id_common.diagnostics import ERROR, OK, WARN, diagnostic_array
 from space_id_common.measurement_stream import MeasurementStream
 from space_id_common.measurements import Measurement
-from space_id_common.node_tools import Param, declare, run, scenario_from_parameter
+from space_id_common.node_tools import (
+    Param,
+    declare,
+    publish_reliably,
+    run,
+    scenario_from_parameter,
+)
 from space_id_common.robot import load_robot_model
 from space_id_common.timebase import to_ns
 from space_id_control.controller import ContactController, controller_config
@@ -87,8 +93,8 @@ class ControllerNode(Node):
             self._wait_for_readers()
         command_messages(command, ns, self.robot.joint_names, self._joint_msg,
                          self._wrench_msg)
-        self.joint_pub.publish(self._joint_msg)
-        self.wrench_pub.publish(self._wrench_msg)
+        publish_reliably(self.joint_pub, self._joint_msg)
+        publish_reliably(self.wrench_pub, self._wrench_msg)
         if ns >= self._next_diagnostics_ns:
             self._next_diagnostics_ns = ns + to_ns(self.params['diagnostics_period'])
             self._publish_diagnostics(ns)
