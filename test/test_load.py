@@ -44,10 +44,11 @@ SECONDS = float(os.environ.get('SPACE_ID_LOAD_SECONDS', '20'))
 HOLE = 20  # stamps left out between laps: 100 ms, more than the estimator bridges
 
 
-def _lap_sample(stream, step):
-    """The measurement published at `step` (None inside the hole between laps)."""
+def _lap_index(stream, step):
+    """Index in `stream` of the sample published at `step` (None inside the hole between
+    laps)."""
     k = step % (len(stream) + HOLE)
-    return stream[k][0] if k < len(stream) else None
+    return k if k < len(stream) else None
 
 
 def _serialized_laps(stream, joint_names, kinds):
@@ -99,8 +100,8 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
             while (now := time.monotonic()) < start + SECONDS:
                 due = int((now - start) * NOMINAL_HZ * LOAD)
                 while step < due:
-                    k = step % (len(stream) + HOLE)
-                    if k < len(stream):
+                    k = _lap_index(stream, step)
+                    if k is not None:
                         for topic, data in frames[k].items():
                             retries += publish_reliably(pubs[topic],
                                                         _stamped(data, step * 5_000_000))
@@ -140,9 +141,9 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
                                      on_wrench=core.ingest_wrench)
     msgs = {t: k() for t, k in kinds.items()}
     for k in range(step):  # through the same conversions as the node
-        m = _lap_sample(stream, k)
-        if m is not None:
-            measurement_messages(m, k * 5_000_000, robot.joint_names, msgs)
+        index = _lap_index(stream, k)
+        if index is not None:
+            measurement_messages(stream[index][0], k * 5_000_000, robot.joint_names, msgs)
             for topic, msg in msgs.items():
                 assembler.add(topic, msg)
     theta = core.solve().theta
