@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from space_id_common.exit_codes import ExitCode, describe
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import Scenario, ScenarioError, load_scenario
 from space_id_control.kinematics import ArmLimitError
@@ -51,7 +52,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     else:
         for key, value in summary.items():
             print(f'{key:18s} {value}')
-    return 0
+    return ExitCode.OK
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -78,7 +79,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(json.dumps(report))
     else:
         print(_table(report))
-    return 0
+    return ExitCode.OK
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -99,7 +100,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         agree = 'agree' if report['live_offline_agree'] else 'DISAGREE'
         print(f"{'live and offline (bag) estimates':38s} {agree} (max relative difference "
               f"{report['live_offline_relative_difference']:.2e})")
-    return 0 if report['live_offline_agree'] else 1
+    return ExitCode.OK if report['live_offline_agree'] else ExitCode.FAILED
 
 
 def _cmd_estimate(args: argparse.Namespace) -> int:
@@ -123,7 +124,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     else:
         print(_table({'scenario': str(args.bag), **report, 'contact': {}, 'controller': {},
                       'timing': {}}) if report.get('truth') else json.dumps(report, indent=2))
-    return 0
+    return ExitCode.OK
 
 
 def _table(report: dict) -> str:
@@ -151,29 +152,31 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
 
         result = run_two_ball(out, duration=args.duration or 60.0)
         print(json.dumps(result) if args.json else format_table(result))
-        return 0
+        return ExitCode.OK
     if args.name == 'stiffness':
         from space_id_bringup.experiments.stiffness import format_table, run_stiffness
 
         report = run_stiffness(out, duration=args.duration, progress=not args.json)
         print(json.dumps(report) if args.json else format_table(report))
-        return 0
+        return ExitCode.OK
     from space_id_bringup.experiments import identification
 
     if args.name == 'targets':
         report = identification.run_targets(out, args.duration, args.jobs, args.rows)
         print(json.dumps(report) if args.json else identification.format_targets(report))
-        return 0
+        return ExitCode.OK
     if args.seeds < 1:
         raise CliError(f'--seeds: must be >= 1 (got {args.seeds})')
     report = identification.run_calibration(out, args.seeds, args.duration, args.jobs)
     print(json.dumps(report) if args.json else identification.format_calibration(report))
-    return 0
+    return ExitCode.OK
 
 
 def build_parser() -> argparse.ArgumentParser:
+    epilog = 'exit status:\n' + '\n'.join(f'  {code:<4d}{meaning}'
+                                           for code, _, meaning in describe())
     parser = argparse.ArgumentParser(
-        prog='space-id',
+        prog='space-id', epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter,
         description='Inertia identification of a tumbling target by a space robot.')
     sub = parser.add_subparsers(dest='command', required=True)
 
@@ -229,16 +232,16 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except (ScenarioError, CliError) as exc:
         print(f'space-id: error: {exc}', file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     except ArmLimitError as exc:
         print(f'space-id: run stopped: {exc}', file=sys.stderr)
-        return 3
+        return ExitCode.WORKSPACE
     except DivergenceError as exc:
         print(f'space-id: simulation stopped: {exc}', file=sys.stderr)
-        return 4
+        return ExitCode.DIVERGED
     except KeyboardInterrupt:
         print('space-id: interrupted', file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
 
 
 if __name__ == '__main__':

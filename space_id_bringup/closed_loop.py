@@ -4,21 +4,22 @@ The cores exchange the same plain-data measurements and commands the ROS message
 with no DDS in between, so a run here and a run of the node graph give the same numbers.
 """
 
-import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
+from space_id_bringup.progress import Progress
 from space_id_common.measurements import TargetTruth
+from space_id_common.parameters import KEYS
 from space_id_common.robot import RobotModel, load_robot_model
 from space_id_common.scenario import Scenario
 from space_id_control.controller import ContactController, ControllerConfig, controller_config
 from space_id_estimator.estimator import estimator_config
-from space_id_sim.simulator import Simulator
+from space_id_sim.lockstep import Lockstep
+from space_id_sim.simulator import DivergenceError, Simulator
 
-SETTLE_WINDOW = 5.0  # s after the first contact: separations later than this count
 __all__ = ['LoopResult', 'controller_config', 'estimator_config', 'run_closed_loop']
 ESTIMATE_PERIOD = 1.0  # s of simulated time between the estimates kept for plots
 
@@ -67,28 +68,6 @@ def _estimate_history(samples: list) -> dict:
     return {key: np.array([sample[i] for sample in samples]) for i, key in enumerate(keys)}
 
 
-class Progress:
-    """A single self-overwriting line of simulated time on a terminal (nothing otherwise)."""
-
-    def __init__(self, total: float, label: str, stream=sys.stderr) -> None:
-        self.total, self.label, self.stream = total, label, stream
-        self.enabled = stream.isatty()
-        self._last = 0.0
-
-    def update(self, sim_time: float, extra: str = '') -> None:
-        now = time.monotonic()
-        if not self.enabled or now - self._last < 0.2:
-            return
-        self._last = now
-        self.stream.write(f'\r{self.label}: t = {sim_time:6.2f} / {self.total:.2f} s {extra}   ')
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            self.stream.write('\n')
-            self.stream.flush()
-
-
 def _record(history: History, sim: Simulator, command, status, hold: pin.SE3) -> None:
     w = sim.world
     placement = w.target_placement()
@@ -117,12 +96,10 @@ def estimate_report(estimate, truth) -> dict:
     if estimate is None:
         return {'estimate': None, 'truth': None, 'errors': None}
     inertia_true = np.asarray(truth.inertia)
-    names = ('mass', 'com_x', 'com_y', 'com_z', 'inertia_xx', 'inertia_xy', 'inertia_yy',
-             'inertia_xz', 'inertia_yz', 'inertia_zz')
     est = {'mass': estimate.mass, 'com': estimate.com.tolist(),
            'inertia': estimate.inertia_about_com.tolist(), 'theta': estimate.theta.tolist(),
            'std': estimate.std.tolist(),
-           'std_physical': dict(zip(names, estimate.parameters_std.tolist(), strict=True)),
+           'std_physical': dict(zip(KEYS, estimate.parameters_std.tolist(), strict=True)),
            'condition': estimate.condition,
            'converged': estimate.converged, 'physical': estimate.physical,
            'samples': estimate.samples, 'chi2_dof': estimate.chi2_dof}
@@ -140,7 +117,8 @@ def estimate_report(estimate, truth) -> dict:
 def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
                     config: ControllerConfig | None = None, estimator=None,
                     progress: bool = True) -> LoopResult:
-    """Run the scenario to its end; raises ArmLimitError if the arm cannot follow."""
+    """Run the scenario to its end through the lockstep stepper the sim node uses; raises
+    ArmLimitError if the arm cannot follow, DivergenceError if the physics diverges."""
     robot = robot or load_robot_model()
     sim = Simulator(scenario, robot)
     controller = ContactController(robot, config or controller_config(scenario),
@@ -150,10 +128,18 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
     bar = Progress(scenario.duration, scenario.name) if progress else None
     estimates = []
     next_estimate = ESTIMATE_PERIOD
+
+    def on_step(command, _measurement) -> None:
+        _record(history, sim, command, controller.status, hold)
+        if bar:
+            bar.update(sim.time, controller.status.phase)
+
+    stepper = Lockstep(sim, on_step=on_step)
+    stepper.start()
     start = time.perf_counter()
     try:
-        while not sim.done:
-            measurement = sim.measure()
+        while stepper.running:
+            measurement = stepper.measurement
             command = controller.update(measurement)
             if estimator is not None:
                 estimator.ingest(measurement, controller.status.phase == 'maintain')
@@ -163,32 +149,27 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
                     if est is not None:
                         estimates.append((est.stamp, est.theta, est.std, est.physical,
                                           est.converged, est.parameters, est.parameters_std))
-            sim.apply(command)
-            sim.advance()
-            _record(history, sim, command, controller.status, hold)
-            if bar:
-                bar.update(sim.time, controller.status.phase)
+            stepper.offer_command(command)
     finally:
         if bar:
             bar.close()
+    if stepper.state == 'diverged':
+        raise DivergenceError(stepper.failure)
     wall = time.perf_counter() - start
     monitor = sim.monitor
-    settle = (monitor.first_contact_time + SETTLE_WINDOW
-              if monitor.first_contact_time is not None else None)
     arrays = history.arrays()
     status = controller.status
     contact = {
         'impacts': monitor.impacts,
         'separations': monitor.separations,
-        'separations_after_settle': (monitor.separations_after(settle)
-                                     if settle is not None else 0),
+        'separations_after_settle': monitor.separations_after_settle(),
         'separations_after_last_impact': (monitor.separations_after(monitor.impact_times[-1])
                                           if monitor.impact_times else 0),
         'min_distance': float(monitor.min_distance),
         'first_contact_time': monitor.first_contact_time,
         'last_impact_time': monitor.impact_times[-1] if monitor.impact_times else None,
         'in_contact_at_end': monitor.in_contact,
-        'settle_time': settle,
+        'settle_time': monitor.settle_time,
     }
     ctrl = {
         'phase': status.phase,

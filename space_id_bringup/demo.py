@@ -14,26 +14,16 @@ from pathlib import Path
 
 import numpy as np
 
-from space_id_bringup.bags import read_bag
-from space_id_bringup.closed_loop import Progress, estimate_report
+from space_id_bringup.closed_loop import estimate_report
 from space_id_bringup.graph import Graph, GraphError, private_environment, wait_for_samples
 from space_id_bringup.offline import estimate_bag
-from space_id_common import contract
+from space_id_bringup.progress import Progress
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import load_scenario
+from space_id_ros import contract
+from space_id_ros.qos import profile
 
 AGREEMENT = 1e-9  # relative difference allowed between the live and the offline estimate
-
-
-def _sim_status(bag: Path) -> dict:
-    """The last diagnostics the sim published, from the bag."""
-    last = {}
-    messages, _ = read_bag(bag, topics={contract.DIAGNOSTICS})
-    for _, _, _, msg in messages:
-        for status in msg.status:
-            if status.name.endswith('/sim'):
-                last = {kv.key: kv.value for kv in status.values}
-    return last
 
 
 def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
@@ -61,7 +51,7 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
     node.create_subscription(Clock, contract.CLOCK,
                              lambda m: sim_time.__setitem__(0, m.clock.sec
                                                             + m.clock.nanosec * 1e-9),
-                             contract.CLOCK_READER_QOS)
+                             profile(contract.CLOCK_READER_QOS))
     client = node.create_client(Trigger, contract.SOLVE_SERVICE)
     bar = Progress(scenario.duration, f'{scenario.name} (graph)') if progress else None
     start = time.perf_counter()
@@ -103,7 +93,7 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
     theta_offline = offline.estimate.theta
     difference = float(np.max(np.abs(theta_live - theta_offline))
                        / np.max(np.abs(theta_offline)))
-    status = _sim_status(bag)
+    status = offline.sim_status or {}
     report = {'scenario': scenario.name, **estimate_report(offline.estimate, offline.truth),
               'contact': {'impacts': int(status.get('impacts', 0)),
                           'separations_after_settle': int(status.get(

@@ -12,8 +12,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from space_id_common.node_tools import use_dds_profile
 from space_id_common.paths import config_dir
+from space_id_ros.node_tools import use_dds_profile
 
 NODES = {  # process name -> module with main()
     'sim': 'space_id_sim.node',

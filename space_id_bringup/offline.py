@@ -1,22 +1,28 @@
 """`space-id estimate BAG`: the estimator core run straight on a recorded bag.
 
-The four measurement topics are read in log-time order, synchronised by stamp and checked
-exactly as the live estimator node does (MeasurementAssembler), so a bag of a run gives the
-estimate the live node gave, as fast as the CPU allows.
+The bag is read once, in log-time order: the measurement topics are synchronised by stamp
+and checked exactly as the live estimator node does (MeasurementAssembler), so a bag of a
+run gives the estimate the live node gave, as fast as the CPU allows. The noise preset the
+estimator assumes for the base wrench is the one the sim reported in its diagnostics (the
+first ones come with step 0), unless the caller names one. No rclpy is needed.
 """
 
 from dataclasses import dataclass
 from pathlib import Path
 
-from space_id_bringup.bags import read_bag
-from space_id_common import contract
-from space_id_common.conversions import inertia_from_message
-from space_id_common.measurement_stream import MeasurementAssembler
+from space_id_bringup.bags.reader import BagReader, BagReadError
 from space_id_common.measurements import TargetTruth
 from space_id_common.noise import PRESETS
 from space_id_common.robot import load_robot_model
 from space_id_common.timebase import to_ns
 from space_id_estimator.estimator import Estimate, EstimatorConfig, MomentumEstimator
+from space_id_ros import contract
+from space_id_ros.assembly import MeasurementAssembler
+from space_id_ros.conversions import inertia_from_message
+from space_id_ros.diagnostics import values_of
+
+DEFAULT_NOISE = 'nominal'
+NOISE_WAIT_NS = 1_000_000_000  # log time to wait for the sim's diagnostics before the default
 
 
 class BagError(Exception):
@@ -33,12 +39,13 @@ class BagEstimate:
     namespace: str
     history: list  # (stamp s, Estimate) every `every` s
     note: str = ''  # what was recovered from a bag that was not closed
+    sim_status: dict | None = None  # the last diagnostics of the sim (its final state)
 
 
-def _namespace_of(topics: set[str]) -> str:
+def _namespace_of(topics) -> str:
     """The namespace under which the bag's measurement topics were recorded."""
-    candidates = {t[: -len(contract.JOINT_STATES)].rstrip('/') for t in topics
-                  if t.endswith('/' + contract.JOINT_STATES)}
+    candidates = {contract.namespace_of(t, contract.JOINT_STATES) for t in topics
+                  if contract.is_topic(t, contract.JOINT_STATES)}
     if not candidates:
         raise BagError(f'no {contract.JOINT_STATES} topic in the bag (topics: '
                        f'{sorted(topics)})')
@@ -47,60 +54,95 @@ def _namespace_of(topics: set[str]) -> str:
     return candidates.pop()
 
 
+class _BagEstimator:
+    """The estimator, created once the noise preset is known (the measurements that come
+    before the sim's first diagnostics wait for it)."""
+
+    def __init__(self, bag: Path, noise: str | None, control_dt: float,
+                 every: float | None) -> None:
+        self.robot = load_robot_model()
+        self.bag, self.noise, self.control_dt, self.every = bag, noise, control_dt, every
+        self.estimator: MomentumEstimator | None = None
+        self.assembler: MeasurementAssembler | None = None
+        self.waiting: list[tuple[str, object]] = []
+        self.history: list = []
+        self._joints_checked = False
+        self._next_solve = every
+
+    def set_noise(self, noise: str) -> None:
+        if self.estimator is not None:
+            return
+        if noise not in PRESETS:
+            raise BagError(f'noise preset {noise!r} unknown (one of {sorted(PRESETS)})')
+        self.noise = noise
+        preset = PRESETS[noise]
+        self.estimator = MomentumEstimator(self.robot, EstimatorConfig(
+            wrench_sigma=(preset.base_force, preset.base_torque)))
+        self.assembler = MeasurementAssembler(self.robot.joint_names, to_ns(self.control_dt),
+                                              self._ingest,
+                                              on_wrench=self.estimator.ingest_wrench)
+        waiting, self.waiting = self.waiting, []
+        for topic, msg in waiting:
+            self.assembler.add(topic, msg)
+
+    def _ingest(self, m) -> None:
+        self.estimator.ingest(m)
+        if self.every and m.stamp >= self._next_solve - 1e-9:
+            self._next_solve += self.every
+            self.history.append((m.stamp, self.estimator.solve()))
+
+    def add(self, topic: str, msg, log_ns: int) -> None:
+        if topic == contract.JOINT_STATES and not self._joints_checked:
+            self._joints_checked = True
+            if list(msg.name) != list(self.robot.joint_names):
+                raise BagError(f'{self.bag}: joints {list(msg.name)} in {topic} are not '
+                               f"this robot's {list(self.robot.joint_names)}")
+        if self.assembler is None:
+            self.waiting.append((topic, msg))
+            first = self.waiting[0][1].header.stamp
+            if log_ns - (first.sec * 1_000_000_000 + first.nanosec) > NOISE_WAIT_NS:
+                self.set_noise(DEFAULT_NOISE)  # no sim diagnostics: the stated default
+            return
+        self.assembler.add(topic, msg)
+
+
 def estimate_bag(path: str | Path, noise: str | None = None, control_dt: float = 0.005,
                  every: float | None = None) -> BagEstimate:
-    """Run the estimator over the bag (recovering what a cut one still holds); `noise`
-    defaults to the preset the sim reported in its diagnostics."""
+    """Run the estimator over the bag, reading it once (recovering what a cut one still
+    holds); `noise` defaults to the preset the sim reported in its diagnostics."""
     path = Path(path)
-    if not path.exists():
-        raise BagError(f'{path}: no such bag')
-    robot = load_robot_model()
     try:
-        _, contents = read_bag(path, topics=set())
-    except Exception as exc:  # noqa: BLE001 - anything a broken file can raise
-        raise BagError(f'{path}: not a readable bag ({exc})') from None
-    topics = set(contents.counts)
-    namespace = _namespace_of(topics)
-    names = {contract.resolve(namespace, t): t for t in contract.MEASUREMENT_TOPICS}
-    missing = [t for t in names if t not in topics]
-    if missing:
-        raise BagError(f'{path}: missing topics {missing}'
-                       + (f' ({contents.note})' if contents.note else ''))
-    truth_topic = contract.resolve(namespace, contract.TARGET_TRUTH)
-    if noise is None:
-        messages, _ = read_bag(path, topics={contract.DIAGNOSTICS})
-        noise = next((kv.value for _, _, _, msg in messages for status in msg.status
-                      if status.name.endswith('sim') for kv in status.values
-                      if kv.key == 'noise'), None) or 'nominal'
-    if noise not in PRESETS:
-        raise BagError(f'noise preset {noise!r} unknown (one of {sorted(PRESETS)})')
-    preset = PRESETS[noise]
-    estimator = MomentumEstimator(robot, EstimatorConfig(
-        wrench_sigma=(preset.base_force, preset.base_torque)))
-    history = []
-    next_solve = [every]
-
-    def ingest(m):
-        estimator.ingest(m)
-        if every and m.stamp >= next_solve[0] - 1e-9:
-            next_solve[0] += every
-            history.append((m.stamp, estimator.solve()))
-
-    assembler = MeasurementAssembler(robot.joint_names, to_ns(control_dt), ingest,
-                                     on_wrench=estimator.ingest_wrench)
-    truth = None
-    joint_topic = contract.resolve(namespace, contract.JOINT_STATES)
-    messages, _ = read_bag(path, topics=set(names) | {truth_topic})
-    for topic, _, _, msg in messages:
-        if topic == truth_topic:
-            truth = inertia_from_message(msg)
-            continue
-        if topic == joint_topic and assembler.accepted == 0 and \
-                list(msg.name) != list(robot.joint_names):
-            raise BagError(f'{path}: joints {list(msg.name)} in {joint_topic} are not this '
-                           f"robot's {list(robot.joint_names)}")
-        assembler.add(names[topic], msg)
-    assembler.flush()
-    rejected = {k: v for k, v in {**assembler.rejected, **assembler.sync.rejected}.items()}
-    return BagEstimate(estimator.solve(), estimator.samples, rejected, truth, noise,
-                       namespace, history, contents.note)
+        reader = BagReader(path)
+    except BagReadError as exc:
+        raise BagError(str(exc)) from None
+    with reader:
+        namespace = _namespace_of(reader.topics)
+        names = {contract.resolve(namespace, t): t for t in contract.MEASUREMENT_TOPICS}
+        missing = [t for t in names if t not in reader.topics]
+        if missing:
+            raise BagError(f'{path}: missing topics {missing}'
+                           + (f' ({reader.note})' if reader.note else ''))
+        truth_topic = contract.resolve(namespace, contract.TARGET_TRUTH)
+        run = _BagEstimator(path, noise, control_dt, every)
+        if noise is not None:
+            run.set_noise(noise)
+        truth = sim_status = None
+        for message in reader.messages(set(names) | {truth_topic, contract.DIAGNOSTICS}):
+            msg = reader.deserialize(message)
+            if msg is None:
+                continue
+            if message.topic == truth_topic:
+                truth = inertia_from_message(msg)
+            elif message.topic == contract.DIAGNOSTICS:
+                status = values_of(msg, '/sim')
+                if status is not None:
+                    sim_status = status
+                    run.set_noise(status.get('noise') or DEFAULT_NOISE)
+            else:
+                run.add(names[message.topic], msg, message.log_ns)
+        run.set_noise(DEFAULT_NOISE)  # a bag without sim diagnostics
+        assembler, estimator = run.assembler, run.estimator
+        assembler.flush()
+        rejected = {**assembler.rejected, **assembler.sync.rejected}
+        return BagEstimate(estimator.solve(), estimator.samples, rejected, truth, run.noise,
+                           namespace, run.history, reader.note, sim_status)

@@ -12,11 +12,11 @@ from pathlib import Path
 
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
 
-from space_id_common import contract
-from space_id_common.node_tools import (
+from space_id_bringup.bags.reader import BagReader, BagReadError
+from space_id_common.exit_codes import ExitCode
+from space_id_ros import contract
+from space_id_ros.node_tools import (
     STEADY,
     Param,
     StartupError,
@@ -24,6 +24,7 @@ from space_id_common.node_tools import (
     publish_reliably,
     run,
 )
+from space_id_ros.qos import profile
 
 PARAMS = (
     Param('bag', '', 'bag folder to play'),
@@ -46,7 +47,7 @@ SKIPPED = (contract.DIAGNOSTICS, contract.JOINT_COMMAND, contract.WRENCH_COMMAND
 
 
 def _skipped(name: str) -> bool:
-    return any(name == s or name.endswith('/' + s.lstrip('/')) for s in SKIPPED)
+    return any(contract.is_topic(name, s) for s in SKIPPED)
 
 
 class PlayerNode(Node):
@@ -57,30 +58,27 @@ class PlayerNode(Node):
         self.params = declare(self, PARAMS)
         if not self.params['bag']:
             raise StartupError('parameter bag: no bag given')
-        self.exit_code = 0
+        self.exit_code = ExitCode.OK
         self.finished = False
         self.published = 0
         try:
-            self.reader = AnyReader([Path(self.params['bag'])],
-                                    default_typestore=get_typestore(Stores.ROS2_JAZZY))
-            self.reader.open()
-        except Exception as exc:  # rosbags raises its own error types for unreadable bags
+            self.reader = BagReader(Path(self.params['bag']))
+        except BagReadError as exc:
             raise StartupError(f"bag {self.params['bag']}: {exc}") from None
+        if self.reader.note:
+            self.get_logger().warn(f"bag {self.params['bag']}: {self.reader.note}")
         wanted = [t for t in self.params['topics'] if t]
-        self.connections = [c for c in self.reader.connections
-                            if (c.topic in wanted if wanted else not _skipped(c.topic))]
+        played = [name for name in self.reader.topics
+                  if (name in wanted if wanted else not _skipped(name))]
         self.pubs = {}
-        for c in self.connections:
-            qos = next((t.qos for t in contract.GRAPH_TOPICS
-                        if c.topic == t.name or c.topic.endswith('/' + t.name.lstrip('/'))),
-                       contract.MEASUREMENT_QOS)
-            if c.topic not in self.pubs:
-                kind = contract.message_class(c.msgtype)
-                self.pubs[c.topic] = self.create_publisher(kind, c.topic, qos)
+        for name in played:
+            topic = contract.graph_topic(name)
+            qos = topic.qos if topic is not None else contract.MEASUREMENT_QOS
+            kind = contract.message_class(self.reader.topics[name])
+            self.pubs[name] = self.create_publisher(kind, name, profile(qos))
         start_ns = int(self.params['start'] * 1e9)
         stop_ns = int(self.params['end'] * 1e9) if self.params['end'] > 0 else None
-        self._messages = self.reader.messages(connections=self.connections, start=start_ns,
-                                              stop=stop_ns)
+        self._messages = self.reader.messages(set(played), start_ns, stop_ns)
         self._created = time.monotonic()
         self._discovered = None
         self._start_wall = None
@@ -92,7 +90,7 @@ class PlayerNode(Node):
         """Every measurement topic has its readers matched (a reliable writer only keeps
         what it sends for readers it has matched)."""
         measured = [pub for topic, pub in self.pubs.items()
-                    if any(topic.endswith('/' + t) for t in contract.MEASUREMENT_TOPICS)]
+                    if any(contract.is_topic(topic, t) for t in contract.MEASUREMENT_TOPICS)]
         wanted = self.params['wait_for_subscribers']
         return all(pub.get_subscription_count() >= wanted for pub in measured)
 
@@ -103,7 +101,7 @@ class PlayerNode(Node):
                 timeout = self.params['start_timeout']
                 if timeout and now - self._created > timeout:
                     self.get_logger().error('no reader found')
-                    self.exit_code, self.finished = 4, True
+                    self.exit_code, self.finished = ExitCode.NO_PEER, True
                 return
             self._discovered = self._discovered or now
             if now - self._discovered < self.params['start_delay']:
@@ -117,13 +115,13 @@ class PlayerNode(Node):
                 if self._next is None:
                     self._done()
                     return
-            connection, log_ns, raw = self._next
+            message = self._next
             if self._start_log is None:
-                self._start_log = log_ns
-            if rate > 0 and self._start_wall + (log_ns - self._start_log) / 1e9 / rate > \
-                    time.monotonic():
+                self._start_log = message.log_ns
+            if rate > 0 and self._start_wall + (message.log_ns - self._start_log) / 1e9 / rate \
+                    > time.monotonic():
                 return  # not due yet
-            publish_reliably(self.pubs[connection.topic], bytes(raw))
+            publish_reliably(self.pubs[message.topic], message.data)
             self.published += 1
             self._next = None
             if rate == 0 and self.published % FLOW_BATCH == 0:

@@ -8,6 +8,8 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from space_id_common.parameters import LABELS, UNITS  # noqa: E402
+
 AXES = ('x', 'y', 'z')
 STYLES = ('-', '--', ':', '-.')
 
@@ -65,21 +67,12 @@ def plot_runs(out: Path, runs: dict[str, dict], prefix: str = '') -> list[str]:
     return paths
 
 
-def truth_parameters(truth) -> np.ndarray:
-    """The true mass, CoM and inertia about the CoM in the estimator's physical order."""
-    i = np.asarray(truth.inertia, float)
-    return np.concatenate([[truth.mass], np.asarray(truth.com, float),
-                           [i[0, 0], i[0, 1], i[1, 1], i[0, 2], i[1, 2], i[2, 2]]])
-
-
 def plot_estimates(path: Path, estimates: dict, truth, title: str) -> Path:
     """Each parameter's estimate over time with its reported 3-sigma band and the truth."""
-    from space_id_estimator.estimator import PHYSICAL_NAMES, PHYSICAL_UNITS
-
     fig, axes = plt.subplots(5, 2, figsize=(11, 11), sharex=True)
     t = estimates['t']
     values, std = estimates['parameters'], estimates['parameters_std']
-    true = truth_parameters(truth)
+    true = truth.parameters
     for k, ax in enumerate(axes.T.ravel()):
         if len(t):
             band = np.where(np.isfinite(std[:, k]), 3.0 * std[:, k], np.nan)
@@ -89,7 +82,7 @@ def plot_estimates(path: Path, estimates: dict, truth, title: str) -> Path:
             spread = max(abs(true[k]) * 0.2, 0.05 if k < 4 else 5.0)
             ax.set_ylim(true[k] - spread, true[k] + spread)
         ax.axhline(true[k], color='k', ls='--', lw=1.0, label='truth')
-        ax.set_ylabel(f'{PHYSICAL_NAMES[k]} [{PHYSICAL_UNITS[k]}]')
+        ax.set_ylabel(f'{LABELS[k]} [{UNITS[k]}]')
         ax.grid(alpha=0.3)
     axes[0, 0].legend(loc='best', fontsize=8)
     axes[-1, 0].set_xlabel('time [s]')

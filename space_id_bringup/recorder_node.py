@@ -9,30 +9,19 @@ is closed, so complete and readable, on SIGINT, SIGTERM and when the node is des
 signal it first takes what the middleware already holds (until 0.2 s pass without a message).
 """
 
-import struct
 import time
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
-from space_id_bringup.bags import STORAGES, BagWriter, TopicSpec
-from space_id_common import contract
-from space_id_common.diagnostics import OK, diagnostic_array
-from space_id_common.node_tools import Param, StartupError, declare, run
-from space_id_common.timebase import join
-
-# types whose CDR starts with a builtin_interfaces/Time (a Header, or Clock's clock)
-STAMPED_FIRST = {'rosgraph_msgs/msg/Clock', 'sensor_msgs/msg/JointState',
-                 'nav_msgs/msg/Odometry', 'geometry_msgs/msg/WrenchStamped',
-                 'geometry_msgs/msg/InertiaStamped', 'diagnostic_msgs/msg/DiagnosticArray'}
-
-
-def cdr_stamp_ns(data: bytes) -> int:
-    """The Time that opens a CDR message (after the 4-byte encapsulation header)."""
-    little = data[1] == 1
-    sec, nanosec = struct.unpack_from('<iI' if little else '>iI', data, 4)
-    return join(sec, nanosec)
+from space_id_bringup.bags.cdr import STAMPED_FIRST, leading_stamp_ns
+from space_id_bringup.bags.writer import STORAGES, BagWriter, TopicSpec
+from space_id_common.exit_codes import ExitCode
+from space_id_ros import contract
+from space_id_ros.diagnostics import OK, diagnostic_array
+from space_id_ros.node_tools import Param, StartupError, declare, run
+from space_id_ros.qos import profile
 
 PARAMS = (
     Param('output', '', 'bag folder to create (must not exist); empty: bags/<timestamp>'),
@@ -53,7 +42,7 @@ class RecorderNode(Node):
             self.writer = BagWriter(self.path, self.params['storage'])
         except ValueError as exc:
             raise StartupError(str(exc)) from None
-        self.exit_code = 0
+        self.exit_code = ExitCode.OK
         self._closed = False
         self.received = 0  # messages taken (the drain on stop watches it)
         self.sim_time_ns: int | None = None
@@ -61,14 +50,14 @@ class RecorderNode(Node):
         self.topics = {}
         for topic in contract.GRAPH_TOPICS:
             name = contract.resolve(namespace, topic.name)
-            self.writer.add_topic(TopicSpec(name, topic.msgtype, contract.qos_dict(topic.qos)))
+            self.writer.add_topic(TopicSpec(name, topic.msgtype, topic.qos.as_dict()))
             self.topics[name] = topic
             kind = contract.message_class(topic.msgtype)
             stamped = topic.msgtype in STAMPED_FIRST
             self.create_subscription(kind, topic.name, self._writer_for(name, stamped),
-                                     topic.qos, raw=True)
+                                     profile(topic.qos), raw=True)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
-                                              contract.DIAGNOSTICS_QOS)
+                                              profile(contract.DIAGNOSTICS_QOS))
         self.create_timer(self.params['diagnostics_period'], self._publish_diagnostics)
         self.get_logger().info(f'recording {len(self.topics)} topics to {self.path}')
 
@@ -78,7 +67,7 @@ class RecorderNode(Node):
                 return
             self.received += 1
             if stamped and len(data) >= 12:
-                stamp = cdr_stamp_ns(data)
+                stamp = leading_stamp_ns(data)
                 self.sim_time_ns = max(stamp, self.sim_time_ns or 0)
             else:
                 stamp = self.sim_time_ns or 0
@@ -107,7 +96,7 @@ def main(args: list[str] | None = None) -> int:
     return run(RecorderNode, args, drain=True)
 
 
-__all__ = ['RecorderNode', 'cdr_stamp_ns', 'main']
+__all__ = ['RecorderNode', 'main']
 
 if __name__ == '__main__':
     raise SystemExit(main())

@@ -5,8 +5,12 @@ standard messages of DESIGN.md, so both paths carry exactly the same numbers.
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+import pinocchio as pin
+
+from space_id_common.parameters import physical_vector, theta_of
 
 
 @dataclass(frozen=True)
@@ -28,6 +32,27 @@ class Measurement:
     target_pose_sigma: np.ndarray  # (6,) position m, attitude rad (covariance diagonal sqrt)
     target_twist_sigma: np.ndarray  # (6,)
 
+    @cached_property
+    def robot_q(self) -> np.ndarray:
+        """The robot's configuration [base p, base quaternion, arm joints] (pinocchio's)."""
+        return np.concatenate([self.base_position, self.base_orientation, self.joint_position])
+
+    @cached_property
+    def robot_v(self) -> np.ndarray:
+        """The robot's velocity [base body twist, arm joint rates] (pinocchio's)."""
+        return np.concatenate([self.base_twist, self.joint_velocity])
+
+    @cached_property
+    def base_pose(self) -> pin.SE3:
+        """The measured base placement in `world`."""
+        return pin.XYZQUATToSE3(np.concatenate([self.base_position, self.base_orientation]))
+
+    @cached_property
+    def target_pose(self) -> pin.SE3:
+        """The measured target frame placement in `world`."""
+        return pin.XYZQUATToSE3(np.concatenate([self.target_position,
+                                                self.target_orientation]))
+
 
 @dataclass(frozen=True)
 class Command:
@@ -46,3 +71,13 @@ class TargetTruth:
     mass: float
     com: np.ndarray  # target frame
     inertia: np.ndarray  # about the CoM, target axes
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The physical parameters [m, c, I_c] (parameters.py's order)."""
+        return physical_vector(self.mass, self.com, self.inertia)
+
+    @property
+    def theta(self) -> np.ndarray:
+        """The dynamic parameters about the target frame origin."""
+        return theta_of(self.mass, self.com, self.inertia)

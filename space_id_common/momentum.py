@@ -25,7 +25,3 @@ def rigid_body_momentum(
     """[linear, angular] momentum about the world origin of a body with the given body twist."""
     return placement.act(inertia * pin.Motion(body_twist)).vector
 
-
-def wrench_about_origin(placement: pin.SE3, body_wrench: np.ndarray) -> np.ndarray:
-    """A wrench given in a body frame about its origin, re-expressed about the world origin."""
-    return placement.act(pin.Force(body_wrench)).vector

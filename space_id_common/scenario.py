@@ -24,6 +24,11 @@ _Loader.add_implicit_resolver(
 )
 
 
+def read_yaml(text: str):
+    """Parse YAML as scenario files are read: YAML 1.2 floats (`1.0e6` is a number)."""
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+
+
 class ScenarioError(ValueError):
     """A scenario that cannot be run; the message names the key and the value."""
 
@@ -273,7 +278,7 @@ def load_scenario(path: str | Path) -> Scenario:
     except UnicodeDecodeError:
         raise ScenarioError(f'{path}: cannot read scenario file (not UTF-8 text)') from None
     try:
-        data = yaml.load(text, Loader=_Loader)  # noqa: S506 - SafeLoader subclass
+        data = read_yaml(text)
     except yaml.YAMLError as exc:
         detail = ' '.join(str(exc).split())  # PyYAML's message spans several lines
         raise ScenarioError(f'{path}: not valid YAML ({detail})') from None

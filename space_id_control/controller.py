@@ -106,11 +106,6 @@ class ContactController:
         self._zero_v = np.zeros(self.model.nv)
 
     # ---------------------------------------------------------------- helpers
-    def _state(self, m: Measurement) -> tuple[np.ndarray, np.ndarray]:
-        q = np.concatenate([m.base_position, m.base_orientation, m.joint_position])
-        v = np.concatenate([m.base_twist, m.joint_velocity])
-        return q, v
-
     def _update_phase(self, twist: np.ndarray, stamp: float) -> None:
         status, cfg = self.status, self.config
         if status.phase == 'approach':
@@ -158,7 +153,7 @@ class ContactController:
         phase = self.status.phase
         if not cfg.follow_tangential:
             return self._reference
-        target = pin.XYZQUATToSE3(np.concatenate([m.target_position, m.target_orientation]))
+        target = m.target_pose
         at_tool = tool.actInv(target.act(pin.Motion(m.target_twist))).vector
         if phase == 'approach':
             # before contact: turn with the face so that all four fingertips meet it together
@@ -194,7 +189,7 @@ class ContactController:
     def update(self, m: Measurement) -> Command:
         """Command for the period that starts at the measurement's stamp."""
         model, data, cfg, robot = self.model, self.data, self.config, self.robot
-        q, v = self._state(m)
+        q, v = m.robot_q, m.robot_v
         pin.forwardKinematics(model, data, q, v)
         pin.updateFramePlacements(model, data)
         tool = data.oMf[robot.tool_frame].copy()

@@ -13,22 +13,24 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from space_id_common import contract
-from space_id_common.conversions import command_messages
-from space_id_common.diagnostics import ERROR, OK, WARN, diagnostic_array
-from space_id_common.measurement_stream import MeasurementStream
+from space_id_common.exit_codes import ExitCode
 from space_id_common.measurements import Measurement
-from space_id_common.node_tools import (
+from space_id_common.robot import load_robot_model
+from space_id_common.timebase import to_ns
+from space_id_control.controller import ContactController, controller_config
+from space_id_control.kinematics import ArmLimitError
+from space_id_ros import contract
+from space_id_ros.conversions import command_messages
+from space_id_ros.diagnostics import ERROR, OK, WARN, diagnostic_array
+from space_id_ros.measurement_stream import MeasurementStream
+from space_id_ros.node_tools import (
     Param,
     declare,
     publish_reliably,
     run,
     scenario_from_parameter,
 )
-from space_id_common.robot import load_robot_model
-from space_id_common.timebase import to_ns
-from space_id_control.controller import ContactController, controller_config
-from space_id_control.kinematics import ArmLimitError
+from space_id_ros.qos import profile
 
 PARAMS = (
     Param('scenario', 'paper_cube', 'scenario YAML whose controller section gives the gains'),
@@ -49,14 +51,14 @@ class ControllerNode(Node):
         self.robot = load_robot_model()
         self.controller = ContactController(self.robot, controller_config(self.scenario),
                                             self.scenario.control_dt)
-        self.exit_code = 0
+        self.exit_code = ExitCode.OK
         self.failure: str | None = None
         self.joint_pub = self.create_publisher(JointState, contract.JOINT_COMMAND,
-                                               contract.COMMAND_QOS)
+                                               profile(contract.COMMAND_QOS))
         self.wrench_pub = self.create_publisher(WrenchStamped, contract.WRENCH_COMMAND,
-                                                contract.COMMAND_QOS)
+                                                profile(contract.COMMAND_QOS))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
-                                              contract.DIAGNOSTICS_QOS)
+                                              profile(contract.DIAGNOSTICS_QOS))
         self.stream = MeasurementStream(self, self.robot.joint_names,
                                         to_ns(self.scenario.control_dt), self._on_measurement)
         self._joint_msg, self._wrench_msg = JointState(), WrenchStamped()
@@ -85,7 +87,7 @@ class ControllerNode(Node):
             command = self.controller.update(m)
         except ArmLimitError as exc:
             self.failure = str(exc)
-            self.exit_code = 3
+            self.exit_code = ExitCode.WORKSPACE
             self.get_logger().error(f'stopped commanding: {exc}')
             self._publish_diagnostics(ns)
             return

@@ -28,6 +28,7 @@ information about theta.
 """
 
 import pickle
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +38,12 @@ import pinocchio as pin
 from space_id_common.measurements import Measurement
 from space_id_common.momentum import robot_momentum, shift_to_origin
 from space_id_common.noise import PRESETS
+from space_id_common.parameters import (
+    physical_covariance,
+    physical_parameters,
+    physical_std,
+    principal_moments_std,
+)
 from space_id_common.robot import RobotModel
 from space_id_common.scenario import Scenario
 from space_id_estimator.bias import WalkBias
@@ -65,7 +72,7 @@ class EstimatorConfig:
     row_floor: tuple[float, float] = (1e-2, 1e-2)
     row_prior: tuple[float, float] = (1.0, 1.0)
     max_gap: float = 0.05  # s: a longer gap in the samples breaks the impulse chain
-    converged_rel_std: float = 0.05  # every mass/inertia deviation below this fraction
+    converged_rel_std: float = 0.05  # mass and principal-inertia deviations below it
     max_condition: float = 1e10
 
 
@@ -110,40 +117,43 @@ class Estimate:
 
     @property
     def parameters(self) -> np.ndarray:
-        """physical_parameters of theta: mass, CoM, inertia about the CoM."""
+        """The physical parameters: mass, CoM, inertia about the CoM (parameters.py)."""
         return physical_parameters(self.theta)
+
+    @property
+    def parameters_covariance(self) -> np.ndarray:
+        return physical_covariance(self.theta, self.covariance)
 
     @property
     def parameters_std(self) -> np.ndarray:
         return physical_std(self.theta, self.covariance)
 
 
-PHYSICAL_NAMES = ('m', 'c_x', 'c_y', 'c_z', 'I_xx', 'I_xy', 'I_yy', 'I_xz', 'I_yz', 'I_zz')
-PHYSICAL_UNITS = ('kg', 'm', 'm', 'm', 'kg m2', 'kg m2', 'kg m2', 'kg m2', 'kg m2', 'kg m2')
+def is_converged(theta: np.ndarray, covariance: np.ndarray, rel_std: float) -> bool:
+    """Whether the mass and the three principal moments of inertia about the CoM are each
+    known to better than `rel_std` (one sigma, relative): what the README promises."""
+    if not (np.all(np.isfinite(covariance)) and theta[0] > 0):
+        return False
+    values = physical_parameters(theta)
+    cov = physical_covariance(theta, covariance)
+    moments, moments_std = principal_moments_std(values[4:], cov[4:, 4:])
+    relative = np.concatenate([[np.sqrt(max(cov[0, 0], 0.0)) / values[0]],
+                               moments_std / np.maximum(moments, 1e-12)])
+    return bool(np.all(moments > 0) and np.all(relative < rel_std))
 
 
-def physical_parameters(theta: np.ndarray) -> np.ndarray:
-    """[m, c (3), inertia about the CoM (xx, xy, yy, xz, yz, zz)] from theta."""
-    inertia = pin.Inertia.FromDynamicParameters(np.asarray(theta, float))
-    i = inertia.inertia
-    return np.concatenate([[inertia.mass], inertia.lever,
-                           [i[0, 0], i[0, 1], i[1, 1], i[0, 2], i[1, 2], i[2, 2]]])
-
-
-def physical_std(theta: np.ndarray, covariance: np.ndarray) -> np.ndarray:
-    """Standard deviations of physical_parameters (first-order propagation of the
-    covariance of theta)."""
-    theta = np.asarray(theta, float)
-    if theta[0] <= 0 or not np.all(np.isfinite(covariance)):
-        return np.full(N_THETA, np.inf)
-    base = physical_parameters(theta)
-    jac = np.zeros((N_THETA, N_THETA))
-    for k in range(N_THETA):
-        step = 1e-6 * max(abs(theta[k]), 1.0)
-        shifted = theta.copy()
-        shifted[k] += step
-        jac[:, k] = (physical_parameters(shifted) - base) / step
-    return np.sqrt(np.maximum(np.diag(jac @ covariance @ jac.T), 0.0))
+def _array_bytes(obj) -> int:
+    """Bytes of the numpy arrays inside a nest of dicts, sequences and plain objects."""
+    if isinstance(obj, np.ndarray):
+        return obj.nbytes
+    if isinstance(obj, dict):
+        return sum(_array_bytes(v) for v in obj.values())
+    if isinstance(obj, list | tuple | deque):
+        return sum(_array_bytes(v) for v in obj)
+    if hasattr(obj, '__dict__'):
+        return _array_bytes(vars(obj))
+    slots = getattr(type(obj), '__slots__', ())
+    return sum(_array_bytes(getattr(obj, name, None)) for name in slots)
 
 
 class _Block:
@@ -216,12 +226,20 @@ class MomentumEstimator:
         state['_block'] = block
         return state
 
+    def snapshot(self) -> bytes:
+        """Everything learnt so far, serialised: what `save` writes. Equal snapshots mean
+        an identical state (the tests compare them); its length is the state's memory."""
+        return pickle.dumps({'version': SNAPSHOT_VERSION, 'estimator': self.__getstate__()})
+
+    def state_nbytes(self) -> int:
+        """Bytes of the arrays the estimator holds (constant memory: this does not grow)."""
+        return _array_bytes(self.__getstate__())
+
     def save(self, path: str | Path) -> None:
         """Write a snapshot (atomically: a crash while saving keeps the previous one)."""
         path = Path(path)
         tmp = path.with_suffix(path.suffix + '.tmp')
-        with tmp.open('wb') as f:
-            pickle.dump({'version': SNAPSHOT_VERSION, 'estimator': self.__getstate__()}, f)
+        tmp.write_bytes(self.snapshot())
         tmp.replace(path)
 
     @classmethod
@@ -256,11 +274,10 @@ class MomentumEstimator:
         if self.config.rows == 'contact_only' and not in_contact:
             self._close_block()
             return
-        q = np.concatenate([m.base_position, m.base_orientation, m.joint_position])
-        v = np.concatenate([m.base_twist, m.joint_velocity])
-        h_robot = self._about_origin(robot_momentum(self.model, self.data, q, v))
-        target = pin.XYZQUATToSE3(np.concatenate([m.target_position, m.target_orientation]))
-        target.translation = target.translation - self._origin
+        h_robot = self._about_origin(robot_momentum(self.model, self.data, m.robot_q,
+                                                    m.robot_v))
+        pose = m.target_pose
+        target = pin.SE3(pose.rotation, pose.translation - self._origin)
         block = self._block
         if block.n == 0:
             block.basis = noise_basis(target, m.target_twist)
@@ -491,9 +508,8 @@ class MomentumEstimator:
             covariance = np.full((N_THETA, N_THETA), np.inf)
         std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
         cfg = self.config
-        rel = std[[0, 4, 6, 9]] / np.maximum(np.abs(theta[[0, 4, 6, 9]]), 1e-12)
-        converged = bool(condition < cfg.max_condition and np.all(rel < cfg.converged_rel_std)
-                         and np.all(np.isfinite(std)) and np.all(eig > 0))
+        converged = bool(condition < cfg.max_condition and np.all(eig > 0)
+                         and is_converged(theta, covariance, cfg.converged_rel_std))
         return Estimate(self.stamp, self.samples, theta, theta_lin, covariance, std, condition,
                         converged, is_physical(theta), float(chi2_dof))
 

@@ -11,7 +11,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import InertiaStamped
 from rclpy.node import Node
@@ -19,17 +18,19 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from space_id_common import contract
-from space_id_common.conversions import fill_covariance, fill_inertia
-from space_id_common.diagnostics import OK, WARN, diagnostic_array
-from space_id_common.markers import estimate_markers
-from space_id_common.measurement_stream import MeasurementStream
+from space_id_common.exit_codes import ExitCode
 from space_id_common.measurements import Measurement
-from space_id_common.node_tools import Param, StartupError, declare, run
 from space_id_common.noise import PRESETS
 from space_id_common.robot import load_robot_model
 from space_id_common.timebase import to_ns
 from space_id_estimator.estimator import Estimate, EstimatorConfig, MomentumEstimator
+from space_id_ros import contract
+from space_id_ros.conversions import fill_covariance, fill_inertia
+from space_id_ros.diagnostics import OK, WARN, diagnostic_array
+from space_id_ros.markers import estimate_markers
+from space_id_ros.measurement_stream import MeasurementStream
+from space_id_ros.node_tools import Param, StartupError, declare, run
+from space_id_ros.qos import profile
 
 PARAMS = (
     Param('rows', 'all', 'row selection: all (free flight + contact); contact_only needs the '
@@ -83,21 +84,20 @@ class EstimatorNode(Node):
             raise StartupError(str(exc)) from None
         self.stale = 0
         self.numerical_failures = 0
-        self.exit_code = 0
+        self.exit_code = ExitCode.OK
         self.period_ns = to_ns(self.params['control_dt'])
         self.publish_ns = to_ns(self.params['publish_period'])
         self._next_publish_ns: int | None = None
         self._last: Measurement | None = None
-        self.latest: Estimate | None = None
         self.inertia_pub = self.create_publisher(InertiaStamped, contract.INERTIA,
-                                                 contract.ESTIMATE_QOS)
+                                                 profile(contract.ESTIMATE_QOS))
         self.covariance_pub = self.create_publisher(Float64MultiArray,
                                                     contract.INERTIA_COVARIANCE,
-                                                    contract.ESTIMATE_QOS)
+                                                    profile(contract.ESTIMATE_QOS))
         self.marker_pub = self.create_publisher(MarkerArray, contract.ESTIMATE_MARKERS,
-                                                contract.ESTIMATE_QOS)
+                                                profile(contract.ESTIMATE_QOS))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
-                                              contract.DIAGNOSTICS_QOS)
+                                              profile(contract.DIAGNOSTICS_QOS))
         self.stream = MeasurementStream(self, self.robot.joint_names, self.period_ns,
                                         self._on_measurement, self._on_wrench)
         self.create_service(Trigger, contract.SOLVE_SERVICE, self._on_solve)
@@ -143,7 +143,6 @@ class EstimatorNode(Node):
 
     def _publish(self, ns: int) -> None:
         estimate = self.estimator.solve()
-        self.latest = estimate
         if estimate is not None:
             inertia = InertiaStamped()
             fill_inertia(inertia, ns, estimate.mass, estimate.com, estimate.inertia_about_com)
@@ -151,10 +150,8 @@ class EstimatorNode(Node):
             covariance = Float64MultiArray()
             fill_covariance(covariance, estimate.covariance, MultiArrayDimension)
             self.covariance_pub.publish(covariance)
-            m = self._last
-            target = pin.XYZQUATToSE3(np.concatenate([m.target_position,
-                                                      m.target_orientation]))
-            self.marker_pub.publish(estimate_markers(ns, target, estimate.mass, estimate.com,
+            self.marker_pub.publish(estimate_markers(ns, self._last.target_pose,
+                                                     estimate.mass, estimate.com,
                                                      estimate.inertia_about_com))
         self._publish_diagnostics(ns, estimate)
 

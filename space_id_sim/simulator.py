@@ -17,6 +17,7 @@ from space_id_sim.sensors import SensorModel
 from space_id_sim.world import ContactSample, World
 
 SEPARATION_DISTANCE = 1e-3  # m: DESIGN.md's separation threshold
+SETTLE_WINDOW = 5.0  # s after the first contact: separations later than this count
 MAX_PENETRATION = 0.01  # m: deeper than this, the contact model (and the run) is not credible
 
 
@@ -57,6 +58,17 @@ class ContactMonitor:
     def separations_after(self, time: float) -> int:
         """Separations strictly after `time`."""
         return sum(1 for t in self.separation_times if t > time)
+
+    @property
+    def settle_time(self) -> float | None:
+        """SETTLE_WINDOW after the first contact (None before it)."""
+        first = self.first_contact_time
+        return None if first is None else first + SETTLE_WINDOW
+
+    def separations_after_settle(self) -> int:
+        """Separations once the first contact has had SETTLE_WINDOW to settle."""
+        settle = self.settle_time
+        return 0 if settle is None else self.separations_after(settle)
 
 
 class Simulator:
@@ -103,6 +115,19 @@ class Simulator:
     @property
     def done(self) -> bool:
         return self.step_index >= self.scenario.steps
+
+    @property
+    def arm_dof(self) -> int:
+        return len(self.robot.arm_v_index)
+
+    @property
+    def arm_torque_limit(self) -> np.ndarray:
+        """The arm joints' effort limits (URDF), N m."""
+        return self.robot.model.effortLimit[self.robot.arm_v_index]
+
+    def arm_joint_velocity(self) -> np.ndarray:
+        """The true arm joint rates (what a joint brake acts on)."""
+        return self.world.v[self.robot.arm_v_index]
 
     def measure(self) -> Measurement:
         """Noisy measurements of step k (what the sim publishes before waiting for commands)."""
@@ -164,6 +189,17 @@ class Simulator:
         sample = self.last_contact
         about_origin = pin.Force(sample.force, sample.torque)
         return tool.actInv(about_origin).vector
+
+    def fingertip_positions(self) -> np.ndarray:
+        """World positions of the four fingertip centres (markers)."""
+        model, data = self.world.model, self.world.data
+        pin.framesForwardKinematics(model, data, self.world.q)
+        return np.array([data.oMf[f].translation for f in self.robot.fingertip_frames])
+
+    @property
+    def fingertip_radius(self) -> float:
+        spheres = self.robot.spheres
+        return float(spheres.radius[spheres.is_fingertip][0])
 
     def target_placement(self) -> pin.SE3:
         return self.world.target_placement()

@@ -69,10 +69,6 @@ class ContactSample:
         return float(self.distances.min())
 
     @property
-    def max_depth(self) -> float:
-        return float(self.depths.max()) if len(self.depths) else 0.0
-
-    @property
     def force(self) -> np.ndarray:
         """Total contact force on the robot, world axes."""
         return self.forces.sum(0)
@@ -260,7 +256,8 @@ class World:
                            self._zero_target_tau, self._fext_target)
         return a.copy(), a_target.copy(), sample
 
-    def _advance(self, q, v, qt, vt, dv, dvt, dt):
+    def _advance(self, q, qt, dv, dvt, dt):
+        """Both configurations moved by velocities dv, dvt over dt (on the Lie group)."""
         return (pin.integrate(self.model, q, dv * dt), pin.integrate(self.target_model, qt,
                                                                     dvt * dt))
 
@@ -276,24 +273,24 @@ class World:
             at1 = pin.aba(self.target_model, self.target_data, qt, vt, self._zero_target_tau,
                           self._fext_target)
             v2, vt2 = v + 0.5 * dt * a1, vt + 0.5 * dt * at1
-            q2, qt2 = self._advance(q, v, qt, vt, v, vt, 0.5 * dt)
+            q2, qt2 = self._advance(q, qt, v, vt, 0.5 * dt)
             a2, at2, sample = self._accelerations(q2, v2, qt2, vt2, tau)
-            self.q, self.q_target = self._advance(q, v, qt, vt, v2, vt2, dt)
+            self.q, self.q_target = self._advance(q, qt, v2, vt2, dt)
             self.v, self.v_target = v + dt * a2, vt + dt * at2
         else:
             a1, at1, sample = self._accelerations(q, v, qt, vt, tau)
             v2, vt2 = v + 0.5 * dt * a1, vt + 0.5 * dt * at1
-            q2, qt2 = self._advance(q, v, qt, vt, v, vt, 0.5 * dt)
+            q2, qt2 = self._advance(q, qt, v, vt, 0.5 * dt)
             a2, at2, _ = self._accelerations(q2, v2, qt2, vt2, tau)
             v3, vt3 = v + 0.5 * dt * a2, vt + 0.5 * dt * at2
-            q3, qt3 = self._advance(q, v, qt, vt, v2, vt2, 0.5 * dt)
+            q3, qt3 = self._advance(q, qt, v2, vt2, 0.5 * dt)
             a3, at3, _ = self._accelerations(q3, v3, qt3, vt3, tau)
             v4, vt4 = v + dt * a3, vt + dt * at3
-            q4, qt4 = self._advance(q, v, qt, vt, v3, vt3, dt)
+            q4, qt4 = self._advance(q, qt, v3, vt3, dt)
             a4, at4, _ = self._accelerations(q4, v4, qt4, vt4, tau)
             dq = (v + 2 * v2 + 2 * v3 + v4) / 6.0
             dqt = (vt + 2 * vt2 + 2 * vt3 + vt4) / 6.0
-            self.q, self.q_target = self._advance(q, v, qt, vt, dq, dqt, dt)
+            self.q, self.q_target = self._advance(q, qt, dq, dqt, dt)
             self.v = v + dt * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0
             self.v_target = vt + dt * (at1 + 2 * at2 + 2 * at3 + at4) / 6.0
         self.time += dt

@@ -12,13 +12,13 @@ from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
-from space_id_common import contract
-from space_id_common.conversions import measurement_messages, stamp_ns
-from space_id_common.measurement_stream import MeasurementAssembler
 from space_id_common.measurements import Measurement
 from space_id_common.robot import load_robot_model
 from space_id_common.timebase import to_ns
 from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator
+from space_id_ros import contract
+from space_id_ros.assembly import MeasurementAssembler
+from space_id_ros.conversions import measurement_messages, stamp_ns
 
 PERIOD = 0.005
 ROBOT = load_robot_model()
@@ -44,13 +44,12 @@ def _messages(step: int) -> dict:
     return measurement_messages(_measurement(step), to_ns(step * PERIOD), NAMES, msgs)
 
 
-def _state(estimator: MomentumEstimator) -> tuple:
-    return (estimator.samples, estimator.rows, estimator.blocks, estimator.information.copy(),
-            estimator.vector.copy(), estimator._impulse.copy(), estimator._block.n)
+def _state(estimator: MomentumEstimator) -> bytes:
+    return estimator.snapshot()
 
 
-def _same(a: tuple, b: tuple) -> bool:
-    return all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+def _same(a: bytes, b: bytes) -> bool:
+    return a == b
 
 
 # ------------------------------------------------------------------ corruptions

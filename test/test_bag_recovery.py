@@ -12,16 +12,19 @@ import sys
 import time
 
 import pytest
+from bagtools import topic_counts
 from rclpy.duration import Duration
 from rosgraph import SideNode, free_domain, short_scenario
 from rosgraph_msgs.msg import Clock
 
-from space_id_bringup.bags import BagWriter, TopicSpec, read_bag, topic_counts
+from space_id_bringup.bags.reader import BagReader
+from space_id_bringup.bags.writer import BagWriter, TopicSpec
 from space_id_bringup.graph import Graph, private_environment
 from space_id_bringup.offline import BagError, estimate_bag
-from space_id_common import contract
-from space_id_common.node_tools import publish_reliably
 from space_id_common.timebase import split
+from space_id_ros import contract
+from space_id_ros.node_tools import publish_reliably
+from space_id_ros.qos import profile
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -84,9 +87,9 @@ def test_a_truncated_file_is_recovered(bags):
     size = mcap.stat().st_size
     with mcap.open('r+b') as f:
         f.truncate(size // 2)
-    messages, contents = read_bag(cut)
-    assert not contents.complete
-    assert 'unreadable as a closed bag' in contents.note and 'recovered' in contents.note
+    with BagReader(cut) as reader:
+        assert not reader.complete
+        assert 'unreadable as a closed bag' in reader.note and 'recovered' in reader.note
     full = estimate_bag(bags['kept'])
     part = estimate_bag(cut)
     assert full.note == '' and part.note
@@ -95,38 +98,17 @@ def test_a_truncated_file_is_recovered(bags):
 
 def _copy(source, target, drop=(), rename_joints=False):
     """A bag with the source's messages but some topics left out or joints renamed."""
-    messages, contents = read_bag(source)
-    from rclpy.serialization import serialize_message
-
-    with BagWriter(target) as writer:
-        for topic, msgtype, stamp, msg in messages:
-            if topic in drop:
-                continue
-            kind = contract.message_class(msgtype)
-            out = kind()
-            if topic == '/joint_states' and rename_joints:
+    with BagReader(source) as reader, BagWriter(target) as writer:
+        for topic, msgtype in reader.topics.items():
+            if topic not in drop:
+                writer.add_topic(TopicSpec(topic, msgtype, contract.MEASUREMENT_QOS.as_dict()))
+        for message in reader.messages(set(reader.topics) - set(drop)):
+            data = message.data
+            if message.topic == '/joint_states' and rename_joints:
+                msg = reader.deserialize(message)
                 msg.name = [f'other_{n}' for n in msg.name]
-            _fill(out, msg)
-            writer.add_topic(TopicSpec(topic, msgtype, contract.qos_dict(
-                contract.MEASUREMENT_QOS)))
-            writer.write(topic, stamp, serialize_message(out))
-
-
-def _fill(out, msg):
-    """Copy a rosbags message into an rclpy one, field by field."""
-    for field in out.get_fields_and_field_types():
-        value = getattr(msg, field)
-        target = getattr(out, field)
-        if hasattr(target, 'get_fields_and_field_types'):
-            _fill(target, value)
-        elif isinstance(target, list) and target and hasattr(target[0],
-                                                            'get_fields_and_field_types'):
-            continue
-        else:
-            try:
-                setattr(out, field, value.tolist() if hasattr(value, 'tolist') else value)
-            except (TypeError, AssertionError):
-                setattr(out, field, type(target)(value))
+                data = bytes(reader.typestore.serialize_cdr(msg, message.msgtype))
+            writer.write(message.topic, message.log_ns, data)
 
 
 def test_a_bag_without_a_needed_topic_is_refused_naming_it(bags):
@@ -153,7 +135,7 @@ def test_a_stopped_recorder_keeps_what_was_sent_before(tmp_path, signum):
     bag: on a stop it takes what already arrived before it closes (a graph whose sim has
     just exited sends its last diagnostics that way)."""
     side = SideNode('recorder_feed', free_domain())
-    pub = side.node.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
+    pub = side.node.create_publisher(Clock, contract.CLOCK, profile(contract.CLOCK_QOS))
     bag = tmp_path / 'bag'
     sent = 3000
     try:

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from bagtools import bag_qos, mcap_topic_counts, read_messages, topic_counts
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from mcap.exceptions import EndOfFile
@@ -34,16 +35,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
-from space_id_bringup.bags import (
-    STORAGES,
-    BagWriter,
-    TopicSpec,
-    bag_qos,
-    mcap_topic_counts,
-    read_messages,
-    topic_counts,
-)
-from space_id_common import contract
+from space_id_bringup.bags.writer import STORAGES, BagWriter, TopicSpec
+from space_id_ros import contract
 
 NS = '/servicer'
 T0 = 1_000 * 10**9  # sim time of the first step [ns]
@@ -55,7 +48,7 @@ INFINITE = {'sec': 9223372036, 'nsec': 854775807}
 def _spec(name: str) -> TopicSpec:
     """The recorded form of a contract topic under the test namespace."""
     topic = next(t for t in contract.GRAPH_TOPICS if t.name == name)
-    return TopicSpec(contract.resolve(NS, name), topic.msgtype, contract.qos_dict(topic.qos))
+    return TopicSpec(contract.resolve(NS, name), topic.msgtype, topic.qos.as_dict())
 
 
 CLOCK = _spec(contract.CLOCK)
@@ -434,7 +427,7 @@ def test_close_from_signal_handler(tmp_path, storage):
 
 _CHILD = textwrap.dedent("""
     import sys, time
-    from space_id_bringup.bags import BagWriter, TopicSpec
+    from space_id_bringup.bags.writer import BagWriter, TopicSpec
     qos = {'reliability': 'reliable', 'durability': 'volatile', 'history': 'keep_all',
            'depth': 10}
     writer = BagWriter(sys.argv[1], sys.argv[2], flush_interval=3600.0)

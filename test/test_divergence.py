@@ -8,11 +8,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from bagtools import mcap_topic_counts, topic_counts
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 from rosgraph import short_scenario
 
-from space_id_bringup.bags import mcap_topic_counts, topic_counts
+from space_id_common.exit_codes import ExitCode
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_sim.simulator import DivergenceError, Simulator
@@ -62,7 +63,7 @@ def test_the_demo_stops_on_divergence_and_the_bag_is_complete(tmp_path):
                              str(scenario), '--out', str(out)], capture_output=True,
                             text=True, timeout=180)
     assert result.returncode != 0
-    assert 'sim exited with status 5' in result.stderr
+    assert f'sim exited with status {ExitCode.DIVERGED}' in result.stderr
     assert 'inside the target' in result.stderr
     bag = out / 'bag'
     counts = topic_counts(bag)  # metadata written: the bag was closed

@@ -9,7 +9,6 @@ import pytest
 from streams import record_measurements
 
 from space_id_bringup.closed_loop import estimator_config, run_closed_loop
-from space_id_bringup.plots import truth_parameters
 from space_id_common.measurements import Measurement
 from space_id_common.noise import HARSH, NOMINAL
 from space_id_common.robot import load_robot_model
@@ -107,7 +106,7 @@ def test_reported_uncertainty_is_honest_over_seeds(clean_stream):
     """Truth within the reported 3 sigma for (nearly) every parameter and seed, and the
     errors centred: the covariance neither flatters nor hides a bias."""
     robot, samples, theta, truth = clean_stream
-    true = truth_parameters(truth)
+    true = truth.parameters
     z = []
     for seed in range(12):
         _, estimate = _estimate(robot, _noisy(samples, NOMINAL, seed), wrench_sigma=WRENCH)
@@ -182,11 +181,7 @@ def _rss_bytes() -> int:
 
 
 def _state_bytes(estimator: MomentumEstimator) -> int:
-    """Bytes held by the estimator's arrays, its bias ring included."""
-    arrays = [estimator.information, estimator.vector, estimator._bias.final]
-    for entry in estimator._bias._ring:
-        arrays += [entry.info, entry.weight, entry.basis]
-    return sum(a.nbytes for a in arrays)
+    return estimator.state_nbytes()
 
 
 @pytest.mark.slow
@@ -234,7 +229,7 @@ def test_closed_loop_estimate_lies_within_its_reported_band(repo_root):
         estimator = MomentumEstimator(robot, estimator_config(scenario))
         result = run_closed_loop(scenario, robot, estimator=estimator, progress=False)
         estimate = estimator.solve()
-        z = (estimate.parameters - truth_parameters(result.truth)) / estimate.parameters_std
+        z = (estimate.parameters - result.truth.parameters) / estimate.parameters_std
         inside.extend(np.abs(z) <= 3.0)
         assert np.all(result.estimates['physical'])
         assert result.estimate['errors']['mass_rel'] < 0.005

@@ -11,7 +11,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -19,12 +18,11 @@ from space_id_common.measurements import Command
 from space_id_common.paths import config_dir
 from space_id_common.placement import initial_target_state
 from space_id_common.robot import load_robot_model
-from space_id_common.scenario import ScenarioError, _Loader, parse_scenario
+from space_id_common.scenario import ScenarioError, parse_scenario, read_yaml
 from space_id_sim.simulator import DivergenceError, Simulator
 
 # read as load_scenario reads (YAML 1.2 floats such as 1.0e6)
-BASE = yaml.load((config_dir() / 'scenarios' / 'paper_cube.yaml').read_text(),  # noqa: S506
-                 Loader=_Loader)
+BASE = read_yaml((config_dir() / 'scenarios' / 'paper_cube.yaml').read_text())
 ROBOT = load_robot_model()
 
 # any YAML value: what a typo or a broken generator can put in a file

@@ -11,14 +11,13 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from streams import record_measurements
 
-from space_id_bringup.plots import truth_parameters
-from space_id_common import contract
-from space_id_common.conversions import measurement_messages
-from space_id_common.measurement_stream import MeasurementAssembler
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_common.timebase import to_ns
 from space_id_estimator.estimator import MomentumEstimator, estimator_config
+from space_id_ros import contract
+from space_id_ros.assembly import MeasurementAssembler
+from space_id_ros.conversions import measurement_messages
 
 pytestmark = pytest.mark.slow
 
@@ -52,7 +51,7 @@ def _estimate(scenario, robot, groups, keep):
 
 
 def _z(estimate, truth):
-    return (estimate.parameters - truth_parameters(truth)) / estimate.parameters_std
+    return (estimate.parameters - truth.parameters) / estimate.parameters_std
 
 
 def _assert_nominal(estimate, truth):

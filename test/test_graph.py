@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+from bagtools import mcap_topic_counts, topic_counts
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import InertiaStamped
 from rclpy.qos import QoSProfile
@@ -17,14 +18,13 @@ from rosgraph import SideNode, free_domain, short_scenario
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from space_id_bringup.bags import mcap_topic_counts, topic_counts
 from space_id_bringup.closed_loop import run_closed_loop
 from space_id_bringup.demo import run_demo
 from space_id_bringup.graph import Graph, private_environment
-from space_id_common.diagnostics import values_of
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_estimator.estimator import MomentumEstimator, estimator_config
+from space_id_ros.diagnostics import values_of
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 NAMESPACE = '/servicer'

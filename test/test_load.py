@@ -25,15 +25,16 @@ from std_srvs.srv import Trigger
 from streams import record_measurements
 
 from space_id_bringup.graph import Graph, private_environment
-from space_id_common import contract
-from space_id_common.conversions import measurement_messages
-from space_id_common.diagnostics import values_of
-from space_id_common.measurement_stream import MeasurementAssembler
-from space_id_common.node_tools import publish_reliably
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_common.timebase import split
 from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator
+from space_id_ros import contract
+from space_id_ros.assembly import MeasurementAssembler
+from space_id_ros.conversions import measurement_messages
+from space_id_ros.diagnostics import values_of
+from space_id_ros.node_tools import publish_reliably
+from space_id_ros.qos import profile
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 NOMINAL_HZ = 200.0
@@ -80,7 +81,7 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
     side = SideNode('load', domain)
     kinds = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
              contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
-    pubs = {t: side.node.create_publisher(k, t, contract.MEASUREMENT_QOS)
+    pubs = {t: side.node.create_publisher(k, t, profile(contract.MEASUREMENT_QOS))
             for t, k in kinds.items()}
     diagnostics = []
     side.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: diagnostics.append(

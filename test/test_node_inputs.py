@@ -14,11 +14,13 @@ from sensor_msgs.msg import JointState
 from test_bad_messages import _measurement as clean_measurement
 
 from space_id_bringup.graph import Graph, private_environment
-from space_id_common import contract
-from space_id_common.conversions import command_messages, measurement_messages
-from space_id_common.diagnostics import values_of
+from space_id_common.exit_codes import ExitCode
 from space_id_common.measurements import Command
 from space_id_common.robot import load_robot_model
+from space_id_ros import contract
+from space_id_ros.conversions import command_messages, measurement_messages
+from space_id_ros.diagnostics import values_of
+from space_id_ros.qos import profile
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ROBOT = load_robot_model()
@@ -36,7 +38,7 @@ def _diagnostics(side, suffix, store):
 def _measurement_publishers(side):
     kinds = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
              contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
-    return kinds, {t: side.node.create_publisher(k, t, contract.MEASUREMENT_QOS)
+    return kinds, {t: side.node.create_publisher(k, t, profile(contract.MEASUREMENT_QOS))
                    for t, k in kinds.items()}
 
 
@@ -111,15 +113,16 @@ def _stand_in_controller(name, store):
     diagnostics in `store`."""
     side = SideNode(name, free_domain())
     joint_pub = side.node.create_publisher(JointState, contract.JOINT_COMMAND,
-                                           contract.COMMAND_QOS)
+                                           profile(contract.COMMAND_QOS))
     wrench_pub = side.node.create_publisher(WrenchStamped, contract.WRENCH_COMMAND,
-                                            contract.COMMAND_QOS)
+                                            profile(contract.COMMAND_QOS))
     stamps = []
+    measurements = profile(contract.MEASUREMENT_QOS)
     side.node.create_subscription(JointState, contract.JOINT_STATES, lambda m: stamps.append(
-        m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), contract.MEASUREMENT_QOS)
+        m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), measurements)
     for topic, kind in ((contract.BASE_ODOM, Odometry), (contract.BASE_WRENCH, WrenchStamped),
                         (contract.TARGET_ODOM, Odometry)):
-        side.node.create_subscription(kind, topic, lambda m: None, contract.MEASUREMENT_QOS)
+        side.node.create_subscription(kind, topic, lambda m: None, measurements)
     _diagnostics(side, '/sim', store)
     return side, joint_pub, wrench_pub, stamps
 
@@ -197,7 +200,7 @@ def test_the_first_answer_is_part_of_the_start_handshake(tmp_path):
 
         with Graph(private_environment(side.domain), tmp_path / 'logs_silent') as graph:
             graph.start('sim', {**params, 'start_timeout': 5.0})  # discovery takes < 5 s
-            assert graph.wait('sim', 30) == 4, graph.tail('sim')
+            assert graph.wait('sim', 30) == ExitCode.NO_PEER, graph.tail('sim')
             assert 'no command from the controller within 5.0 s' in graph.tail('sim', 10)
     finally:
         side.close()

@@ -16,14 +16,14 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from streams import record_measurements
 
-from space_id_bringup.bags import BagWriter, TopicSpec
+from space_id_bringup.bags.writer import BagWriter, TopicSpec
 from space_id_bringup.graph import Graph, private_environment
 from space_id_bringup.offline import estimate_bag
-from space_id_common import contract
-from space_id_common.conversions import measurement_messages
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_common.timebase import to_ns
+from space_id_ros import contract
+from space_id_ros.conversions import measurement_messages
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -40,7 +40,7 @@ def write_measurement_bag(path, scenario_path) -> int:
         for topic in contract.GRAPH_TOPICS:
             if topic.name in kinds:
                 writer.add_topic(TopicSpec('/' + topic.name, topic.msgtype,
-                                           contract.qos_dict(topic.qos)))
+                                           topic.qos.as_dict()))
         for m, _ in samples:
             ns = to_ns(m.stamp)
             msgs = measurement_messages(m, ns, robot.joint_names,

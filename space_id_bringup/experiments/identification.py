@@ -7,27 +7,25 @@ reported 3 sigma. Cases are independent closed-loop runs, spread over worker pro
 """
 
 import os
-import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from space_id_bringup.progress import Progress
+from space_id_common.parameters import KEYS, LABELS
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import load_scenario
 
 TARGETS = ('target_a', 'target_b', 'target_c')
 NOISES = ('none', 'nominal', 'harsh')
-PARAMETERS = ('mass', 'com_x', 'com_y', 'com_z', 'I_xx', 'I_xy', 'I_yy', 'I_xz', 'I_yz',
-              'I_zz')
 
 
 def run_case(target: str, noise: str, seed: int, duration: float | None,
              rows: str | None = None) -> dict:
     """One closed-loop identification run; the estimate, the truth and the z-scores."""
     from space_id_bringup.closed_loop import estimator_config, run_closed_loop
-    from space_id_bringup.plots import truth_parameters
     from space_id_common.robot import load_robot_model
     from space_id_control.kinematics import ArmLimitError
     from space_id_estimator.estimator import MomentumEstimator
@@ -45,7 +43,7 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
     except ArmLimitError as exc:
         return {**case, 'failed': str(exc)}
     estimate = estimator.solve()
-    true = truth_parameters(result.truth)
+    true = result.truth.parameters
     values, std = estimate.parameters, estimate.parameters_std
     return {**case, 'failed': None, 'errors': result.estimate['errors'],
             'true': true.tolist(), 'estimated': values.tolist(), 'std': std.tolist(),
@@ -61,16 +59,12 @@ def _run_all(cases: list[tuple], jobs: int | None, label: str) -> list[dict]:
     """Run the cases in worker processes, with one progress line on a terminal."""
     jobs = jobs or os.cpu_count() or 1
     results = []
-    tty = sys.stderr.isatty()
-    with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
+    with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool, \
+            Progress(len(cases), label, unit='runs') as bar:
         futures = [pool.submit(run_case, *case) for case in cases]
         for done, future in enumerate(as_completed(futures), 1):
             results.append(future.result())
-            if tty:
-                sys.stderr.write(f'\r{label}: {done} / {len(cases)} runs done   ')
-                sys.stderr.flush()
-    if tty:
-        sys.stderr.write('\n')
+            bar.update(done, force=True)
     return sorted(results, key=lambda r: (r['target'], NOISES.index(r['noise']), r['seed']))
 
 
@@ -105,13 +99,13 @@ def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = 
     summary = {}
     for target in targets:
         runs = [r for r in results if r['target'] == target and r['failed'] is None]
-        z = np.array([r['z'] for r in runs]).reshape(-1, len(PARAMETERS))
+        z = np.array([r['z'] for r in runs]).reshape(-1, len(KEYS))
         errors = {key: np.array([r['errors'][key] for r in runs])
                   for key in ('mass_rel', 'com_m', 'inertia_rel_fro')}
         summary[target] = {
             'runs': len(runs),
             'failed': sum(1 for r in results if r['target'] == target and r['failed']),
-            'within_3sigma': dict(zip(PARAMETERS, np.mean(np.abs(z) <= 3.0, axis=0).tolist(),
+            'within_3sigma': dict(zip(KEYS, np.mean(np.abs(z) <= 3.0, axis=0).tolist(),
                                       strict=True)) if len(runs) else {},
             'errors': {key: {'mean': float(v.mean()), 'std': float(v.std()),
                              'max': float(v.max())} for key, v in errors.items()}
@@ -124,7 +118,7 @@ def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = 
 
         summary_plot = plot_zscores(out / 'calibration_z.png', {
             t: np.array([r['z'] for r in results if r['target'] == t and r['failed'] is None])
-            for t in targets}, PARAMETERS)
+            for t in targets}, LABELS)
     else:
         summary_plot = None
     return {'seeds': seeds, 'summary': summary, 'cases': [_public(r) for r in results],
@@ -145,7 +139,7 @@ def format_targets(report: dict) -> str:
                      f"{r['converged']}, physical throughout {r['all_physical']}")
         lines.append(f"  {'parameter':10s} {'true':>11s} {'estimated':>11s} {'error':>11s} "
                      f"{'3 sigma':>11s} {'|z|':>6s}")
-        for k, name in enumerate(PARAMETERS):
+        for k, name in enumerate(LABELS):
             lines.append(f"  {name:10s} {r['true'][k]:11.4f} {r['estimated'][k]:11.4f} "
                          f"{r['estimated'][k] - r['true'][k]:11.4f} {3 * r['std'][k]:11.4f} "
                          f"{abs(r['z'][k]):6.2f}")

@@ -14,9 +14,9 @@ import math
 
 import numpy as np
 
-from space_id_common import contract
 from space_id_common.measurements import Command, Measurement, TargetTruth
 from space_id_common.timebase import join, split
+from space_id_ros import contract
 
 QUATERNION_TOLERANCE = 1e-6
 

@@ -17,6 +17,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from space_id_common.exit_codes import ExitCode
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import Scenario, ScenarioError, load_scenario
 
@@ -105,7 +106,8 @@ DRAIN_LIMIT = 3.0  # wall s a drain may take at most
 def run(factory: Callable[[], Node], args: list[str] | None = None,
         until: Callable[[Node], bool] | None = None, drain: bool = False) -> int:
     """Create the node, spin it until shutdown (Ctrl-C, SIGTERM, or `until(node)`), clean up;
-    returns the exit status: 0, 2 for a start-up error, or the node's `exit_code`.
+    returns the exit status (exit_codes.py): OK, BAD_INPUT for a start-up error, or the
+    node's `exit_code`.
 
     A node that ends by itself first waits (up to ACK_WAIT) until its reliable readers have
     acknowledged what it published, so its final diagnostics are not lost with the process.
@@ -122,21 +124,21 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
             rclpy.init(args=args if args is not None else sys.argv)
     except Exception as exc:  # rcl refuses malformed --ros-args with its own error types
         print(f'[space_id] error: command line: {str(exc).splitlines()[0]}', file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     if drain:
         signal.signal(signal.SIGINT, lambda signum, _: stop.append(signum))
         signal.signal(signal.SIGTERM, lambda signum, _: stop.append(signum))
     else:
         signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     node = None
-    code = 0
+    code = ExitCode.OK
     try:
         node = factory()
         executor = _executor()
         executor.add_node(node)
         while rclpy.ok() and not stop and not (until is not None and until(node)):
             executor.spin_once(timeout_sec=0.05)
-        code = getattr(node, 'exit_code', 0)
+        code = getattr(node, 'exit_code', ExitCode.OK)
         if stop:
             _drain(executor, node)
         elif rclpy.ok():
@@ -144,9 +146,9 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
     except StartupError as exc:
         name = node.get_name() if node is not None else 'space_id'
         print(f'[{name}] error: {exc}', file=sys.stderr)
-        code = 2
+        code = ExitCode.BAD_INPUT
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = getattr(node, 'exit_code', 0) if node is not None else 0
+        code = getattr(node, 'exit_code', ExitCode.OK) if node is not None else ExitCode.OK
     finally:
         if node is not None:
             closer = getattr(node, 'close', None)

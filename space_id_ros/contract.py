@@ -1,20 +1,14 @@
-"""The graph's contract (DESIGN.md, Interfaces): topic and service names, message types, QoS.
+"""The graph's contract (DESIGN.md, Interfaces): topic and service names, frames, types, QoS.
 
-Every name but /clock and /diagnostics is relative, so a namespace moves the whole graph.
-Measurements are reliable with keep-all history on both ends: a slow consumer slows a
-lockstep run down instead of losing samples. The truth, the robot description and the
-latest estimate are transient-local, so a node that joins late still gets them.
+Plain data, no rclpy: the bag tools and the offline estimate read it without ROS, and
+`space_id_ros.qos` turns the QoS specs into rclpy profiles for the nodes. Every name but
+/clock and /diagnostics is relative, so a namespace moves the whole graph. Measurements are
+reliable with keep-all history on both ends: a slow consumer slows a lockstep run down
+instead of losing samples. The truth, the robot description and the latest estimate are
+transient-local, so a node that joins late still gets them.
 """
 
-from dataclasses import dataclass
-
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-    qos_profile_system_default,
-)
+from dataclasses import asdict, dataclass
 
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
@@ -40,28 +34,37 @@ TOOL_FRAME = 'tool'
 TARGET_FRAME = 'target'
 
 MEASUREMENT_TOPICS = (JOINT_STATES, BASE_ODOM, BASE_WRENCH, TARGET_ODOM)
-COMMAND_TOPICS = (JOINT_COMMAND, WRENCH_COMMAND)
 
-MEASUREMENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
+
+@dataclass(frozen=True)
+class QosSpec:
+    """A QoS profile as plain values (the form rosbag2's metadata stores)."""
+
+    reliability: str = 'reliable'  # reliable | best_effort
+    durability: str = 'volatile'  # volatile | transient_local
+    history: str = 'keep_last'  # keep_last | keep_all
+    depth: int = 10
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+MEASUREMENT_QOS = QosSpec(history='keep_all')
 COMMAND_QOS = MEASUREMENT_QOS
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = QosSpec(durability='transient_local', depth=1)
 ESTIMATE_QOS = LATCHED_QOS  # reliable; the latest one kept for late joiners
 # keep-all as the measurements: a recorder that falls behind slows the sim instead of losing
 # ticks (rclpy's own time source reads it best-effort, depth 1, and never holds it back)
 CLOCK_QOS = MEASUREMENT_QOS
-CLOCK_READER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-DIAGNOSTICS_QOS = qos_profile_system_default
+CLOCK_READER_QOS = QosSpec(reliability='best_effort', depth=1)
+DIAGNOSTICS_QOS = QosSpec()  # rmw's system default: reliable, volatile, keep last 10
 
 
 @dataclass(frozen=True)
 class Topic:
     name: str  # relative unless it starts with '/'
     msgtype: str  # ROS 2 type name, as rosbag2 writes it
-    qos: QoSProfile
+    qos: QosSpec
 
 
 # what the recorder writes and the player replays
@@ -84,18 +87,6 @@ GRAPH_TOPICS = (
 )
 
 
-def qos_dict(qos: QoSProfile) -> dict:
-    """The profile in the plain form the bag metadata stores."""
-    return {
-        'reliability': 'reliable' if qos.reliability == ReliabilityPolicy.RELIABLE
-        else 'best_effort',
-        'durability': 'transient_local' if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
-        else 'volatile',
-        'history': 'keep_all' if qos.history == HistoryPolicy.KEEP_ALL else 'keep_last',
-        'depth': int(qos.depth),
-    }
-
-
 def resolve(namespace: str, name: str) -> str:
     """Absolute topic name of a relative one under a namespace (for bags and tests)."""
     if name.startswith('/'):
@@ -104,8 +95,26 @@ def resolve(namespace: str, name: str) -> str:
     return f'{namespace}/{name}' if namespace else f'/{name}'
 
 
+def is_topic(absolute: str, name: str) -> bool:
+    """Whether an absolute topic name is the contract's `name` under some namespace."""
+    return absolute == name or absolute.endswith('/' + name.lstrip('/'))
+
+
+def namespace_of(absolute: str, name: str) -> str:
+    """The namespace an absolute topic name puts the contract's `name` under ('' at the
+    root); ValueError if it is not that topic."""
+    if not is_topic(absolute, name):
+        raise ValueError(f'{absolute} is not {name} under a namespace')
+    return absolute[: len(absolute) - len(name.lstrip('/'))].rstrip('/')
+
+
+def graph_topic(absolute: str) -> Topic | None:
+    """The contract's topic an absolute (recorded) name stands for, if any."""
+    return next((t for t in GRAPH_TOPICS if is_topic(absolute, t.name)), None)
+
+
 def message_class(msgtype: str) -> type:
-    """The rclpy message class of a ROS 2 type name such as 'sensor_msgs/msg/JointState'."""
+    """The Python message class of a ROS 2 type name such as 'sensor_msgs/msg/JointState'."""
     import importlib
 
     package, kind, name = msgtype.split('/')

@@ -7,8 +7,8 @@ import pinocchio as pin
 from geometry_msgs.msg import Point
 from visualization_msgs.msg import Marker, MarkerArray
 
-from space_id_common import contract
-from space_id_common.conversions import set_stamp
+from space_id_ros import contract
+from space_id_ros.conversions import set_stamp
 
 FORCE_SCALE = 0.02  # m per N for contact-force arrows
 

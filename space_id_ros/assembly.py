@@ -1,35 +1,27 @@
-"""The measurement topics of one stamp, gathered and converted (controller, estimator).
+"""The measurement topics of one stamp, gathered, checked and converted (no ROS).
 
-A thin ROS-edge helper: subscribes to the four measurement topics with keep-all reliable
-QoS, synchronises them by stamp and hands complete, checked Measurements to a callback.
-Refused messages are counted by reason; nothing of a refused message reaches the core.
+Messages are grouped by stamp (sync.py) and converted to Measurements (conversions.py);
+refused messages are counted by reason and nothing of them reaches a core. The estimator
+and controller nodes feed it from their subscriptions (measurement_stream.py); the offline
+estimate of a bag feeds it the messages rosbags deserialised.
 """
 
 import time
 from collections import Counter
 from collections.abc import Callable
 
-from geometry_msgs.msg import WrenchStamped
-from nav_msgs.msg import Odometry
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-
-from space_id_common import contract
-from space_id_common.conversions import (
+from space_id_common.measurements import Measurement
+from space_id_ros import contract
+from space_id_ros.conversions import (
     MessageError,
     measurement_from_messages,
     stamp_ns,
     wrench_sample_from_messages,
 )
-from space_id_common.measurements import Measurement
-from space_id_common.sync import StampSynchronizer
+from space_id_ros.sync import StampSynchronizer
 
 OVERLOAD_FACTOR = 3.0  # input above this multiple of the nominal rate is reported
 BUSY_LIMIT = 0.8  # share of wall time spent in the measurement callbacks
-
-TYPES = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
-         contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
-
 
 class MeasurementAssembler:
     """Calls `on_measurement(m)` once per complete, valid stamp, in stamp order (no ROS:
@@ -136,28 +128,3 @@ class InputRate:
     def values(self) -> dict:
         return {'input_rate_hz': round(self.rate, 1), 'busy': round(self.busy, 3),
                 'overloaded': self.overloaded, 'overloaded_seconds': self.overloaded_seconds}
-
-
-class MeasurementStream(MeasurementAssembler):
-    """The assembler fed by subscriptions of `node` to the four measurement topics."""
-
-    def __init__(self, node: Node, joint_names, period_ns: int,
-                 on_measurement: Callable[[Measurement], None],
-                 on_wrench: Callable | None = None) -> None:
-        super().__init__(joint_names, period_ns, on_measurement, node.get_logger(), on_wrench)
-        self.input = InputRate(1e9 / period_ns)
-        for topic, kind in TYPES.items():
-            node.create_subscription(kind, topic, self._callback(topic),
-                                     contract.MEASUREMENT_QOS)
-
-    def _callback(self, topic: str):
-        def receive(msg) -> None:
-            start = time.perf_counter()
-            if topic == contract.JOINT_STATES:
-                self.input.tick()
-            self.add(topic, msg)
-            self.input.spent(time.perf_counter() - start)
-        return receive
-
-    def counters(self) -> dict:
-        return {**super().counters(), **self.input.values()}

@@ -1,0 +1,47 @@
+"""The measurement topics of a node, assembled into Measurements (controller, estimator).
+
+Subscribes to the four measurement topics with keep-all reliable QoS and feeds the
+assembler (assembly.py), which synchronises them by stamp and hands complete, checked
+Measurements to a callback; it also tracks the input rate and how busy the node is.
+"""
+
+import time
+from collections.abc import Callable
+
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from space_id_common.measurements import Measurement
+from space_id_ros import contract
+from space_id_ros.assembly import InputRate, MeasurementAssembler
+from space_id_ros.qos import profile
+
+TYPES = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
+         contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
+
+
+class MeasurementStream(MeasurementAssembler):
+    """The assembler fed by subscriptions of `node` to the four measurement topics."""
+
+    def __init__(self, node: Node, joint_names, period_ns: int,
+                 on_measurement: Callable[[Measurement], None],
+                 on_wrench: Callable | None = None) -> None:
+        super().__init__(joint_names, period_ns, on_measurement, node.get_logger(), on_wrench)
+        self.input = InputRate(1e9 / period_ns)
+        for topic, kind in TYPES.items():
+            node.create_subscription(kind, topic, self._callback(topic),
+                                     profile(contract.MEASUREMENT_QOS))
+
+    def _callback(self, topic: str):
+        def receive(msg) -> None:
+            start = time.perf_counter()
+            if topic == contract.JOINT_STATES:
+                self.input.tick()
+            self.add(topic, msg)
+            self.input.spent(time.perf_counter() - start)
+        return receive
+
+    def counters(self) -> dict:
+        return {**super().counters(), **self.input.values()}

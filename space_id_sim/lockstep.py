@@ -1,0 +1,230 @@
+"""The stepper between the simulator and its controller: which command drives which step.
+
+`lockstep` (the default): the measurements of step k go out, the stepper waits for both
+commands stamped with step k, then integrates to step k + 1, so results do not depend on
+CPU load. A step whose commands do not come within `command_timeout` (wall seconds) is
+integrated with the last command held, and counted as a deadline miss; once one deadline
+is missed the held command runs at the poll's pace until an answer comes back. The
+controller's first answer completes the start handshake instead: it is awaited for up to
+`start_timeout`, not `command_timeout`. `realtime`: steps at wall-clock rate with a
+zero-order hold of the latest command; a late poll takes the steps it missed (up to
+`catch_up`), so simulated time keeps to wall time. In both modes a controller silent for
+`hold_timeout` seconds of simulated time puts the robot in its safe state: arm joints
+braked (viscous, within the torque limits), base thrusters off.
+
+No ROS: the sim node drives it from its timer and command subscriptions, the in-process
+loop from the controller core directly; the wall clock is injected, so the fault paths are
+tested in-process with a fake clock.
+"""
+
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from space_id_common.measurements import Command, Measurement
+from space_id_sim.simulator import DivergenceError, Simulator
+
+MODES = ('lockstep', 'realtime')
+PARTS = ('joint', 'wrench')  # the two commands of a step: arm torques, base wrench
+# waiting: not started; running; safe: braked after a silent controller; done: ran to the
+# end; diverged: the physics stopped; no_controller: the first answer never came
+STATES = ('waiting', 'running', 'safe', 'done', 'diverged', 'no_controller')
+ENDED = ('done', 'diverged', 'no_controller')
+
+
+@dataclass(frozen=True)
+class StepPolicy:
+    """How the stepper waits, holds and brakes (the sim node's parameters)."""
+
+    mode: str = 'lockstep'
+    command_timeout: float = 1.0  # wall s for the commands of a step (lockstep)
+    hold_timeout: float = 0.25  # simulated s a held command is kept before the safe state
+    start_timeout: float = 60.0  # wall s for the controller's first answer; 0: forever
+    brake_damping: float = 2000.0  # N m s/rad of the arm joint brakes in the safe state
+    catch_up: int = 20  # realtime: most steps one late poll takes
+    max_pending: int = 100  # commands kept for steps not reached yet
+    poll_period: float = 0.005  # wall s between polls (lockstep; realtime: the period)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f'mode: must be one of {", ".join(MODES)} (got {self.mode!r})')
+
+
+StepCallback = Callable[[Command, Measurement | None], None]
+
+
+class Lockstep:
+    """Matches commands to steps by stamp and advances the simulator.
+
+    After every integrated period `on_step(command, measurement)` is called with the
+    command that drove it and the measurements of the new step (None once the run has
+    ended); `measurement` is always the latest one published.
+    """
+
+    def __init__(self, sim: Simulator, policy: StepPolicy | None = None,
+                 clock: Callable[[], float] = time.monotonic,
+                 on_step: StepCallback | None = None) -> None:
+        self.sim = sim
+        self.policy = policy or StepPolicy()
+        self.clock = clock
+        self.on_step = on_step
+        self.state = 'waiting'
+        self.failure = ''
+        self.measurement: Measurement | None = None
+        self.deadline_misses = 0
+        self.overruns = 0  # realtime polls that came later than one period
+        self.rejected: Counter = Counter()
+        self.safe_since: float | None = None
+        self._commands: dict[int, dict[str, np.ndarray]] = {}
+        self._held: Command | None = None  # the last answer (None before the first)
+        self._held_since_ns: int | None = None  # when a deadline was first missed
+        self._published_at = 0.0
+        self._started_at = 0.0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def running(self) -> bool:
+        return self.state in ('running', 'safe')
+
+    @property
+    def ended(self) -> bool:
+        return self.state in ENDED
+
+    @property
+    def pending(self) -> int:
+        """Steps with command parts waiting (at most `policy.max_pending`)."""
+        return len(self._commands)
+
+    def start(self) -> Measurement:
+        """Step 0: the first measurements (the graph is ready, the controller listens)."""
+        if self.state != 'waiting':
+            raise RuntimeError(f'the stepper has already started (state {self.state})')
+        self.state = 'running'
+        self._started_at = self._published_at = self.clock()
+        self.measurement = self.sim.measure()
+        return self.measurement
+
+    # ------------------------------------------------------------------ commands
+    def offer(self, stamp_ns: int, part: str, value: np.ndarray) -> str | None:
+        """One command part for the step stamped `stamp_ns`; returns the reason it was
+        refused (also counted in `rejected`), or None. In lockstep the step is integrated
+        as soon as both parts of the current one are there."""
+        if part not in PARTS:
+            raise ValueError(f'part: must be one of {PARTS} (got {part!r})')
+        if stamp_ns < self.sim.time_ns:
+            self.rejected['stale'] += 1
+            return 'stale'
+        entry = self._commands.setdefault(stamp_ns, {})
+        if part in entry:
+            self.rejected['duplicate'] += 1
+            return 'duplicate'
+        entry[part] = np.asarray(value, float)
+        if len(self._commands) > self.policy.max_pending:  # steps that never come: bounded
+            del self._commands[min(self._commands)]
+        if (self.state == 'running' and self.policy.mode == 'lockstep'
+                and stamp_ns == self.sim.time_ns and len(entry) == len(PARTS)):
+            self._apply_answer()
+        return None
+
+    def offer_command(self, command: Command, stamp_ns: int | None = None) -> None:
+        """Both parts of a command (the in-process loop); stamped with the current step
+        unless `stamp_ns` says otherwise."""
+        stamp = self.sim.time_ns if stamp_ns is None else stamp_ns
+        self.offer(stamp, 'joint', command.joint_torque)
+        self.offer(stamp, 'wrench', command.base_wrench)
+
+    # ------------------------------------------------------------------ time
+    def poll(self) -> None:
+        """A tick of the wall clock: deadlines, holds, the safe state and realtime pacing."""
+        if not self.running:
+            return
+        now = self.clock()
+        if self.policy.mode == 'realtime':
+            self._realtime(now)
+        elif self.state == 'safe':
+            self._advance(self.brake_command())
+        elif (self._held_since_ns is not None
+              or now - self._published_at > self.policy.command_timeout):
+            if self._held is not None:
+                self._miss()
+            elif self.policy.start_timeout and now - self._started_at > \
+                    self.policy.start_timeout:
+                # the start handshake: no command to hold yet, so a slow first answer is
+                # waited for (not a miss) until start_timeout
+                self.state = 'no_controller'
+                self.failure = (f'no command from the controller within '
+                                f'{self.policy.start_timeout} s of the first measurements')
+
+    def _realtime(self, now: float) -> None:
+        """Advance to the step wall-clock time has reached, holding the latest command."""
+        due = int((now - self._started_at) / self.sim.scenario.control_dt)
+        if due > self.sim.step_index + 1:
+            self.overruns += 1
+        for _ in range(min(due - self.sim.step_index, self.policy.catch_up)):
+            if self.state == 'safe':
+                self._advance(self.brake_command())
+            elif len(self._commands.get(self.sim.time_ns, {})) == len(PARTS):
+                self._apply_answer()
+            else:
+                self._miss()
+            if not self.running:
+                return
+
+    # ------------------------------------------------------------------ policy
+    def _apply_answer(self) -> None:
+        entry = self._commands.pop(self.sim.time_ns)
+        for stamp in [s for s in self._commands if s < self.sim.time_ns]:
+            del self._commands[stamp]
+        self._held = Command(self.sim.step_index, self.sim.time, entry['joint'],
+                             entry['wrench'])
+        self._held_since_ns = None
+        self._advance(self._held)
+
+    def _miss(self) -> None:
+        """No answer in time: hold the last command, or brake once held too long."""
+        self.deadline_misses += 1
+        if self._held_since_ns is None:
+            self._held_since_ns = self.sim.time_ns
+        held = (self.sim.time_ns - self._held_since_ns) / 1e9
+        if held >= self.policy.hold_timeout:
+            self.state = 'safe'
+            self.safe_since = self.sim.time
+            self.failure = (f'controller silent for {held:.3f} s of simulated time: safe '
+                            f'state at t = {self.sim.time:.3f} s (arm joints braked, base '
+                            'thrusters off)')
+            self._advance(self.brake_command())
+            return
+        held_command = self._held or Command(self.sim.step_index, self.sim.time,
+                                             np.zeros(self.sim.arm_dof), np.zeros(6))
+        self._advance(held_command)
+
+    def brake_command(self) -> Command:
+        """The safe state: viscous joint brakes within the torque limits, no base wrench."""
+        velocity = self.sim.arm_joint_velocity()
+        limit = self.sim.arm_torque_limit
+        torque = np.clip(-self.policy.brake_damping * velocity, -limit, limit)
+        return Command(self.sim.step_index, self.sim.time, torque, np.zeros(6))
+
+    def _advance(self, command: Command) -> None:
+        sim = self.sim
+        sim.apply(command)
+        try:
+            sim.advance()
+        except DivergenceError as exc:
+            self.state, self.failure = 'diverged', str(exc)
+            self._notify(command, None)
+            return
+        if sim.done:
+            self.state = 'done'
+            self._notify(command, None)
+            return
+        self.measurement = sim.measure()
+        self._published_at = self.clock()
+        self._notify(command, self.measurement)
+
+    def _notify(self, command: Command, measurement: Measurement | None) -> None:
+        if self.on_step is not None:
+            self.on_step(command, measurement)

@@ -1,0 +1,223 @@
+"""The lockstep stepper's policy, in-process with a fake wall clock: commands matched to
+steps by stamp, deadline misses and holds, the safe state and its brake law, the start
+handshake, realtime pacing and catch-up, divergence and the end of a run."""
+
+from dataclasses import replace
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from space_id_common.measurements import Command
+from space_id_common.robot import load_robot_model
+from space_id_common.scenario import load_scenario
+from space_id_sim.lockstep import Lockstep, StepPolicy
+from space_id_sim.simulator import DivergenceError, Simulator
+
+PERIOD_NS = 5_000_000
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+class FakeSim:
+    """What the stepper uses of a Simulator, with the physics left out."""
+
+    arm_dof = 6
+    arm_torque_limit = np.full(6, 50.0)
+
+    def __init__(self, steps: int = 10_000) -> None:
+        self.scenario = SimpleNamespace(control_dt=PERIOD_NS / 1e9, steps=steps)
+        self.step_index = 0
+        self.applied: list[Command] = []
+        self.velocity = np.array([0.01, -0.02, 0.03, 1.0, -1.0, 0.0])
+        self.diverge_at: int | None = None
+
+    @property
+    def time_ns(self) -> int:
+        return self.step_index * PERIOD_NS
+
+    @property
+    def time(self) -> float:
+        return self.time_ns / 1e9
+
+    @property
+    def done(self) -> bool:
+        return self.step_index >= self.scenario.steps
+
+    def arm_joint_velocity(self) -> np.ndarray:
+        return self.velocity
+
+    def measure(self):
+        return ('measurement', self.step_index)
+
+    def apply(self, command: Command) -> None:
+        self.applied.append(command)
+
+    def advance(self) -> None:
+        if self.step_index == self.diverge_at:
+            raise DivergenceError(f'step {self.step_index}: diverged')
+        self.step_index += 1
+
+
+def _stepper(policy: StepPolicy | None = None, steps: int = 10_000):
+    sim, clock, steps_seen = FakeSim(steps), FakeClock(), []
+    stepper = Lockstep(sim, policy, clock, lambda c, m: steps_seen.append((c, m)))
+    stepper.start()
+    return stepper, sim, clock, steps_seen
+
+
+def _command(value: float) -> Command:
+    return Command(0, 0.0, np.full(6, value), np.full(6, -value))
+
+
+def test_a_step_is_integrated_once_both_commands_of_its_stamp_are_there():
+    stepper, sim, _, seen = _stepper()
+    assert stepper.measurement == ('measurement', 0)
+    assert stepper.offer(0, 'joint', np.ones(6)) is None
+    assert sim.step_index == 0  # half a command: wait
+    assert stepper.offer(0, 'wrench', np.zeros(6)) is None
+    assert sim.step_index == 1 and stepper.measurement == ('measurement', 1)
+    np.testing.assert_array_equal(sim.applied[0].joint_torque, np.ones(6))
+    assert seen[0][1] == ('measurement', 1)
+
+
+def test_stale_and_duplicate_commands_are_refused_and_counted():
+    stepper, sim, _, _ = _stepper()
+    stepper.offer(PERIOD_NS, 'joint', np.ones(6))  # for the next step: kept
+    assert stepper.offer(PERIOD_NS, 'joint', np.ones(6)) == 'duplicate'
+    stepper.offer_command(_command(1.0))
+    assert stepper.offer(0, 'wrench', np.zeros(6)) == 'stale'
+    assert stepper.rejected == {'duplicate': 1, 'stale': 1}
+    stepper.offer(PERIOD_NS, 'wrench', np.zeros(6))  # completes the kept one
+    assert sim.step_index == 2
+    with pytest.raises(ValueError, match='part'):
+        stepper.offer(2 * PERIOD_NS, 'torque', np.zeros(6))
+
+
+def test_commands_for_steps_that_never_come_are_bounded():
+    stepper, _, _, _ = _stepper(StepPolicy(max_pending=5))
+    for k in range(1, 50):
+        stepper.offer(k * PERIOD_NS, 'joint', np.zeros(6))
+    assert stepper.pending == 5
+
+
+def test_a_late_answer_is_a_deadline_miss_that_holds_the_last_command():
+    stepper, sim, clock, _ = _stepper(StepPolicy(command_timeout=1.0))
+    stepper.offer_command(_command(3.0))
+    clock.now += 0.5
+    stepper.poll()
+    assert sim.step_index == 1 and stepper.deadline_misses == 0  # within the deadline
+    clock.now += 0.6
+    stepper.poll()
+    assert sim.step_index == 2 and stepper.deadline_misses == 1
+    np.testing.assert_array_equal(sim.applied[-1].joint_torque, np.full(6, 3.0))
+    stepper.poll()  # once missed, the hold runs at the poll's pace
+    assert sim.step_index == 3 and stepper.deadline_misses == 2
+    stepper.offer_command(_command(4.0))  # the answer comes back
+    assert sim.step_index == 4
+    stepper.poll()
+    assert sim.step_index == 4 and stepper.deadline_misses == 2
+
+
+def test_a_silent_controller_puts_the_robot_in_its_safe_state():
+    policy = StepPolicy(command_timeout=0.01, hold_timeout=0.25, brake_damping=2000.0)
+    stepper, sim, clock, _ = _stepper(policy)
+    stepper.offer_command(_command(3.0))
+    clock.now += 1.0
+    for _ in range(50):  # held from the first miss until 0.25 s of simulated time later
+        stepper.poll()
+    assert stepper.state == 'running' and stepper.deadline_misses == 50
+    stepper.poll()
+    assert stepper.state == 'safe' and stepper.safe_since == pytest.approx(sim.time - 0.005)
+    assert 'silent' in stepper.failure
+    brake = sim.applied[-1]
+    np.testing.assert_allclose(brake.joint_torque, [-20.0, 40.0, -50.0, -50.0, 50.0, 0.0])
+    np.testing.assert_array_equal(brake.base_wrench, np.zeros(6))
+    steps = sim.step_index
+    stepper.poll()  # still simulating, braked
+    assert sim.step_index == steps + 1 and stepper.state == 'safe'
+    stepper.offer_command(_command(1.0), stamp_ns=sim.time_ns)  # too late: no way back
+    assert stepper.state == 'safe'
+
+
+def test_the_first_answer_is_awaited_up_to_the_start_timeout():
+    stepper, sim, clock, _ = _stepper(StepPolicy(command_timeout=0.05, start_timeout=10.0))
+    clock.now += 9.0
+    stepper.poll()
+    assert sim.step_index == 0 and stepper.deadline_misses == 0 and stepper.running
+    stepper.offer_command(_command(1.0))  # a slow first answer: no miss
+    assert sim.step_index == 1 and stepper.deadline_misses == 0
+    late, sim2, clock2, _ = _stepper(StepPolicy(start_timeout=10.0))
+    clock2.now += 10.5
+    late.poll()
+    assert late.state == 'no_controller' and late.ended and sim2.step_index == 0
+    assert 'no command from the controller' in late.failure
+
+
+def test_realtime_steps_at_wall_clock_rate_and_catches_up_when_late():
+    stepper, sim, clock, _ = _stepper(StepPolicy(mode='realtime', catch_up=20))
+    stepper.offer(0, 'joint', np.ones(6))
+    stepper.offer(0, 'wrench', np.ones(6))
+    assert sim.step_index == 0  # realtime waits for the clock, not for the answer
+    clock.now += 0.0051
+    stepper.poll()
+    assert sim.step_index == 1 and stepper.deadline_misses == 0 and stepper.overruns == 0
+    np.testing.assert_array_equal(sim.applied[0].joint_torque, np.ones(6))
+    clock.now += 0.0251  # five periods late: the steps missed are taken, the command held
+    stepper.poll()
+    assert sim.step_index == 6 and stepper.overruns == 1 and stepper.deadline_misses == 5
+    np.testing.assert_array_equal(sim.applied[-1].joint_torque, np.ones(6))
+    clock.now += 0.5  # a long stall: at most `catch_up` steps per poll
+    stepper.poll()
+    assert sim.step_index == 26
+    for _ in range(5):
+        stepper.poll()
+    assert sim.step_index == 106  # caught up with wall time
+    stepper.poll()
+    assert sim.step_index == 106
+
+
+def test_divergence_and_the_end_of_the_run_stop_the_stepper():
+    stepper, sim, _, seen = _stepper(steps=3)
+    for _ in range(3):
+        stepper.offer_command(_command(0.0))
+    assert stepper.state == 'done' and seen[-1][1] is None and not stepper.running
+    stepper, sim, _, seen = _stepper()
+    sim.diverge_at = 1
+    stepper.offer_command(_command(0.0))
+    stepper.offer_command(_command(0.0))
+    assert stepper.state == 'diverged' and 'diverged' in stepper.failure
+    assert seen[-1][1] is None and stepper.ended
+    with pytest.raises(RuntimeError, match='started'):
+        stepper.start()
+
+
+def test_the_real_simulator_holds_and_brakes_through_the_stepper(repo_root):
+    """The same policy on the simulator itself: a held command is the last one answered,
+    and the brake opposes the true joint rates within the URDF's torque limits."""
+    scenario = replace(load_scenario(repo_root / 'config/scenarios/paper_cube.yaml'),
+                       duration=1.0)
+    sim = Simulator(scenario, load_robot_model())
+    clock = FakeClock()
+    stepper = Lockstep(sim, StepPolicy(command_timeout=0.01, hold_timeout=0.02), clock)
+    stepper.start()
+    torque = np.array([5.0, -5.0, 5.0, 1.0, -1.0, 1.0])
+    stepper.offer_command(Command(0, 0.0, torque, np.zeros(6)))
+    clock.now += 1.0
+    stepper.poll()
+    np.testing.assert_array_equal(sim.joint_torque, torque)  # held
+    for _ in range(4):
+        stepper.poll()
+    assert stepper.state == 'safe'
+    rates = sim.arm_joint_velocity().copy()
+    brake = stepper.brake_command()
+    np.testing.assert_allclose(brake.joint_torque, np.clip(-2000.0 * rates,
+                                                           -sim.arm_torque_limit,
+                                                           sim.arm_torque_limit))
+    assert np.all(np.abs(brake.joint_torque) <= sim.arm_torque_limit)
