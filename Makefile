@@ -11,7 +11,7 @@ VENV_INPUTS := requirements.txt constraints.txt setup.py setup.cfg package.xml p
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: venv test demo bench lint format clean distclean
+.PHONY: venv check test demo bench docs lint format clean distclean
 
 venv: $(STAMP)
 
@@ -23,6 +23,11 @@ $(STAMP): $(VENV_INPUTS)
 	PIP_CONSTRAINT=$(CURDIR)/constraints.txt $(PY) -m pip install --no-deps -e .
 	touch $@
 
+# The inner loop: ruff and the unit tests (no DDS processes, no long runs), under a minute.
+check: venv
+	$(RUFF) check . && $(PY) -m pytest -q -n 2 -m 'not slow and not ros'
+
+# Everything (what CI runs).
 test: venv
 	$(RUFF) check . && $(PY) -m pytest -q -n 2
 
@@ -34,6 +39,10 @@ demo: venv
 
 bench: venv
 	$(PY) benchmarks/run_all.py
+
+# The result tables of docs/ regenerated from the --json outputs under docs/results/.
+docs: venv
+	$(PY) docs/tables.py
 
 lint: venv
 	$(RUFF) check .

@@ -2,7 +2,7 @@
 
 The sim-only pass replays the closed loop's own command sequence open loop, so both passes
 integrate the same contact history and the difference is the controller's cost.
-Target (issue 3): closed-loop real-time factor >= 20 on this 2-core machine.
+Target: closed-loop real-time factor >= 20 on this 2-core machine.
 """
 
 import time

@@ -1,6 +1,6 @@
 """Estimator ingest rate and solve latency on real closed-loop measurements, same run.
 
-Targets (issue 4): >= 20,000 samples/s ingest and a solve <= 50 ms on this machine.
+Target: >= 20,000 samples/s ingest and a solve <= 50 ms on this machine.
 """
 
 import time

@@ -3,7 +3,7 @@ the in-process closed loop on the same scenario, same run.
 
 The graph's real-time factor is taken from simulated time over the wall time between the
 first and the last /clock seen by an outside node (start-up and discovery excluded).
-Target (issue 5): lockstep graph >= 5x real time at the default 5 ms control period.
+Target: lockstep graph >= 5x real time at the default 5 ms control period.
 """
 
 import sys

@@ -1,7 +1,7 @@
 """Physics step cost with four fingertips in contact, as a ratio to a bare aba + integrate.
 
 Both loops run in the same process, interleaved, so machine load affects them alike.
-Target (issue 2): one physics step costs at most 10x the bare step.
+Target: one physics step costs at most 10x the bare step.
 """
 
 import time

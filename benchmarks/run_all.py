@@ -1,5 +1,6 @@
 """`make bench`: every benchmark, each printing ratios measured within its own run."""
 
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -19,13 +20,32 @@ BENCHMARKS = {
 }
 
 
+def summary(results: dict) -> dict:
+    """The headline figure of each benchmark with its target (every figure a ratio or rate
+    measured within this run), and each benchmark's own details."""
+    physics, loop = results['physics'], results['closed_loop']
+    estimator, graph = results['estimator'], results['graph']
+    return {
+        'physics': {'ratio': physics['ratio'], 'target': physics['target_ratio']},
+        'closed_loop': {'real_time_factor': loop['closed_loop_rtf'],
+                        'target': loop['target_rtf']},
+        'graph': {'real_time_factor': graph['graph_rtf'], 'target': graph['target_rtf']},
+        'estimator': {'samples_per_s': estimator['ingest_samples_per_s'],
+                      'solve_ms': estimator['solve_ms']},
+        'details': results,
+    }
+
+
 def main() -> int:
+    as_json = '--json' in sys.argv
     results = {}
-    for name, run in BENCHMARKS.items():
-        print(f'== {name}', flush=True)
-        results[name] = run()
-    if '--json' in sys.argv:
-        print(json.dumps(results))
+    # with --json, stdout carries the one JSON object; the progress lines go to stderr
+    with contextlib.redirect_stdout(sys.stderr if as_json else sys.stdout):
+        for name, run in BENCHMARKS.items():
+            print(f'== {name}', flush=True)
+            results[name] = run()
+    if as_json:
+        print(json.dumps(summary(results)))
     return 0
 
 

@@ -5,11 +5,10 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
+from space_id_bringup.reports import estimate_report, results_table
 from space_id_common.exit_codes import ExitCode, describe
 from space_id_common.paths import scenario_path
-from space_id_common.scenario import Scenario, ScenarioError, load_scenario
+from space_id_common.scenario import Scenario, ScenarioError, load_scenario, with_overrides
 from space_id_control.kinematics import ArmLimitError
 from space_id_sim.simulator import DivergenceError
 
@@ -61,7 +60,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from space_id_common.robot import load_robot_model
     from space_id_estimator.estimator import MomentumEstimator
 
-    scenario = _load(args.scenario)
+    scenario = with_overrides(_load(args.scenario), noise=args.noise, seed=args.seed,
+                              duration=args.duration)
     robot = load_robot_model()
     _start(args.scenario, scenario, robot)
     estimator = MomentumEstimator(robot, estimator_config(scenario))
@@ -78,7 +78,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report))
     else:
-        print(_table(report))
+        print(results_table(report))
     return ExitCode.OK
 
 
@@ -95,7 +95,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report))
     else:
-        print(_table(report))
+        print(results_table(report))
         print(f"{'bag':38s} {report['bag']}")
         agree = 'agree' if report['live_offline_agree'] else 'DISAGREE'
         print(f"{'live and offline (bag) estimates':38s} {agree} (max relative difference "
@@ -104,7 +104,6 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_estimate(args: argparse.Namespace) -> int:
-    from space_id_bringup.closed_loop import estimate_report
     from space_id_bringup.offline import BagError, estimate_bag
 
     try:
@@ -117,47 +116,26 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
               'recovered': result.note or None,
               'rejected': result.rejected,
               **estimate_report(result.estimate, result.truth)}
-    if result.truth is None and result.estimate is not None:
-        report['truth'], report['errors'] = None, None
     if args.json:
         print(json.dumps(report))
     else:
-        print(_table({'scenario': str(args.bag), **report, 'contact': {}, 'controller': {},
-                      'timing': {}}) if report.get('truth') else json.dumps(report, indent=2))
+        print(results_table({'scenario': str(args.bag), **report}))
     return ExitCode.OK
-
-
-def _table(report: dict) -> str:
-    rows = [('scenario', report['scenario'])]
-    if report.get('estimate'):
-        est, true = report['estimate'], report['truth']
-        rows += [('mass [kg]  true / estimated', f"{true['mass']:.3f} / {est['mass']:.3f}"),
-                 ('com [m]    true', np.round(true['com'], 4).tolist()),
-                 ('com [m]    estimated', np.round(est['com'], 4).tolist()),
-                 ('inertia about com, true', np.round(true['inertia'], 3).tolist()),
-                 ('inertia about com, estimated', np.round(est['inertia'], 3).tolist()),
-                 ('converged / physical', f"{est['converged']} / {est['physical']} "
-                  f"(chi2/dof {est['chi2_dof']:.2f})")]
-        rows += [(f'errors.{k}', v) for k, v in report['errors'].items()]
-    for section in ('contact', 'controller', 'timing'):
-        rows += [(f'{section}.{k}', v) for k, v in report.get(section, {}).items()]
-    return '\n'.join(f'{key:38s} {value:.6g}' if isinstance(value, float)
-                     else f'{key:38s} {value}' for key, value in rows)
 
 
 def _cmd_experiment(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     if args.name == 'two-ball':
-        from space_id_bringup.experiments.two_ball import format_table, run_two_ball
+        from space_id_bringup.experiments import two_ball
 
-        result = run_two_ball(out, duration=args.duration or 60.0)
-        print(json.dumps(result) if args.json else format_table(result))
+        result = two_ball.run_two_ball(out, duration=args.duration or 60.0)
+        print(json.dumps(result) if args.json else two_ball.format_table(result))
         return ExitCode.OK
     if args.name == 'stiffness':
-        from space_id_bringup.experiments.stiffness import format_table, run_stiffness
+        from space_id_bringup.experiments import stiffness
 
-        report = run_stiffness(out, duration=args.duration, progress=not args.json)
-        print(json.dumps(report) if args.json else format_table(report))
+        report = stiffness.run_stiffness(out, duration=args.duration, progress=not args.json)
+        print(json.dumps(report) if args.json else stiffness.format_table(report))
         return ExitCode.OK
     from space_id_bringup.experiments import identification
 
@@ -189,6 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('scenario', help='scenario YAML (path, or name under config/)')
     run.add_argument('--out', help='folder for results.json and plots (PNG)')
     run.add_argument('--json', action='store_true', help='print one JSON object')
+    run.add_argument('--noise', help="override the scenario's noise preset")
+    run.add_argument('--seed', type=int, help="override the scenario's seed")
+    run.add_argument('--duration', type=float, help="override the scenario's duration, s")
     run.set_defaults(func=_cmd_run)
 
     demo = sub.add_parser('demo', help='the node graph as separate processes over DDS, '

@@ -11,8 +11,8 @@ import numpy as np
 import pinocchio as pin
 
 from space_id_bringup.progress import Progress
+from space_id_bringup.reports import estimate_report
 from space_id_common.measurements import TargetTruth
-from space_id_common.parameters import KEYS
 from space_id_common.robot import RobotModel, load_robot_model
 from space_id_common.scenario import Scenario
 from space_id_control.controller import ContactController, ControllerConfig, controller_config
@@ -91,27 +91,12 @@ def _record(history: History, sim: Simulator, command, status, hold: pin.SE3) ->
     history.phase.append(status.phase)
 
 
-def estimate_report(estimate, truth) -> dict:
-    """DESIGN.md's `estimate`, `truth` and `errors` objects."""
-    if estimate is None:
-        return {'estimate': None, 'truth': None, 'errors': None}
-    inertia_true = np.asarray(truth.inertia)
-    est = {'mass': estimate.mass, 'com': estimate.com.tolist(),
-           'inertia': estimate.inertia_about_com.tolist(), 'theta': estimate.theta.tolist(),
-           'std': estimate.std.tolist(),
-           'std_physical': dict(zip(KEYS, estimate.parameters_std.tolist(), strict=True)),
-           'condition': estimate.condition,
-           'converged': estimate.converged, 'physical': estimate.physical,
-           'samples': estimate.samples, 'chi2_dof': estimate.chi2_dof}
-    true = {'mass': truth.mass, 'com': np.asarray(truth.com).tolist(),
-            'inertia': inertia_true.tolist()}
-    errors = {
-        'mass_rel': abs(estimate.mass - truth.mass) / truth.mass,
-        'com_m': float(np.linalg.norm(estimate.com - truth.com)),
-        'inertia_rel_fro': float(np.linalg.norm(estimate.inertia_about_com - inertia_true)
-                                 / np.linalg.norm(inertia_true)),
-    }
-    return {'estimate': est, 'truth': true, 'errors': errors}
+def _max_after(history: dict, first_contact: float | None) -> float | None:
+    """The largest fingertip-target distance once contact was first made (> 0: a gap)."""
+    if first_contact is None:
+        return None
+    after = history['distance'][history['t'] > first_contact]
+    return float(after.max()) if after.size else None
 
 
 def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
@@ -166,6 +151,7 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
         'separations_after_last_impact': (monitor.separations_after(monitor.impact_times[-1])
                                           if monitor.impact_times else 0),
         'min_distance': float(monitor.min_distance),
+        'max_distance_after_contact': _max_after(arrays, monitor.first_contact_time),
         'first_contact_time': monitor.first_contact_time,
         'last_impact_time': monitor.impact_times[-1] if monitor.impact_times else None,
         'in_contact_at_end': monitor.in_contact,
@@ -181,7 +167,8 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
         'max_base_torque': float(np.linalg.norm(arrays['base_torque'], axis=1).max()),
     }
     timing = {'sim_s': sim.time, 'wall_s': wall, 'real_time_factor': sim.time / wall}
-    estimate = estimate_report(estimator.solve(), sim.truth) if estimator is not None else None
+    estimate = (estimate_report(estimator.solve(), sim.truth) if estimator is not None
+                else None)
     return LoopResult(scenario, arrays, contact, ctrl, timing, estimate,
                       _estimate_history(estimates) if estimator is not None else None,
                       sim.truth)

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from space_id_bringup.closed_loop import estimate_report
 from space_id_bringup.graph import Graph, GraphError, private_environment, wait_for_samples
 from space_id_bringup.offline import estimate_bag
 from space_id_bringup.progress import Progress
+from space_id_bringup.reports import estimate_report
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import load_scenario
 from space_id_ros import contract

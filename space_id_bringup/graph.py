@@ -28,11 +28,15 @@ class GraphError(Exception):
     """A process of the graph failed; the message names it."""
 
 
+def random_domain() -> int:
+    """A ROS domain id for a private graph (1-101: ids Fast DDS maps to free ports)."""
+    return random.SystemRandom().randint(1, 101)
+
+
 def private_environment(domain: int | None = None) -> dict[str, str]:
     """The environment for a private graph: its own domain, discovery on this host only."""
     env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain if domain is not None
-                               else random.SystemRandom().randint(1, 101))
+    env['ROS_DOMAIN_ID'] = str(domain if domain is not None else random_domain())
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.setdefault('PYTHONUNBUFFERED', '1')
     use_dds_profile(env)

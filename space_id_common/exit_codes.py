@@ -1,4 +1,4 @@
-"""Exit statuses of the `space-id` command and of every node: one table (README, "CLI")."""
+"""Exit statuses of the `space-id` command and of every node: one table (README)."""
 
 from enum import IntEnum
 

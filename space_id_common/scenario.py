@@ -3,7 +3,7 @@
 import math
 import numbers
 import re
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -213,6 +213,45 @@ def _simple_section(raw: dict, cls: type, prefix: str, rules: dict[str, dict]) -
     return cls(**values)
 
 
+def _duration(value: Any, control_dt: float) -> float:
+    duration = _number(value, 'duration', positive=True)
+    steps = duration / control_dt
+    if steps < 1 - 1e-9:
+        raise _fail('duration', value,
+                    f'must be at least one control period (control_dt = {control_dt})')
+    if not math.isfinite(steps):
+        raise _fail('duration', value,
+                    f'is too many control periods (control_dt = {control_dt}) to count')
+    return duration
+
+
+def _seed(value: Any) -> int:
+    if (isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral)
+            or value < 0):
+        raise _fail('seed', value, 'must be a non-negative integer')
+    return int(value)
+
+
+def _noise(value: Any) -> str:
+    if not isinstance(value, str) or value not in PRESETS:
+        raise _fail('noise', value, f'must be one of {", ".join(PRESETS)}')
+    return value
+
+
+def with_overrides(scenario: Scenario, *, noise: Any = None, seed: Any = None,
+                   duration: Any = None) -> Scenario:
+    """The scenario with the run's noise preset, seed or duration replaced (command-line
+    overrides), checked as the file's own keys are; None keeps a key."""
+    changes = {}
+    if noise is not None:
+        changes['noise'] = _noise(noise)
+    if seed is not None:
+        changes['seed'] = _seed(seed)
+    if duration is not None:
+        changes['duration'] = _duration(duration, scenario.control_dt)
+    return replace(scenario, **changes)
+
+
 def parse_scenario(data: Any, *, name: str = 'scenario') -> Scenario:
     """Validate a scenario mapping (as loaded from YAML) and return the typed scenario."""
     if not isinstance(data, dict):
@@ -239,28 +278,15 @@ def parse_scenario(data: Any, *, name: str = 'scenario') -> Scenario:
     scenario_name = data.get('name', name)
     if not isinstance(scenario_name, str) or not scenario_name:
         raise _fail('name', scenario_name, 'must be a non-empty string')
-    duration = _number(data.get('duration', 60.0), 'duration', positive=True)
     physics_dt = _number(data.get('physics_dt', 0.0005), 'physics_dt', positive=True)
     control_dt = _number(data.get('control_dt', 0.005), 'control_dt', positive=True)
     ratio = control_dt / physics_dt
     if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
         raise _fail('control_dt', data.get('control_dt', control_dt),
                     f'must be a whole multiple of physics_dt = {physics_dt}')
-    steps = duration / control_dt
-    if steps < 1 - 1e-9:
-        raise _fail('duration', data.get('duration', duration),
-                    f'must be at least one control period (control_dt = {control_dt})')
-    if not math.isfinite(steps):
-        raise _fail('duration', data.get('duration', duration),
-                    f'is too many control periods (control_dt = {control_dt}) to count')
-    seed = data.get('seed', 1)
-    if (isinstance(seed, bool | np.bool_) or not isinstance(seed, numbers.Integral)
-            or seed < 0):
-        raise _fail('seed', seed, 'must be a non-negative integer')
-    seed = int(seed)
-    noise = data.get('noise', 'nominal')
-    if not isinstance(noise, str) or noise not in PRESETS:
-        raise _fail('noise', noise, f'must be one of {", ".join(PRESETS)}')
+    duration = _duration(data.get('duration', 60.0), control_dt)
+    seed = _seed(data.get('seed', 1))
+    noise = _noise(data.get('noise', 'nominal'))
     return Scenario(
         target=target, name=scenario_name, duration=duration, physics_dt=physics_dt,
         control_dt=control_dt, seed=seed, noise=noise, contact=contact,

@@ -3,7 +3,7 @@
 Only kinematic feedback is used (joint and base measurements, and the target's pose and
 twist from relative navigation): no force sensor. Until the first contact is seen the robot
 holds its start pose; from then on the tip follows the mass-damper of the paper (Sec. 3.2),
-with the contact-keeping additions the README lists, and the base is held at its initial
+with the contact-keeping additions of docs/control.md, and the base is held at its initial
 pose, which is what produces the base control wrench.
 """
 
@@ -25,7 +25,7 @@ PHASES = ('approach', 'contact', 'maintain')
 @dataclass(frozen=True)
 class ControllerConfig:
     """Gains, limits and phase thresholds. Gains are DESIGN.md's; `preload`, the following
-    and the alignment are this project's additions (README, "Departures")."""
+    and the alignment are this project's additions (docs/control.md, "Departures")."""
 
     damping: float = 100.0  # D_e, N s/m and N m s/rad
     stiffness: float = 0.0  # K_e; > 0 only for the conventional-impedance comparison

@@ -10,7 +10,7 @@ measured base-wrench impulse since the start and H the total momentum. Differenc
 such rows are DESIGN.md's pairs; keeping H as an unknown pairs every sample with every
 other at no extra cost.
 
-Three kinds of noise, each treated where it enters (README, "Estimator"):
+Three kinds of noise, each treated where it enters (docs/estimator.md):
 
 - the relative-navigation noise of the target pose and twist is in the regressor. Rows are
   averaged over blocks of `block` seconds (the mean of rows is exactly linear in theta, and
@@ -131,7 +131,7 @@ class Estimate:
 
 def is_converged(theta: np.ndarray, covariance: np.ndarray, rel_std: float) -> bool:
     """Whether the mass and the three principal moments of inertia about the CoM are each
-    known to better than `rel_std` (one sigma, relative): what the README promises."""
+    known to better than `rel_std` (one sigma, relative): what docs/estimator.md promises."""
     if not (np.all(np.isfinite(covariance)) and theta[0] > 0):
         return False
     values = physical_parameters(theta)

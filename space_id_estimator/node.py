@@ -34,7 +34,7 @@ from space_id_ros.qos import profile
 
 PARAMS = (
     Param('rows', 'all', 'row selection: all (free flight + contact); contact_only needs the '
-          "controller's phase, which the graph does not carry (README)", choices=('all',)),
+          "controller's phase, which the graph does not carry (docs/graph.md)", choices=('all',)),
     Param('noise', 'nominal', 'noise preset whose base-wrench sigma the estimator assumes '
           '(a WrenchStamped has no covariance)', choices=tuple(PRESETS)),
     Param('control_dt', 0.005, 'measurement period, s', low=1e-6),

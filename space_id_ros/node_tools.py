@@ -85,7 +85,7 @@ def use_dds_profile(env: dict | None = None) -> None:
 
 def _executor():
     """rclpy's C++ events executor (a fraction of the per-callback cost of the Python
-    one; README, "Node graph"), unless SPACE_ID_EXECUTOR=single asks for the classic one."""
+    one; docs/graph.md), unless SPACE_ID_EXECUTOR=single asks for the classic one."""
     if os.environ.get('SPACE_ID_EXECUTOR', 'events') == 'events':
         try:
             from rclpy.experimental import EventsExecutor

@@ -7,13 +7,14 @@ keep the caller's ROS_DOMAIN_ID.
 """
 
 import os
-import random
 from pathlib import Path
 
 import pytest
 
+from space_id_bringup.graph import random_domain
+
 if not os.environ.get('SPACE_ID_KEEP_DOMAIN'):
-    os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 101))
+    os.environ['ROS_DOMAIN_ID'] = str(random_domain())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 # the graph's Fast DDS profile (10 ms heartbeats), as the nodes themselves use it
 os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',

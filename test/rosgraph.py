@@ -1,7 +1,6 @@
 """Helpers for tests that talk to a live graph: a ROS node of the test's own, on its own
 context and domain, spun in a background thread (as another servicing node would be)."""
 
-import random
 import threading
 import time
 from pathlib import Path
@@ -10,10 +9,6 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 from space_id_common.paths import config_dir
-
-
-def free_domain() -> int:
-    return random.SystemRandom().randint(1, 101)
 
 
 def short_scenario(tmp: Path, duration: float, noise: str = 'nominal',

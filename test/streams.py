@@ -1,6 +1,20 @@
 """Measurement streams of the in-process closed loop, for tests that replay them."""
 
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+
+from space_id_bringup.bags.writer import BagWriter, TopicSpec
 from space_id_bringup.closed_loop import LoopResult, run_closed_loop
+from space_id_common.robot import load_robot_model
+from space_id_common.scenario import load_scenario
+from space_id_common.timebase import to_ns
+from space_id_ros import contract
+from space_id_ros.conversions import measurement_messages
+
+MEASUREMENT_TYPES = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
+                     contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
 
 
 class _Recorder:
@@ -21,3 +35,22 @@ def record_measurements(scenario, robot) -> tuple[list, LoopResult]:
     recorder = _Recorder()
     result = run_closed_loop(scenario, robot, estimator=recorder, progress=False)
     return recorder.samples, result
+
+
+def write_measurement_bag(path, scenario_path) -> int:
+    """The in-process closed loop's measurements as a bag (no DDS needed); returns steps."""
+    scenario = load_scenario(scenario_path)
+    robot = load_robot_model()
+    samples, _ = record_measurements(scenario, robot)
+    with BagWriter(path) as writer:
+        for topic in contract.GRAPH_TOPICS:
+            if topic.name in MEASUREMENT_TYPES:
+                writer.add_topic(TopicSpec('/' + topic.name, topic.msgtype,
+                                           topic.qos.as_dict()))
+        for m, _ in samples:
+            ns = to_ns(m.stamp)
+            msgs = measurement_messages(m, ns, robot.joint_names,
+                                        {t: k() for t, k in MEASUREMENT_TYPES.items()})
+            for topic, msg in msgs.items():
+                writer.write('/' + topic, ns, serialize_message(msg))
+    return len(samples)

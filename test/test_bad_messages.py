@@ -1,4 +1,4 @@
-"""Bad messages (issue 6, item 1): every malformed measurement is refused with its reason and
+"""Bad messages: every malformed measurement is refused with its reason and
 leaves the estimator's state exactly as it was; the next good one is taken."""
 
 import math
@@ -148,7 +148,7 @@ def test_a_malformed_measurement_is_refused_and_changes_nothing(kind, data):
     for step in range(steps):
         for topic, msg in _messages(step).items():
             assembler.add(topic, msg)
-    before = _state(estimator)
+    before, samples = _state(estimator), estimator.samples
     bad = _messages(steps)
     _corrupt(bad, kind, data)
     for topic, msg in bad.items():
@@ -158,7 +158,7 @@ def test_a_malformed_measurement_is_refused_and_changes_nothing(kind, data):
     # the next good sample is taken
     for topic, msg in _messages(steps + 1).items():
         assembler.add(topic, msg)
-    assert estimator.samples == before[0] + 1
+    assert estimator.samples == samples + 1
 
 
 @settings(max_examples=60, deadline=None)

@@ -1,4 +1,4 @@
-"""Bags cut short and wrong bags (issue 6, item 4): a recording killed with SIGKILL or a
+"""Bags cut short and wrong bags: a recording killed with SIGKILL or a
 truncated file is opened with a message saying what was recovered, and `space-id
 estimate` uses it; a bag without a needed topic, or of another robot, is refused naming
 what is wrong."""
@@ -14,12 +14,12 @@ import time
 import pytest
 from bagtools import topic_counts
 from rclpy.duration import Duration
-from rosgraph import SideNode, free_domain, short_scenario
+from rosgraph import SideNode, short_scenario
 from rosgraph_msgs.msg import Clock
 
 from space_id_bringup.bags.reader import BagReader
 from space_id_bringup.bags.writer import BagWriter, TopicSpec
-from space_id_bringup.graph import Graph, private_environment
+from space_id_bringup.graph import Graph, private_environment, random_domain
 from space_id_bringup.offline import BagError, estimate_bag
 from space_id_common.timebase import split
 from space_id_ros import contract
@@ -39,7 +39,7 @@ def bags(tmp_path_factory):
     """One 8 s run recorded three times: kept (MCAP), killed (MCAP), killed (sqlite3)."""
     tmp = tmp_path_factory.mktemp('recovery')
     scenario = short_scenario(tmp, 8.0)
-    domain = free_domain()
+    domain = random_domain()
     side = SideNode('recovery_clock', domain)
     clock = [0.0]
     side.node.create_subscription(Clock, '/clock', lambda m: clock.__setitem__(
@@ -134,7 +134,7 @@ def test_a_stopped_recorder_keeps_what_was_sent_before(tmp_path, signum):
     """Messages the recorder's middleware has acknowledged when the signal comes are in the
     bag: on a stop it takes what already arrived before it closes (a graph whose sim has
     just exited sends its last diagnostics that way)."""
-    side = SideNode('recorder_feed', free_domain())
+    side = SideNode('recorder_feed', random_domain())
     pub = side.node.create_publisher(Clock, contract.CLOCK, profile(contract.CLOCK_QOS))
     bag = tmp_path / 'bag'
     sent = 3000

@@ -1,4 +1,4 @@
-"""Acceptance of the damping contact controller in the in-process closed loop (issue 3)."""
+"""Acceptance of the damping contact controller in the in-process closed loop."""
 
 import json
 import subprocess

@@ -1,4 +1,4 @@
-"""Divergence (issue 6, item 6): a non-finite state or an implausibly deep contact stops the
+"""Divergence: a non-finite state or an implausibly deep contact stops the
 simulator with a message naming the step, the bodies and the value; the recorder still
 closes its bag."""
 

@@ -1,4 +1,4 @@
-"""Estimator core (issue 4): accuracy, consistency, honest uncertainty, constant memory."""
+"""Estimator core: accuracy, consistency, honest uncertainty, constant memory."""
 
 import os
 from dataclasses import replace
@@ -11,10 +11,11 @@ from streams import record_measurements
 from space_id_bringup.closed_loop import estimator_config, run_closed_loop
 from space_id_common.measurements import Measurement
 from space_id_common.noise import HARSH, NOMINAL
+from space_id_common.parameters import theta_of
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_estimator.consistency import is_physical, project
-from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator
+from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator, is_converged
 from space_id_estimator.regressor import momentum_regressor
 from space_id_sim.sensors import _perturb_attitude
 
@@ -29,6 +30,19 @@ def test_regressor_gives_the_target_momentum_about_the_frame_origin():
     expected = placement.act(inertia * pin.Motion(twist)).vector
     np.testing.assert_allclose(momentum_regressor(placement, twist)
                                @ inertia.toDynamicParameters(), expected, rtol=1e-12)
+
+
+def test_converged_asks_for_the_mass_and_the_principal_inertias_about_the_com():
+    """3 % deviations of the inertia about the cube's vertex (the frame origin, 4x the
+    inertia about the CoM) are 12 % about the CoM: not converged. Tight ones are."""
+    theta = theta_of(1000.0, np.full(3, 0.5), np.eye(3) * 166.7)
+    std = np.array([1.0, 0.05, 0.05, 0.05, 20.0, 1.0, 20.0, 1.0, 1.0, 20.0])
+    loose = np.diag(std**2)
+    old_rule = std[[0, 4, 6, 9]] / np.abs(theta[[0, 4, 6, 9]])
+    assert np.all(old_rule < 0.05)  # what the frame-origin check accepted
+    assert not is_converged(theta, loose, 0.05)
+    assert is_converged(theta, loose / 100.0, 0.05)  # 1.2 % about the CoM
+    assert not is_converged(theta, np.full((10, 10), np.inf), 0.05)
 
 
 def test_projection_returns_a_physical_body_and_keeps_physical_ones():

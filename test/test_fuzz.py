@@ -1,4 +1,4 @@
-"""Scenario and parameter fuzzing (issue 6, item 7): generated scenario files and node
+"""Scenario and parameter fuzzing: generated scenario files and node
 parameter overrides are either accepted and run, or refused with one clear line; never a
 traceback, never a hang."""
 

@@ -1,4 +1,4 @@
-"""Gaps and drops (issue 6, item 2): lost measurement messages and an outage of the
+"""Gaps and drops: lost measurement messages and an outage of the
 relative navigation, through the same stamp synchronisation the estimator node uses."""
 
 from dataclasses import replace
@@ -55,8 +55,8 @@ def _z(estimate, truth):
 
 
 def _assert_nominal(estimate, truth):
-    """The estimator issue's nominal bounds for mass and CoM; the inertia within its own
-    3 sigma (the 2 % bound is not met even without drops: README)."""
+    """The nominal bounds for mass (0.5 %) and CoM (5 mm); the inertia within its own
+    3 sigma (docs/estimator.md)."""
     assert abs(estimate.mass - truth.mass) / truth.mass <= 0.005
     assert np.linalg.norm(estimate.com - truth.com) <= 0.005
     assert np.all(np.abs(_z(estimate, truth)[4:]) <= 3.0)

@@ -1,4 +1,4 @@
-"""Load (issue 6, item 5): measurements at 10x the nominal rate for 60 s. The estimator
+"""Load: measurements at 10x the nominal rate for 60 s. The estimator
 node's memory stays bounded, its estimate is the one the core computes from the same
 samples and still the target's, and it reports the overload.
 
@@ -19,12 +19,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
-from rosgraph import SideNode, free_domain, short_scenario
+from rosgraph import SideNode, short_scenario
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from streams import record_measurements
 
-from space_id_bringup.graph import Graph, private_environment
+from space_id_bringup.graph import Graph, private_environment, random_domain
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_common.timebase import split
@@ -39,7 +39,7 @@ from space_id_ros.qos import profile
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 NOMINAL_HZ = 200.0
 LOAD = 10.0
-# the issue's 60 s in a full run (SPACE_ID_LOAD_SECONDS=60, figures in the README); the
+# 60 s in a full run (SPACE_ID_LOAD_SECONDS=60, figures in docs/hardening.md); the
 # suite runs 20 s to stay within its time budget
 SECONDS = float(os.environ.get('SPACE_ID_LOAD_SECONDS', '20'))
 HOLE = 20  # stamps left out between laps: 100 ms, more than the estimator bridges
@@ -77,7 +77,7 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
     robot = load_robot_model()
     scenario = load_scenario(short_scenario(tmp_path, 20.0))
     stream, _ = record_measurements(scenario, robot)
-    domain = free_domain()
+    domain = random_domain()
     side = SideNode('load', domain)
     kinds = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
              contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
@@ -149,7 +149,7 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
                 assembler.add(topic, msg)
     theta = core.solve().theta
     assert np.max(np.abs(np.asarray(answer['theta']) - theta)) <= 1e-9 * np.max(np.abs(theta))
-    # and still the target's: the nominal mass and CoM bounds of the estimator issue
+    # and still the target's: the nominal mass (0.5 %) and CoM (5 mm) bounds
     target = scenario.target
     assert abs(theta[0] - target.mass) <= 0.005 * target.mass
     assert np.linalg.norm(theta[1:4] / theta[0] - np.asarray(target.com)) <= 0.005

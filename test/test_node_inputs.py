@@ -1,4 +1,4 @@
-"""Bad messages to live nodes (issue 6, item 1, over DDS): each is refused and counted in
+"""Bad messages to live nodes (over DDS): each is refused and counted in
 /diagnostics with its reason, the node keeps running and takes the next good message."""
 
 import math
@@ -9,11 +9,11 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from rosgraph import SideNode, free_domain, short_scenario
+from rosgraph import SideNode, short_scenario
 from sensor_msgs.msg import JointState
 from test_bad_messages import _measurement as clean_measurement
 
-from space_id_bringup.graph import Graph, private_environment
+from space_id_bringup.graph import Graph, private_environment, random_domain
 from space_id_common.exit_codes import ExitCode
 from space_id_common.measurements import Command
 from space_id_common.robot import load_robot_model
@@ -65,7 +65,7 @@ def _wrong_joints(msgs):
 
 @pytest.mark.parametrize('node', ['estimator', 'contact_controller'])
 def test_measurement_consumers_refuse_bad_input_and_keep_running(tmp_path, node):
-    domain = free_domain()
+    domain = random_domain()
     side = SideNode('bad_input', domain)
     kinds, pubs = _measurement_publishers(side)
     store = []
@@ -111,7 +111,7 @@ def _stand_in_controller(name, store):
     """A side node in the controller's place: command writers, a reader of every measurement
     topic (the sim waits for them all), the joint_states stamps it has seen, and the sim's
     diagnostics in `store`."""
-    side = SideNode(name, free_domain())
+    side = SideNode(name, random_domain())
     joint_pub = side.node.create_publisher(JointState, contract.JOINT_COMMAND,
                                            profile(contract.COMMAND_QOS))
     wrench_pub = side.node.create_publisher(WrenchStamped, contract.WRENCH_COMMAND,
@@ -176,31 +176,19 @@ def test_sim_refuses_bad_commands_and_keeps_stepping(tmp_path):
     assert int(last['deadline_misses']) == 0
 
 
-def test_the_first_answer_is_part_of_the_start_handshake(tmp_path):
-    """A controller whose first commands come later than `command_timeout` (still matching
-    its readers on a loaded machine): the sim waits, counts no deadline miss and holds
-    nothing; one that never answers stops the sim after `start_timeout`, exit 4."""
+def test_a_controller_that_never_answers_stops_the_sim_naming_it(tmp_path):
+    """Wiring of the start handshake (its policy, a slow first answer waited for without a
+    deadline miss, is tested in-process in test_lockstep.py): a controller that matches but
+    never answers stops the sim after `start_timeout` with the NO_PEER status."""
     store = []
-    side, joint_pub, wrench_pub, stamps = _stand_in_controller('late_controller', store)
+    side, _, _, stamps = _stand_in_controller('silent_controller', store)
     scenario = short_scenario(tmp_path, 5.0)
-    # 0.5 s: a stand-in that answers from a test thread on a loaded machine stays in time
-    params = {'scenario': str(scenario), 'diagnostics_period': 0.01, 'command_timeout': 0.5}
+    params = {'scenario': str(scenario), 'command_timeout': 0.5, 'start_timeout': 5.0}
     try:
         with Graph(private_environment(side.domain), tmp_path / 'logs') as graph:
-            graph.start('sim', params)
-            assert side.wait_for(lambda: stamps, 30), graph.tail('sim')
-            time.sleep(1.5)  # three command timeouts
-            assert stamps == [0]  # nothing held, no step taken
-            for k in range(10):
-                assert side.wait_for(lambda k=k: len(stamps) > k, 30), graph.tail('sim')
-                _answer(joint_pub, wrench_pub, k, stamps[k])
-            assert side.wait_for(lambda: store and int(store[-1]['step']) >= 10, 30)
-            graph.check()
-            assert int(store[-1]['deadline_misses']) == 0
-
-        with Graph(private_environment(side.domain), tmp_path / 'logs_silent') as graph:
-            graph.start('sim', {**params, 'start_timeout': 5.0})  # discovery takes < 5 s
+            graph.start('sim', params)  # discovery takes well under 5 s
             assert graph.wait('sim', 30) == ExitCode.NO_PEER, graph.tail('sim')
             assert 'no command from the controller within 5.0 s' in graph.tail('sim', 10)
     finally:
         side.close()
+    assert stamps == [0]  # the first measurements went out, nothing was held or stepped

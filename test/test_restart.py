@@ -1,4 +1,4 @@
-"""Restart without loss (issue 6, item 3): an estimator node stopped in the middle of a run
+"""Restart without loss: an estimator node stopped in the middle of a run
 writes a snapshot; started again with it, it continues and ends with the estimate of an
 uninterrupted run."""
 
@@ -8,46 +8,14 @@ import time
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import WrenchStamped
-from nav_msgs.msg import Odometry
-from rclpy.serialization import serialize_message
-from rosgraph import SideNode, free_domain, short_scenario
-from sensor_msgs.msg import JointState
+from rosgraph import SideNode, short_scenario
 from std_srvs.srv import Trigger
-from streams import record_measurements
+from streams import write_measurement_bag
 
-from space_id_bringup.bags.writer import BagWriter, TopicSpec
-from space_id_bringup.graph import Graph, private_environment
+from space_id_bringup.graph import Graph, private_environment, random_domain
 from space_id_bringup.offline import estimate_bag
-from space_id_common.robot import load_robot_model
-from space_id_common.scenario import load_scenario
-from space_id_common.timebase import to_ns
-from space_id_ros import contract
-from space_id_ros.conversions import measurement_messages
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-
-
-def write_measurement_bag(path, scenario_path) -> int:
-    """The in-process closed loop's measurements as a bag (no DDS needed); returns steps."""
-    scenario = load_scenario(scenario_path)
-    robot = load_robot_model()
-
-    samples, _ = record_measurements(scenario, robot)
-    kinds = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
-             contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
-    with BagWriter(path) as writer:
-        for topic in contract.GRAPH_TOPICS:
-            if topic.name in kinds:
-                writer.add_topic(TopicSpec('/' + topic.name, topic.msgtype,
-                                           topic.qos.as_dict()))
-        for m, _ in samples:
-            ns = to_ns(m.stamp)
-            msgs = measurement_messages(m, ns, robot.joint_names,
-                                        {t: k() for t, k in kinds.items()})
-            for topic, msg in msgs.items():
-                writer.write('/' + topic, ns, serialize_message(msg))
-    return len(samples)
 
 
 def _solve(side):
@@ -60,7 +28,7 @@ def test_estimator_resumes_from_its_snapshot(tmp_path):
     bag = tmp_path / 'bag'
     steps = write_measurement_bag(bag, scenario)
     state = tmp_path / 'estimator.state'
-    domain = free_domain()
+    domain = random_domain()
     side = SideNode('restart_client', domain)
     answers = []
     try:

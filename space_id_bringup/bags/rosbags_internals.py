@@ -35,8 +35,9 @@ def flush_storage(writer: Writer) -> None:
 
 def cdr_message_end(typestore: Typestore, msgtype: str, data: bytes) -> int | None:
     """Where the little-endian CDR message in `data` ends (header included); None if it
-    does not parse as `msgtype`. rosbags' public (de)serialisers refuse trailing bytes but
-    never say where a message ends; its message definition's size walker does."""
+    does not parse as `msgtype` or is cut short. rosbags' public (de)serialisers refuse
+    trailing bytes but never say where a message ends; its message definition's size
+    walker does."""
     if data[:2] != b'\x00\x01':
         return None  # only little-endian CDR (what every rmw on x86/ARM writes) is walked
     try:
@@ -44,4 +45,4 @@ def cdr_message_end(typestore: Typestore, msgtype: str, data: bytes) -> int | No
             memoryview(data)[4:], 0, None, 0, typestore)
     except Exception:  # noqa: BLE001 - struct.error on short data; any failure: not this type
         return None
-    return 4 + end
+    return 4 + end if 4 + end <= len(data) else None

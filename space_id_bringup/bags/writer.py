@@ -267,7 +267,7 @@ class BagWriter:
                     if kind == 'msg':
                         _, topic, stamp_ns, data = item
                         end = cdr_message_end(self._typestore, types[topic], data)
-                        if end is None or end > len(data):
+                        if end is None:
                             self._malformed[topic] = self._malformed.get(topic, 0) + 1
                         elif len(data) > end + 3:
                             data = data[:end]  # rmw_serialize's size estimate, see write()

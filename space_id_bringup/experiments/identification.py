@@ -16,7 +16,7 @@ import numpy as np
 from space_id_bringup.progress import Progress
 from space_id_common.parameters import KEYS, LABELS
 from space_id_common.paths import scenario_path
-from space_id_common.scenario import load_scenario
+from space_id_common.scenario import load_scenario, with_overrides
 
 TARGETS = ('target_a', 'target_b', 'target_c')
 NOISES = ('none', 'nominal', 'harsh')
@@ -30,9 +30,8 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
     from space_id_control.kinematics import ArmLimitError
     from space_id_estimator.estimator import MomentumEstimator
 
-    scenario = load_scenario(scenario_path(target))
-    scenario = replace(scenario, noise=noise, seed=seed,
-                       duration=duration or scenario.duration)
+    scenario = with_overrides(load_scenario(scenario_path(target)), noise=noise, seed=seed,
+                              duration=duration)
     if rows is not None:
         scenario = replace(scenario, estimator=replace(scenario.estimator, rows=rows))
     robot = load_robot_model()

@@ -1,0 +1,268 @@
+"""The result tables of docs/, made from the `--json` output of the commands that measure them.
+
+    python docs/tables.py                 # re-render every table from docs/results/*.json
+    python docs/tables.py --run targets   # run one measurement again, then re-render
+    python docs/tables.py --run all       # run them all (about half an hour on 2 cores)
+
+Each measurement is one command of the project's own CLI; its JSON output is kept in
+docs/results/<name>.json with the command line that made it. A table sits in a Markdown
+file between `<!-- table:NAME -->` and `<!-- /table:NAME -->` and is rewritten in place, so
+no figure in docs/ is typed by hand.
+"""
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent
+RESULTS = DOCS / 'results'
+SPACE_ID = [sys.executable, '-m', 'space_id_bringup.cli']
+CONTACT_RUNS = [(s, n) for s in ('paper_cube', 'target_b', 'target_c') for n in ('none',
+                                                                                 'nominal')]
+
+# name -> command (argv)
+MEASUREMENTS: dict[str, list[str]] = {
+    **{f'run_{s}_{n}': [*SPACE_ID, 'run', s, '--noise', n, '--json'] for s, n in CONTACT_RUNS},
+    'two_ball': [*SPACE_ID, 'experiment', 'two-ball', '--json'],
+    'stiffness': [*SPACE_ID, 'experiment', 'stiffness', '--duration', '30', '--json'],
+    'targets': [*SPACE_ID, 'experiment', 'targets', '--json'],
+    'targets_contact_only': [*SPACE_ID, 'experiment', 'targets', '--rows', 'contact_only',
+                             '--json'],
+    'calibration': [*SPACE_ID, 'experiment', 'calibration', '--json'],
+    'accuracy': [sys.executable, 'benchmarks/accuracy.py', '--json'],
+    'bench': [sys.executable, 'benchmarks/run_all.py', '--json'],
+}
+
+
+def run(name: str) -> None:
+    command = MEASUREMENTS[name]
+    print(f'running {name}: {" ".join(command[1:])}', file=sys.stderr)
+    out = subprocess.run(command, capture_output=True, text=True, check=True,
+                         cwd=DOCS.parent).stdout
+    RESULTS.mkdir(exist_ok=True)
+    shown = ['space-id' if part == 'space_id_bringup.cli' else part for part in command[2:]]
+    record = {'command': ' '.join(shown), 'output': json.loads(out)}
+    (RESULTS / f'{name}.json').write_text(json.dumps(record, indent=1) + '\n')
+
+
+def load(name: str) -> dict | None:
+    path = RESULTS / f'{name}.json'
+    return json.loads(path.read_text())['output'] if path.is_file() else None
+
+
+def command_of(name: str) -> str:
+    return json.loads((RESULTS / f'{name}.json').read_text())['command']
+
+
+# ---------------------------------------------------------------------- formatting
+def _table(header: list[str], rows: list[list], source: str) -> str:
+    lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+    lines += ['| ' + ' | '.join(str(c) for c in row) + ' |' for row in rows]
+    return '\n'.join(lines) + f'\n\nMade by `{source}`.'
+
+
+def _pct(x: float, digits: int = 2) -> str:
+    return f'{100 * x:.{digits}f} %'
+
+
+def _mm(x: float | None, digits: int = 2) -> str:
+    return '–' if x is None else f'{1e3 * x:.{digits}f}'
+
+
+def contact_table() -> str | None:
+    rows = []
+    for s, n in CONTACT_RUNS:
+        r = load(f'run_{s}_{n}')
+        if r is None:
+            return None
+        c, k = r['contact'], r['controller']
+        rows.append([s, n, c['impacts'], c['separations_after_last_impact'],
+                     _mm(c['max_distance_after_contact'], 3),
+                     f"{_mm(k['max_base_position_error'])} mm / "
+                     f"{k['max_base_attitude_error_deg']:.3f}°",
+                     f"{k['max_base_force']:.0f} N / {k['max_base_torque']:.0f} N m",
+                     k['saturations']])
+    header = ['scenario', 'noise', 'impacts', 'separations after the last impact',
+              'max distance after contact [mm]', 'base position / attitude error',
+              'peak base force / torque', 'saturations']
+    sources = 'space-id run SCENARIO --noise NOISE --json'
+    return _table(header, rows, sources)
+
+
+def two_ball_table() -> str | None:
+    r = load('two_ball')
+    if r is None:
+        return None
+    rows = [[f"{c['spring']:g}", f"{c['damping']:g}", c['impacts'],
+             'yes' if c['separated'] else 'no',
+             '–' if c['relative_speed_settle_time'] is None
+             else f"{c['relative_speed_settle_time']:.2f}"]
+            for c in r['cases']]
+    return _table(['spring', 'damping', 'impacts', 'separated', 'settle time [s]'], rows,
+                  command_of('two_ball'))
+
+
+def stiffness_table() -> str | None:
+    r = load('stiffness')
+    if r is None:
+        return None
+    d, s = r['laws'].values()  # damping (K_e = 0), stiffness (K_e = 1e5)
+
+    def contact(m):
+        return f"{m['separations']} / {'yes' if m['in_contact_at_end'] else 'no'}"
+
+    rows = [
+        ['separations / in contact at the end', contact(d), contact(s)],
+        ['peak base force / torque', f"{d['peak_base_force']:.0f} N / "
+         f"{d['peak_base_torque']:.0f} N m", f"{s['peak_base_force']:.0f} N / "
+         f"{s['peak_base_torque']:.0f} N m"],
+        ['saturated periods', d['saturations'], s['saturations']],
+        ['change of target velocity, first 5 s after contact',
+         f"{d['target_velocity_change_early']:.3f} m/s",
+         f"{s['target_velocity_change_early']:.3f} m/s"],
+        ['change of target angular velocity, first 5 s',
+         f"{d['target_angular_velocity_change_early']:.3f} rad/s",
+         f"{s['target_angular_velocity_change_early']:.3f} rad/s"],
+        ['rms rate of change of the base force', f"{d['rms_base_force_rate'] / 1e3:.1f} kN/s",
+         f"{s['rms_base_force_rate'] / 1e3:.1f} kN/s"],
+    ]
+    return _table(['metric', 'damping (K_e = 0)', 'stiffness (K_e = 1e5)'], rows,
+                  command_of('stiffness'))
+
+
+def _targets_table(name: str) -> str | None:
+    r = load(name)
+    if r is None:
+        return None
+    rows = []
+    for c in r['cases']:
+        if c['failed']:
+            rows.append([c['target'], c['noise'], 'stopped', '', '', ''])
+            continue
+        e = c['errors']
+        rows.append([c['target'], c['noise'], _pct(e['mass_rel'], 3), _mm(e['com_m'], 1),
+                     _pct(e['inertia_rel_fro'], 1), 'yes' if c['converged'] else 'no'])
+    return _table(['target', 'noise', 'mass', 'CoM [mm]', 'inertia about the CoM (rel. '
+                   'Frobenius)', 'converged'], rows, command_of(name))
+
+
+def calibration_table() -> str | None:
+    r = load('calibration')
+    if r is None:
+        return None
+    summary = r['summary']
+    keys = list(next(iter(summary.values()))['within_3sigma'])
+    rows = [[t] + [_pct(s['within_3sigma'][k], 0) for k in keys] for t, s in summary.items()]
+    return _table(['target', *keys], rows, command_of('calibration'))
+
+
+def calibration_errors_table() -> str | None:
+    r = load('calibration')
+    if r is None:
+        return None
+    rows = []
+    for t, s in r['summary'].items():
+        e = s['errors']
+        rows.append([t, s['runs'], f"{_pct(e['mass_rel']['mean'])} / {_pct(e['mass_rel']['max'])}",
+                     f"{_mm(e['com_m']['mean'], 1)} / {_mm(e['com_m']['max'], 1)}",
+                     f"{_pct(e['inertia_rel_fro']['mean'], 1)} / "
+                     f"{_pct(e['inertia_rel_fro']['max'], 1)}", s['converged']])
+    return _table(['target', 'runs', 'mass mean / max', 'CoM [mm] mean / max',
+                   'inertia mean / max', 'converged'], rows, command_of('calibration'))
+
+
+def accuracy_table() -> str | None:
+    r = load('accuracy')
+    if r is None:
+        return None
+    m, e, h = r['momentum_drift_20s'], r['elastic_impact'], r['head_on_rebound']
+    rows = [
+        ['momentum, zero actuation, paper cube, 20 s with impacts', 'drift ≤ 1e-6',
+         f"{m['linear']:.1e} linear, {m['angular']:.1e} angular ({m['impacts']} impacts)"],
+        ['kinetic energy, D = 0, μ = 0, across an impact', 'within 1e-3',
+         f"{e['relative_change']:.1e}"],
+        ['head-on fingertip impact, arm locked, vs scipy `solve_ivp` 1-D (DOP853, rtol '
+         '1e-12)', 'within 0.5 %', f"robot {_pct(h['robot_error'], 3)}, target "
+         f"{_pct(h['target_error'], 3)}"],
+    ]
+    return _table(['check', 'requirement (test_physics.py)', 'result'], rows,
+                  command_of('accuracy'))
+
+
+def bench_table() -> str | None:
+    r = load('bench')
+    if r is None:
+        return None
+    p, c, g, e = r['physics'], r['closed_loop'], r['graph'], r['estimator']
+    rows = [
+        ['physics step / bare `aba` + `integrate`', f"{p['ratio']:.1f}×", f"≤ {p['target']:g}×"],
+        ['closed loop (sim + controller), real-time factor', f"{c['real_time_factor']:.2f}",
+         f"≥ {c['target']:g}"],
+        ['lockstep graph (4 processes), real-time factor', f"{g['real_time_factor']:.2f}",
+         f"≥ {g['target']:g}"],
+        ['estimator ingest', f"{e['samples_per_s']:,.0f} samples/s", '≥ 20,000'],
+        ['estimator solve', f"{e['solve_ms']:.1f} ms", '≤ 50 ms'],
+    ]
+    return _table(['benchmark', 'measured', 'target'], rows, command_of('bench'))
+
+
+TABLES: dict[str, Callable[[], str | None]] = {
+    'contact': contact_table,
+    'two_ball': two_ball_table,
+    'stiffness': stiffness_table,
+    'targets': lambda: _targets_table('targets'),
+    'targets_contact_only': lambda: _targets_table('targets_contact_only'),
+    'calibration': calibration_table,
+    'calibration_errors': calibration_errors_table,
+    'accuracy': accuracy_table,
+    'bench': bench_table,
+}
+_BLOCK = re.compile(r'(<!-- table:(\w+) -->\n)(.*?)(<!-- /table:\2 -->)', re.DOTALL)
+
+
+def render(write: bool = True) -> tuple[list[str], dict[Path, str]]:
+    """Rewrite every table block of docs/*.md (only compute them unless `write`); returns
+    the tables that have no results, and the pages whose text the tables change."""
+    missing, changed = [], {}
+    for path in sorted(DOCS.glob('*.md')):
+        text = path.read_text()
+
+        def fill(match: re.Match) -> str:
+            name = match.group(2)
+            table = TABLES[name]()
+            if table is None:
+                missing.append(name)
+                return match.group(0)
+            return f'{match.group(1)}{table}\n{match.group(4)}'
+
+        new = _BLOCK.sub(fill, text)
+        if new != text:
+            changed[path] = new
+            if write:
+                path.write_text(new)
+    return missing, changed
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--run', nargs='+', default=[], metavar='NAME',
+                        help=f'measure again: all, or of {", ".join(MEASUREMENTS)}')
+    args = parser.parse_args(argv)
+    names = list(MEASUREMENTS) if 'all' in args.run else args.run
+    unknown = [n for n in names if n not in MEASUREMENTS]
+    if unknown:
+        parser.error(f'unknown measurement {unknown[0]!r}')
+    for name in names:
+        run(name)
+    missing, _ = render()
+    if missing:
+        print(f'no results yet for: {", ".join(missing)}', file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
