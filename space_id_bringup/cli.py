@@ -17,6 +17,11 @@ class CliError(Exception):
     """A user-facing failure: one line on stderr and a non-zero exit, no traceback."""
 
 
+def _sources(text: str | None) -> list[str] | None:
+    """A comma-separated list of row sources (checked where it is used)."""
+    return None if text is None else [s.strip() for s in text.split(',') if s.strip()]
+
+
 def _load(path: str) -> Scenario:
     return load_scenario(scenario_path(path))
 
@@ -61,7 +66,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from space_id_estimator.estimator import MomentumEstimator
 
     scenario = with_overrides(_load(args.scenario), noise=args.noise, seed=args.seed,
-                              duration=args.duration)
+                              duration=args.duration, sources=_sources(args.sources))
     robot = load_robot_model()
     _start(args.scenario, scenario, robot)
     estimator = MomentumEstimator(robot, estimator_config(scenario))
@@ -107,7 +112,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     from space_id_bringup.offline import BagError, estimate_bag
 
     try:
-        result = estimate_bag(args.bag, noise=args.noise)
+        result = estimate_bag(args.bag, noise=args.noise, sources=_sources(args.sources))
     except BagError as exc:
         raise CliError(str(exc)) from None
     if result.note:
@@ -170,6 +175,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--noise', help="override the scenario's noise preset")
     run.add_argument('--seed', type=int, help="override the scenario's seed")
     run.add_argument('--duration', type=float, help="override the scenario's duration, s")
+    run.add_argument('--sources', help="override the estimator's row sources, "
+                     'comma-separated: base_wrench, joint_effort')
     run.set_defaults(func=_cmd_run)
 
     demo = sub.add_parser('demo', help='the node graph as separate processes over DDS, '
@@ -188,6 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
     estimate.add_argument('bag', help='bag folder')
     estimate.add_argument('--noise', help='noise preset of the base wrench (default: the '
                           'one the sim recorded in its diagnostics)')
+    estimate.add_argument('--sources', default='base_wrench',
+                          help='row sources, comma-separated: base_wrench, joint_effort')
     estimate.add_argument('--json', action='store_true', help='print one JSON object')
     estimate.set_defaults(func=_cmd_estimate)
 

@@ -101,9 +101,11 @@ def _max_after(history: dict, first_contact: float | None) -> float | None:
 
 def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
                     config: ControllerConfig | None = None, estimator=None,
-                    progress: bool = True) -> LoopResult:
+                    progress: bool = True, bound=None) -> LoopResult:
     """Run the scenario to its end through the lockstep stepper the sim node uses; raises
-    ArmLimitError if the arm cannot follow, DivergenceError if the physics diverges."""
+    ArmLimitError if the arm cannot follow, DivergenceError if the physics diverges.
+    `estimator` takes every measurement; `bound` (an InformationBound) the noise-free
+    measurement of the same instant, for the Cramér-Rao floor at the truth."""
     robot = robot or load_robot_model()
     sim = Simulator(scenario, robot)
     controller = ContactController(robot, config or controller_config(scenario),
@@ -126,8 +128,11 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
         while stepper.running:
             measurement = stepper.measurement
             command = controller.update(measurement)
+            in_contact = controller.status.phase == 'maintain'
+            if bound is not None:
+                bound.ingest(sim.measure_truth(), in_contact)
             if estimator is not None:
-                estimator.ingest(measurement, controller.status.phase == 'maintain')
+                estimator.ingest(measurement, in_contact)
                 if measurement.stamp >= next_estimate - 1e-9:
                     next_estimate += ESTIMATE_PERIOD
                     est = estimator.solve()

@@ -15,7 +15,7 @@ from space_id_common.measurements import TargetTruth
 from space_id_common.noise import PRESETS
 from space_id_common.robot import load_robot_model
 from space_id_common.timebase import to_ns
-from space_id_estimator.estimator import Estimate, EstimatorConfig, MomentumEstimator
+from space_id_estimator.estimator import Estimate, MomentumEstimator, preset_config
 from space_id_ros import contract
 from space_id_ros.assembly import MeasurementAssembler
 from space_id_ros.conversions import inertia_from_message
@@ -58,10 +58,11 @@ class _BagEstimator:
     """The estimator, created once the noise preset is known (the measurements that come
     before the sim's first diagnostics wait for it)."""
 
-    def __init__(self, bag: Path, noise: str | None, control_dt: float,
-                 every: float | None) -> None:
+    def __init__(self, bag: Path, noise: str | None, sources: tuple[str, ...],
+                 control_dt: float, every: float | None) -> None:
         self.robot = load_robot_model()
         self.bag, self.noise, self.control_dt, self.every = bag, noise, control_dt, every
+        self.sources = sources
         self.estimator: MomentumEstimator | None = None
         self.assembler: MeasurementAssembler | None = None
         self.waiting: list[tuple[str, object]] = []
@@ -75,9 +76,7 @@ class _BagEstimator:
         if noise not in PRESETS:
             raise BagError(f'noise preset {noise!r} unknown (one of {sorted(PRESETS)})')
         self.noise = noise
-        preset = PRESETS[noise]
-        self.estimator = MomentumEstimator(self.robot, EstimatorConfig(
-            wrench_sigma=(preset.base_force, preset.base_torque)))
+        self.estimator = MomentumEstimator(self.robot, preset_config(noise, self.sources))
         self.assembler = MeasurementAssembler(self.robot.joint_names, to_ns(self.control_dt),
                                               self._ingest,
                                               on_wrench=self.estimator.ingest_wrench)
@@ -107,10 +106,16 @@ class _BagEstimator:
 
 
 def estimate_bag(path: str | Path, noise: str | None = None, control_dt: float = 0.005,
-                 every: float | None = None) -> BagEstimate:
+                 every: float | None = None,
+                 sources: tuple[str, ...] = ('base_wrench',)) -> BagEstimate:
     """Run the estimator over the bag, reading it once (recovering what a cut one still
-    holds); `noise` defaults to the preset the sim reported in its diagnostics."""
+    holds); `noise` defaults to the preset the sim reported in its diagnostics; `sources`
+    are the estimator's row sources."""
     path = Path(path)
+    try:
+        sources = preset_config('none', tuple(sources)).sources
+    except ValueError as exc:
+        raise BagError(str(exc)) from None
     try:
         reader = BagReader(path)
     except BagReadError as exc:
@@ -123,7 +128,7 @@ def estimate_bag(path: str | Path, noise: str | None = None, control_dt: float =
             raise BagError(f'{path}: missing topics {missing}'
                            + (f' ({reader.note})' if reader.note else ''))
         truth_topic = contract.resolve(namespace, contract.TARGET_TRUTH)
-        run = _BagEstimator(path, noise, control_dt, every)
+        run = _BagEstimator(path, noise, sources, control_dt, every)
         if noise is not None:
             run.set_noise(noise)
         truth = sim_status = None

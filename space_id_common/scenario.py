@@ -67,6 +67,7 @@ class ControllerSpec:
 @dataclass(frozen=True)
 class EstimatorSpec:
     rows: str = 'all'
+    sources: tuple[str, ...] = ('base_wrench',)
 
 
 @dataclass(frozen=True)
@@ -232,6 +233,24 @@ def _seed(value: Any) -> int:
     return int(value)
 
 
+ROW_SOURCES = ('base_wrench', 'joint_effort')
+
+
+def _sources(value: Any) -> tuple[str, ...]:
+    """The estimator's row sources: a non-empty list of distinct known names."""
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list | tuple) or not value:
+        raise _fail('estimator.sources', value, f'must be a list of {", ".join(ROW_SOURCES)}')
+    for name in value:
+        if not isinstance(name, str) or name not in ROW_SOURCES:
+            raise _fail('estimator.sources', value,
+                        f'unknown source {name!r}; one or both of {", ".join(ROW_SOURCES)}')
+    if len(set(value)) != len(value):
+        raise _fail('estimator.sources', value, 'names a source twice')
+    return tuple(s for s in ROW_SOURCES if s in value)
+
+
 def _noise(value: Any) -> str:
     if not isinstance(value, str) or value not in PRESETS:
         raise _fail('noise', value, f'must be one of {", ".join(PRESETS)}')
@@ -239,10 +258,12 @@ def _noise(value: Any) -> str:
 
 
 def with_overrides(scenario: Scenario, *, noise: Any = None, seed: Any = None,
-                   duration: Any = None) -> Scenario:
-    """The scenario with the run's noise preset, seed or duration replaced (command-line
-    overrides), checked as the file's own keys are; None keeps a key."""
+                   duration: Any = None, sources: Any = None) -> Scenario:
+    """The scenario with the run's noise preset, seed, duration or row sources replaced
+    (command-line overrides), checked as the file's own keys are; None keeps a key."""
     changes = {}
+    if sources is not None:
+        changes['estimator'] = replace(scenario.estimator, sources=_sources(sources))
     if noise is not None:
         changes['noise'] = _noise(noise)
     if seed is not None:
@@ -275,6 +296,7 @@ def parse_scenario(data: Any, *, name: str = 'scenario') -> Scenario:
     rows = data.get('estimator', {}).get('rows', 'all')
     if not isinstance(rows, str) or rows not in ('all', 'contact_only'):
         raise _fail('estimator.rows', rows, "must be 'all' or 'contact_only'")
+    sources = _sources(data.get('estimator', {}).get('sources', ['base_wrench']))
     scenario_name = data.get('name', name)
     if not isinstance(scenario_name, str) or not scenario_name:
         raise _fail('name', scenario_name, 'must be a non-empty string')
@@ -290,7 +312,7 @@ def parse_scenario(data: Any, *, name: str = 'scenario') -> Scenario:
     return Scenario(
         target=target, name=scenario_name, duration=duration, physics_dt=physics_dt,
         control_dt=control_dt, seed=seed, noise=noise, contact=contact,
-        controller=controller, estimator=EstimatorSpec(rows=rows),
+        controller=controller, estimator=EstimatorSpec(rows=rows, sources=sources),
     )
 
 

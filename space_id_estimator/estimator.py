@@ -1,44 +1,37 @@
 """Momentum-conservation estimator of the target's inertia, in information form.
 
-The only external wrench on robot + target is the base control wrench, so at every sample
-k, with momenta and wrenches about a fixed reference point c0 in world axes,
+Row sources (rows.py) turn each sample into six equations per source in the ten inertia
+parameters theta (and a scale per source when a scale bias is estimated); information.py
+accumulates them with each source's momentum H walking (a Kalman smoother in information
+form). Three kinds of noise, each treated where it enters (docs/estimator.md):
 
-    Y_k theta - H = J_k - h_R,k        (6 equations)
+- the relative-navigation noise of the target's pose and twist is in the regressor. Every
+  sample row counts (blocks keep exact second moments), weighted by the inverse of its
+  noise covariance propagated through the regressor at the current estimate (linear and
+  angular rows, both sources, and their correlation: the regressor is common); the
+  errors-in-variables bias of that noise is subtracted (bias-compensated least squares);
+- the noise integrated into each source's impulse makes its H walk;
+- the robot's own measurement noise is a floor on every row.
 
-where Y_k theta is the target momentum (regressor.py), h_R,k the robot momentum, J_k the
-measured base-wrench impulse since the start and H the total momentum. Differences of two
-such rows are DESIGN.md's pairs; keeping H as an unknown pairs every sample with every
-other at no extra cost.
-
-Three kinds of noise, each treated where it enters (docs/estimator.md):
-
-- the relative-navigation noise of the target pose and twist is in the regressor. Rows are
-  averaged over blocks of `block` seconds (the mean of rows is exactly linear in theta, and
-  averaging n samples divides the noise variance by n); the remaining errors-in-variables
-  bias, sum_i sigma_i^2 / n B_i^T W B_i, is subtracted (bias-compensated least squares);
-- each block row is weighted by the inverse of its noise covariance, propagated from the
-  measurement covariance through the regressor at the current estimate: linear and angular
-  rows, and their correlation, weighted by their noise;
-- the noise of the measured base wrench makes J a random walk. H is a state that walks
-  between blocks with that covariance and is marginalised at every step (a Kalman
-  smoother in information form), so the information stays 16 x 16 whatever the run length.
-
-The result is projected onto physical rigid bodies; its covariance is the inverse of the
-information about theta.
+No row keeps a weight made from a wrong early estimate: the last `window` blocks are kept
+as second moments and re-weighted at the latest estimate every `relinearise` blocks; a
+block leaves the window (its information then final) weighted at the estimate of that
+time. Memory is the window whatever the run length. The result is projected onto physical
+rigid bodies; its covariance is the inverse of the information about theta.
 """
 
 import pickle
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from space_id_common.measurements import Measurement
-from space_id_common.momentum import robot_momentum, shift_to_origin
 from space_id_common.noise import PRESETS
 from space_id_common.parameters import (
+    GROUP_INDEX,
     physical_covariance,
     physical_parameters,
     physical_std,
@@ -46,42 +39,97 @@ from space_id_common.parameters import (
 )
 from space_id_common.robot import RobotModel
 from space_id_common.scenario import Scenario
-from space_id_estimator.bias import WalkBias
 from space_id_estimator.consistency import is_physical, project
-from space_id_estimator.regressor import momentum_regressor, noise_basis
+from space_id_estimator.information import (
+    N_THETA,
+    Block,
+    Layout,
+    block_information,
+    features,
+    h_walk,
+    row_covariance,
+    theta_bias,
+    walk,
+)
+from space_id_estimator.rows import SOURCES, RowBuilder, Sample
 
-N_THETA = 10
-N_UNKNOWN = N_THETA + 6
 ROW_SELECTIONS = ('all', 'contact_only')
-_H = slice(N_THETA, N_UNKNOWN)
-ROUGHNESS_GAIN = 0.02  # per sample, of the running mean square of the wrench's change
-SNAPSHOT_VERSION = 1
-WEIGHT_UPDATE_BLOCKS = 4  # blocks between updates of the estimate the weights come from
+SNAPSHOT_VERSION = 2
+MIN_BLOCKS = 3  # closed blocks before a first estimate
 
 
 @dataclass(frozen=True)
 class EstimatorConfig:
     rows: str = 'all'  # all | contact_only
-    block: float = 0.5  # s of samples averaged into one row
+    sources: tuple[str, ...] = ('base_wrench',)
+    block: float = 0.25  # s of samples held at one H (each sample still its own rows)
     bias_compensation: bool = True
-    # per-sample noise of the measured base force and torque (N, N m; WrenchStamped has no
-    # covariance): the integrated impulse is then a random walk that H follows
+    # per-sample noise of the measured base wrench (N, N m) and joint efforts (N m; a
+    # WrenchStamped and a JointState carry no covariance, so the user states them)
     wrench_sigma: tuple[float, float] = (0.0, 0.0)
-    # per-sample noise of a row from the robot's own measurements (N s, N m s), and the
-    # row noise assumed before a first estimate exists to propagate the target's through
-    row_floor: tuple[float, float] = (1e-2, 1e-2)
+    effort_sigma: tuple[float, ...] = (0.0,) * 6
+    estimate_scale: bool = False  # one scale per source (a scale bias of its sensor)
+    # per-sample noise of the robot's own measurements: base position (m), base twist
+    # (m/s, rad/s), joint rates (rad/s)
+    state_sigma: tuple[float, ...] = (0.0,) * 15
+    # a floor on every row's noise (N s, N m s), and the row noise assumed before a first
+    # estimate exists to propagate the target's through
+    row_floor: tuple[float, float] = (1e-3, 1e-3)
     row_prior: tuple[float, float] = (1.0, 1.0)
     max_gap: float = 0.05  # s: a longer gap in the samples breaks the impulse chain
     converged_rel_std: float = 0.05  # mass and principal-inertia deviations below it
     max_condition: float = 1e10
+    window: int = 40  # blocks kept as moments and re-weighted
+    relinearise: int = 4  # blocks between re-weightings of the window
+
+    def check(self) -> None:
+        """ValueError naming the first bad field."""
+        if self.rows not in ROW_SELECTIONS:
+            raise ValueError(f'rows: must be one of {ROW_SELECTIONS} (got {self.rows!r})')
+        bad = [s for s in self.sources if s not in SOURCES]
+        if bad or not self.sources or len(set(self.sources)) != len(self.sources):
+            raise ValueError(f'sources: must be one or both of {", ".join(SOURCES)} '
+                             f'(got {list(self.sources)!r})')
+        if not self.block > 0:
+            raise ValueError(f'block: must be > 0 s (got {self.block!r})')
+        for name in ('wrench_sigma', 'effort_sigma', 'state_sigma', 'row_floor',
+                     'row_prior'):
+            values = np.asarray(getattr(self, name), float)
+            if not np.all(np.isfinite(values)) or np.any(values < 0):
+                raise ValueError(f'{name}: must be finite and >= 0 (got {list(values)!r})')
+        for name, size in (('effort_sigma', 6), ('state_sigma', 15)):
+            if len(getattr(self, name)) != size:
+                raise ValueError(f'{name}: needs {size} values '
+                                 f'(got {len(getattr(self, name))})')
+        if self.window < 1 or self.relinearise < 1:
+            raise ValueError('window and relinearise: must be >= 1 block')
+
+
+def preset_config(noise: str, sources: tuple[str, ...] = ('base_wrench',),
+                  rows: str = 'all', **overrides) -> EstimatorConfig:
+    """The estimator's configuration for sensors with the noise of a preset (what a user
+    states for sensors that publish no covariance); a preset with scale biases has them
+    estimated. ValueError naming a bad value."""
+    if noise not in PRESETS:
+        raise ValueError(f'noise: must be one of {", ".join(PRESETS)} (got {noise!r})')
+    preset = PRESETS[noise]
+    config = EstimatorConfig(
+        rows=rows, sources=tuple(sources),
+        wrench_sigma=(preset.base_force, preset.base_torque),
+        effort_sigma=tuple(preset.effort_sigma.tolist()),
+        state_sigma=tuple(np.repeat([preset.base_position, preset.base_linear_velocity,
+                                     preset.base_angular_velocity, preset.joint_velocity],
+                                    [3, 3, 3, 6]).tolist()),
+        estimate_scale=bool(preset.wrench_scale_bias or preset.effort_scale_bias),
+        **overrides)
+    config.check()
+    return config
 
 
 def estimator_config(scenario: Scenario) -> EstimatorConfig:
-    """The estimator's configuration for a scenario: its row selection, and the base-wrench
-    noise of its preset (a WrenchStamped carries no covariance; a user states it)."""
-    preset = PRESETS[scenario.noise]
-    return EstimatorConfig(rows=scenario.estimator.rows,
-                           wrench_sigma=(preset.base_force, preset.base_torque))
+    """The estimator's configuration for a scenario: its rows and sources, and the sensor
+    noise of its preset."""
+    return preset_config(scenario.noise, scenario.estimator.sources, scenario.estimator.rows)
 
 
 @dataclass(frozen=True)
@@ -92,12 +140,15 @@ class Estimate:
     samples: int
     theta: np.ndarray  # physically consistent
     theta_linear: np.ndarray  # the bias-compensated linear solution before projection
-    covariance: np.ndarray  # (10, 10)
+    covariance: np.ndarray  # (10, 10), widened by chi2/dof when that exceeds 1
     std: np.ndarray  # (10,)
     condition: float
     converged: bool
     physical: bool
     chi2_dof: float  # weighted residual per degree of freedom (about 1 if the noise is right)
+    information_covariance: np.ndarray = field(repr=False)  # (10, 10), not widened
+    scale: np.ndarray = field(default_factory=lambda: np.ones(0))  # per source, if estimated
+    scale_std: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def mass(self) -> float:
@@ -128,10 +179,30 @@ class Estimate:
     def parameters_std(self) -> np.ndarray:
         return physical_std(self.theta, self.covariance)
 
+    @property
+    def bound(self) -> dict:
+        """The linearised Cramér-Rao floor of the rows at this estimate (bound.py's)."""
+        return error_bounds(self.theta, self.information_covariance)
+
+
+def error_bounds(theta: np.ndarray, covariance: np.ndarray) -> dict:
+    """RMS errors a covariance of theta implies, in the report's terms: relative mass,
+    CoM distance (m), relative Frobenius norm of the inertia about the CoM."""
+    values = physical_parameters(theta)
+    cov = physical_covariance(theta, covariance)
+    com, inertia = GROUP_INDEX['com'], GROUP_INDEX['inertia']
+    weights = np.array([1.0, 2.0, 1.0, 2.0, 2.0, 1.0])  # off-diagonals count twice
+    norm = np.sqrt(np.sum(weights * values[inertia] ** 2))
+    return {'mass_rel': float(np.sqrt(max(cov[0, 0], 0.0)) / values[0]),
+            'com_m': float(np.sqrt(max(np.trace(cov[np.ix_(com, com)]), 0.0))),
+            'inertia_rel_fro': float(np.sqrt(max(np.sum(weights * np.diag(
+                cov[np.ix_(inertia, inertia)])), 0.0)) / norm)}
+
 
 def is_converged(theta: np.ndarray, covariance: np.ndarray, rel_std: float) -> bool:
     """Whether the mass and the three principal moments of inertia about the CoM are each
-    known to better than `rel_std` (one sigma, relative): what docs/estimator.md promises."""
+    known to better than `rel_std` (one sigma, relative): what docs/estimator.md
+    promises."""
     if not (np.all(np.isfinite(covariance)) and theta[0] > 0):
         return False
     values = physical_parameters(theta)
@@ -150,23 +221,22 @@ def _array_bytes(obj) -> int:
         return sum(_array_bytes(v) for v in obj.values())
     if isinstance(obj, list | tuple | deque):
         return sum(_array_bytes(v) for v in obj)
-    if hasattr(obj, '__dict__'):
-        return _array_bytes(vars(obj))
-    slots = getattr(type(obj), '__slots__', ())
-    return sum(_array_bytes(getattr(obj, name, None)) for name in slots)
+    if hasattr(obj, '__dict__') or hasattr(type(obj), '__slots__'):
+        state = obj.__getstate__()  # what a snapshot keeps (derived caches left out)
+        parts = state if isinstance(state, tuple) else (state,)
+        return sum(_array_bytes(part) for part in parts if part is not None)
+    return 0
 
 
-class _Block:
-    """Running sums of the rows of one block (and its noise basis, taken at its start)."""
+@dataclass
+class _Accumulated:
+    """The information over [theta, c, H] and the errors-in-variables bias."""
 
-    def __init__(self) -> None:
-        self.n = 0
-        self.regressor = np.zeros((6, N_THETA))
-        self.y = np.zeros(6)
-        self.basis: np.ndarray | None = None  # (12, 6, 10)
-        self.sigma = np.zeros(12)
-        self.base: pin.SE3 | None = None
-        self.start = 0.0
+    a: np.ndarray
+    g: np.ndarray
+    yy: float
+    bias: np.ndarray
+    h_info: np.ndarray  # H-only filtered information (the bias smoother's forward pass)
 
 
 class MomentumEstimator:
@@ -175,60 +245,60 @@ class MomentumEstimator:
     def __init__(self, robot: RobotModel, config: EstimatorConfig | None = None) -> None:
         self.robot = robot
         self.config = config or EstimatorConfig()
-        if self.config.rows not in ROW_SELECTIONS:
-            raise ValueError(f'rows: must be one of {ROW_SELECTIONS} (got {self.config.rows!r})')
-        if not self.config.block > 0:
-            raise ValueError(f'block: must be > 0 s (got {self.config.block!r})')
-        self.model = robot.model
-        self.data = self.model.createData()
+        self.config.check()
+        self.layout = Layout(len(self.config.sources))
         force, torque = self.config.wrench_sigma
-        self._wrench_cov = np.diag([force**2] * 3 + [torque**2] * 3)
         lin, ang = self.config.row_floor
         self._floor = np.diag([lin**2] * 3 + [ang**2] * 3)
         lin, ang = self.config.row_prior
         self._prior = np.diag([lin**2] * 3 + [ang**2] * 3)
+        self._state_sigma = np.asarray(self.config.state_sigma, float)
+        self._builder_args = (np.repeat([force, torque], 3),
+                              np.asarray(self.config.effort_sigma, float))
         self.reset()
 
     def reset(self) -> None:
         """Forget every row (the reference point is chosen again from the next sample)."""
-        self.information = np.zeros((N_UNKNOWN, N_UNKNOWN))
-        self.vector = np.zeros(N_UNKNOWN)
-        self._bias = WalkBias()
-        self._yy = 0.0
+        cfg, lay = self.config, self.layout
+        self.builder = RowBuilder(self.robot, cfg.sources, *self._builder_args, cfg.max_gap)
+        self.prefix = _Accumulated(np.zeros((lay.n, lay.n)), np.zeros(lay.n), 0.0,
+                                   np.zeros((lay.n_static, lay.n_static)),
+                                   np.zeros((lay.rows, lay.rows)))
+        self.window: deque[Block] = deque()
+        self.total = self.prefix  # prefix and window, each block at its cached weight
+        self._block: Block | None = None
+        self._pending_walk = np.zeros((lay.s, 6, 6))
+        self._pending_broken = np.zeros(lay.s, bool)
+        self._theta_weights: np.ndarray | None = None
+        self._dof = -lay.n  # rows minus unknowns
+        self._cache: tuple | None = None
         self.rows = 0  # samples that contributed rows
         self.blocks = 0
         self.samples = 0
         self.gaps = 0
-        self._dof = 0
-        self._origin: np.ndarray | None = None
-        self._impulse = np.zeros(6)
-        self._last_stamp: float | None = None
-        self._last_base: pin.SE3 | None = None
-        self._block = _Block()
-        self._walk_samples = 0
-        self._period: float | None = None
-        self._last_wrench: np.ndarray | None = None
-        self._previous_wrench: np.ndarray | None = None
-        self._roughness = np.zeros(6)  # mean square change of the wrench between samples
-        self._lost_cov = np.zeros((6, 6))  # impulse uncertainty of lost samples, base frame
-        self.bridged = 0  # samples lost inside bridged gaps
-        self._dt = 0.0
-        self._theta_weights: np.ndarray | None = None
         self.stamp = 0.0
+
+    @property
+    def bridged(self) -> int:
+        """Samples lost inside bridged gaps."""
+        return self.builder.bridged
 
     # ------------------------------------------------------------------ snapshots
     def __getstate__(self) -> dict:
         """Everything learnt so far, without the robot model (rebuilt on load)."""
-        state = {k: v for k, v in self.__dict__.items() if k not in ('robot', 'model', 'data')}
-        state['_last_base'] = None if self._last_base is None else self._last_base.homogeneous
-        block = dict(self._block.__dict__)
-        block['base'] = None if block['base'] is None else block['base'].homogeneous
-        state['_block'] = block
+        state = dict(self.__dict__)
+        state.pop('robot')
+        state.pop('_cache')  # derived
+        state['builder'] = None
+        builder = self.builder
+        state['_builder_state'] = {'c0': builder.c0, 'stamp': builder.stamp, 'sources': [
+            {k: v for k, v in vars(s).items() if k not in ('model', 'data')}
+            for s in builder.sources]}
         return state
 
     def snapshot(self) -> bytes:
         """Everything learnt so far, serialised: what `save` writes. Equal snapshots mean
-        an identical state (the tests compare them); its length is the state's memory."""
+        an identical state (the tests compare them)."""
         return pickle.dumps({'version': SNAPSHOT_VERSION, 'estimator': self.__getstate__()})
 
     def state_nbytes(self) -> int:
@@ -252,269 +322,234 @@ class MomentumEstimator:
                              f'expected {SNAPSHOT_VERSION}')
         state = snapshot['estimator']
         estimator = cls(robot, state['config'])
-        block = _Block()
-        block.__dict__.update(state.pop('_block'))
-        if block.base is not None:
-            block.base = pin.SE3(block.base)
-        last = state.pop('_last_base')
+        builder_state = state.pop('_builder_state')
+        state['_cache'] = None
+        builder = estimator.builder
+        state['builder'] = builder
         estimator.__dict__.update(state)
-        estimator._block = block
-        estimator._last_base = None if last is None else pin.SE3(last)
+        builder.c0, builder.stamp = builder_state['c0'], builder_state['stamp']
+        for source, values in zip(builder.sources, builder_state['sources'], strict=True):
+            source.__dict__.update(values)
         return estimator
 
-    def _about_origin(self, wrench_world: np.ndarray) -> np.ndarray:
-        return shift_to_origin(wrench_world, -self._origin)
-
+    # ------------------------------------------------------------------ ingest
     def ingest(self, m: Measurement, in_contact: bool = True) -> None:
         """Add one sample; with rows = contact_only, samples out of contact only advance the
-        impulse (the balance still needs every wrench). ValueError if it does not advance
+        impulses (the balance still needs every input). ValueError if it does not advance
         time (nothing is changed then)."""
-        self._advance(m.stamp, m.base_position, m.base_orientation, m.base_wrench,
-                      m.target_position)
+        sample = self.builder.add(m, in_contact)
+        self.samples += 1
+        self.stamp = m.stamp
+        self.gaps += int(sample.broken.any())
         if self.config.rows == 'contact_only' and not in_contact:
+            self._pending_walk += sample.walk
+            self._pending_broken |= sample.broken
             self._close_block()
             return
-        h_robot = self._about_origin(robot_momentum(self.model, self.data, m.robot_q,
-                                                    m.robot_v))
-        pose = m.target_pose
-        target = pin.SE3(pose.rotation, pose.translation - self._origin)
+        if self._pending_walk.any() or self._pending_broken.any():
+            sample.walk = sample.walk + self._pending_walk
+            sample.broken = sample.broken | self._pending_broken
+            self._pending_walk = np.zeros_like(self._pending_walk)
+            self._pending_broken = np.zeros_like(self._pending_broken)
+        if sample.broken.any():
+            self._close_block()  # a break falls between blocks
         block = self._block
-        if block.n == 0:
-            block.basis = noise_basis(target, m.target_twist)
-            block.sigma = np.concatenate([m.target_pose_sigma, m.target_twist_sigma])
-            block.base = self._last_base
-            block.start = m.stamp
-        block.regressor += momentum_regressor(target, m.target_twist)
-        block.y += self._impulse - h_robot
-        block.n += 1
+        if block is None:
+            block = self._block = Block(self.layout, sample)
+        block.add(features(sample, self.layout), sample)
         self.rows += 1
-        if m.stamp - block.start >= self.config.block - 1e-9:
+        if sample.stamp - block.start >= self.config.block - 1e-9:
             self._close_block()
 
     def ingest_wrench(self, stamp: float, base_position: np.ndarray | None,
                       base_orientation: np.ndarray | None, base_wrench: np.ndarray) -> None:
-        """A sample without the target's measurement (relative navigation lost for a
-        moment): the impulse goes on, so rows after the outage still pair with those
-        before it; no row. Ignored before the first full sample."""
-        if self._origin is None:
+        """A sample without the target's measurement: the impulses go on, no row."""
+        if self.builder.c0 is None:
             return
-        self._advance(stamp, base_position, base_orientation, base_wrench, None)
-
-    def _advance(self, stamp: float, base_position, base_orientation, base_wrench,
-                 target_position) -> None:
-        """The impulse up to `stamp` (or a break of the chain after too long a gap)."""
-        if self._last_stamp is not None and not stamp > self._last_stamp:
-            raise ValueError(f'time step {stamp - self._last_stamp:.9g} s <= 0 at stamp '
-                             f'{stamp:.9f} s: sample refused')
-        if base_position is None:  # the base pose of this sample was lost: the last one
-            base = self._last_base
-        else:
-            base = pin.XYZQUATToSE3(np.concatenate([base_position, base_orientation]))
-        if self._origin is None:
-            self._origin = np.array(target_position, float)
-        else:
-            dt = stamp - self._last_stamp
-            if dt > self.config.max_gap:
-                # the wrench over the gap is unknown: what came before cannot be paired with
-                # what comes after through H (theta keeps its information)
-                self._close_block()
-                self._forget_momentum()
-                self.gaps += 1
-            else:
-                # the wrench of this sample was held over (last, now]: average its world form
-                # over the base poses at both ends of that period
-                wrench = pin.Force(base_wrench)
-                world = 0.5 * (self._last_base.act(wrench).vector + base.act(wrench).vector)
-                lost = self._bridge(dt, np.asarray(base_wrench, float))
-                if lost:
-                    # lost samples: their wrench is taken midway between the last one known
-                    # and this one (the walk takes the uncertainty, `_bridge`)
-                    previous = self._last_base.act(pin.Force(self._previous_wrench)).vector
-                    self._impulse += lost * self._period * self._about_origin(
-                        0.5 * (previous + world))
-                    dt = dt - lost * self._period
-                self._impulse += dt * self._about_origin(world)
-                self._walk_samples += 1
-        self._last_stamp, self._last_base, self.stamp = stamp, base, stamp
+        self.builder.add_wrench(stamp, base_position, base_orientation, base_wrench)
         self.samples += 1
-
-    def _bridge(self, dt: float, wrench: np.ndarray) -> int:
-        """Track the period and how rough the wrench is from one sample to the next; returns
-        how many samples a period spanning lost ones lacks, and lets the H walk take the
-        uncertainty of their stand-in wrench (the roughness, per lost sample)."""
-        if self._period is None or dt < self._period:
-            self._period = dt
-        self._previous_wrench = self._last_wrench if self._last_wrench is not None \
-            else wrench
-        lost = int(round(dt / self._period)) - 1
-        if self._last_wrench is not None and lost == 0:
-            change = (wrench - self._last_wrench) ** 2
-            self._roughness += ROUGHNESS_GAIN * (change - self._roughness)
-        self._last_wrench = wrench
-        if lost > 0:
-            self.bridged += lost
-            self._lost_cov += lost * self._period**2 * np.diag(self._roughness)
-        self._dt = self._period
-        return max(lost, 0)
-
-    def _row_covariance(self, block: _Block) -> np.ndarray:
-        """Noise covariance of one sample's row: the target's measurement noise through the
-        regressor at the current estimate, the robot's floor, the wrench noise within."""
-        if self._theta_weights is None:
-            cov = self._prior.copy()
-        else:
-            g = block.basis @ self._theta_weights  # (12, 6): row change per noise component
-            g *= block.sigma[:, None]
-            cov = g.T @ g
-        return cov + self._floor
+        self.stamp = stamp
 
     def _close_block(self) -> None:
-        """Turn the current block into one averaged row, then let H walk to the next."""
         block = self._block
-        if block.n == 0:
+        if block is None:
             return
-        n = block.n
-        regressor, y = block.regressor / n, block.y / n
-        cov = self._row_covariance(block) / n
-        # the impulse noise inside the block, about its mean
-        transform = self._wrench_transform(block.base)
-        cov += (n / 3.0) * self._dt**2 * transform @ self._wrench_cov @ transform.T
-        weight = np.linalg.inv(cov)
-        weight = 0.5 * (weight + weight.T)
-        phi = np.zeros((6, N_UNKNOWN))
-        phi[:, :N_THETA] = regressor
-        phi[:, N_THETA:] = -np.eye(6)
-        wphi = weight @ phi
-        self.information += phi.T @ wphi
-        self.vector += wphi.T @ y
-        self._yy += float(y @ weight @ y)
-        # the regressor noise of the block mean, per unit of each noise component
-        self._bias.add(weight, block.basis * (block.sigma / np.sqrt(n))[:, None, None])
+        self._block = None
+        self._weigh(block, self._theta_weights)
+        self.total = self._step(self.total, block)
+        self.window.append(block)
         self.blocks += 1
-        self._dof += 6
-        self._block = _Block()
-        self._walk(transform)
-        self._update_weights()
+        self._dof += self.layout.rows * block.n - 6 * int(block.broken.sum())
+        self._cache = None
+        if self.blocks >= MIN_BLOCKS and self.blocks % self.config.relinearise == 0:
+            self._relinearise()
+        while len(self.window) > self.config.window:
+            self._fold_oldest()
 
-    def _wrench_transform(self, base: pin.SE3) -> np.ndarray:
-        """Base-frame wrench to world axes about c0: [R 0; (p - c0)^ R  R]."""
-        r = base.rotation
-        t = np.zeros((6, 6))
-        t[:3, :3] = t[3:, 3:] = r
-        t[3:, :3] = pin.skew(base.translation - self._origin) @ r
-        return t
+    # ------------------------------------------------------------------ weighting
+    def _weigh(self, block: Block, theta: np.ndarray | None) -> None:
+        """The block's row weight at theta and its information with it."""
+        cov = row_covariance(block.basis, block.sigma, theta, block.state_map,
+                             self._state_sigma, self._floor, block.per_sample_walk(),
+                             self._prior, self.layout)
+        weight = np.linalg.inv(cov)
+        block.weight = 0.5 * (weight + weight.T)
+        block.contribution = block_information(block, block.weight, self.layout)
 
-    def _walk(self, transform: np.ndarray) -> None:
-        """Let H take a random-walk step with the covariance of the impulse noise since the
-        last step, and marginalise the old H: the information stays 16 x 16."""
-        samples, self._walk_samples = self._walk_samples, 0
-        lost, self._lost_cov = self._lost_cov, np.zeros((6, 6))
-        if not (self._wrench_cov.any() or lost.any()) or samples == 0:
-            return
-        q = transform @ (samples * self._dt**2 * self._wrench_cov + lost) @ transform.T
-        self._bias.walk(q)
-        qi = np.linalg.inv(q + 1e-18 * np.eye(6))
-        a, g = self.information, self.vector
-        a_hh = a[_H, _H] + qi
-        # joint information over [theta, H_new] after eliminating H_old
-        cross = np.vstack([a[:N_THETA, _H], -qi])  # (16, 6): [theta; H_new] x H_old
-        solve = np.linalg.solve(a_hh, np.hstack([cross.T, g[_H, None]]))
-        new = np.zeros((N_UNKNOWN, N_UNKNOWN))
-        new[:N_THETA, :N_THETA] = a[:N_THETA, :N_THETA]
-        new[_H, _H] = qi
-        new -= cross @ solve[:, :N_UNKNOWN]
-        vector = np.concatenate([g[:N_THETA], np.zeros(6)]) - cross @ solve[:, N_UNKNOWN]
-        self._yy -= float(g[_H] @ solve[:, N_UNKNOWN])
-        self.information, self.vector = 0.5 * (new + new.T), vector
+    def _step(self, acc: _Accumulated, block: Block) -> _Accumulated:
+        """`acc` walked to the block and the block's rows added (its cached weight)."""
+        lay = self.layout
+        a, g, yy = walk(acc.a, acc.g, acc.yy, block.walk, block.broken, lay)
+        ab, gb, yb = block.contribution
+        info = h_walk(acc.h_info, block.walk, block.broken, lay) + block.n * block.weight
+        return _Accumulated(a + ab, g + gb, yy + yb, acc.bias, info)
 
-    def _forget_momentum(self) -> None:
-        """Marginalise H with nothing known about its next value (after a gap)."""
-        self._bias.forget()
-        a, g = self.information, self.vector
-        if not a[_H, _H].any():
-            return
-        a_th = a[:N_THETA, _H]
-        solve = np.linalg.lstsq(a[_H, _H], np.hstack([a_th.T, g[_H, None]]), rcond=None)[0]
-        new = np.zeros_like(a)
-        new[:N_THETA, :N_THETA] = a[:N_THETA, :N_THETA] - a_th @ solve[:, :N_THETA]
-        vector = np.zeros_like(g)
-        vector[:N_THETA] = g[:N_THETA] - a_th @ solve[:, N_THETA]
-        self._yy -= float(g[_H] @ solve[:, N_THETA])
-        self.information, self.vector = 0.5 * (new + new.T), vector
-        self._dof -= 6
+    def _smooth(self) -> np.ndarray:
+        """Each window block's smoothed H covariance (fixed lag: the window), and the
+        errors-in-variables bias of the prefix and the window."""
+        lay = self.layout
+        filtered, info = [], self.prefix.h_info
+        for block in self.window:
+            info = h_walk(info, block.walk, block.broken, lay) + block.n * block.weight
+            filtered.append(info)
+        back = np.zeros((lay.rows, lay.rows))
+        bias = self.prefix.bias.copy()
+        for j in range(len(filtered) - 1, -1, -1):
+            block = self.window[j]
+            block.smoothed = np.linalg.inv(filtered[j] + back + 1e-12 * np.eye(lay.rows))
+            back = h_walk(back + block.n * block.weight, block.walk, block.broken, lay)
+            if self.config.bias_compensation:
+                bias += theta_bias(block, block.weight, block.smoothed, lay)
+        return bias
 
-    @property
-    def bias(self) -> np.ndarray:
-        """Expected errors-in-variables part of the theta information (subtracted)."""
-        if not self.config.bias_compensation:
-            return np.zeros((N_THETA, N_THETA))
-        return self._bias.total()
+    def _fold_oldest(self) -> None:
+        """The oldest window block becomes final with the weight it has (that of the
+        latest re-weighting), its bias with the smoothed covariance of that time."""
+        block = self.window.popleft()
+        if block.smoothed is None:
+            self.window.appendleft(block)
+            self._smooth()
+            block = self.window.popleft()
+        prefix = self._step(self.prefix, block)
+        if self.config.bias_compensation:
+            prefix.bias = prefix.bias + theta_bias(block, block.weight, block.smoothed,
+                                                   self.layout)
+        self.prefix = prefix
+        self._cache = None
 
-    def _linear_solution(self) -> np.ndarray | None:
-        a = self.information.copy()
-        a[:N_THETA, :N_THETA] -= self.bias
-        try:
-            return np.linalg.solve(a, self.vector)
-        except np.linalg.LinAlgError:
-            return None
+    def _reweigh(self, theta: np.ndarray | None) -> None:
+        """Every window block weighted at theta; the total accumulated again."""
+        total = self.prefix
+        for block in self.window:
+            self._weigh(block, theta)
+            total = self._step(total, block)
+        self.total = total
 
-    def _update_weights(self) -> None:
-        """Propagate the row noise through the latest physical estimate from now on."""
-        if self.blocks < 4 or self.blocks % WEIGHT_UPDATE_BLOCKS:
-            return
-        x = self._linear_solution()
-        if x is None or not np.all(np.isfinite(x)):
-            return
-        theta = x[:N_THETA]
-        if is_physical(theta):
-            self._theta_weights = theta
+    def _relinearise(self) -> None:
+        """Weights from the latest estimate: the window re-weighted (twice while the first
+        estimates move fast)."""
+        for _ in range(2 if self._theta_weights is None else 1):
+            estimate = self._solve()
+            if estimate is None:
+                return
+            self._theta_weights = estimate.theta.copy()
+            self._reweigh(self._theta_weights)
+        self._smooth()
+        self._cache = None
 
-    def _theta_information(self, a: np.ndarray) -> np.ndarray:
-        """Information about theta alone (H marginalised out): the Schur complement."""
-        a_th, a_hh = a[:N_THETA, _H], a[_H, _H]
-        info = a[:N_THETA, :N_THETA] - a_th @ np.linalg.lstsq(a_hh, a_th.T, rcond=None)[0]
-        return 0.5 * (info + info.T)
-
+    # ------------------------------------------------------------------ solving
     def solve(self) -> Estimate | None:
-        """Current estimate, or None before enough rows have been seen."""
-        if self.blocks < 3:
+        """Current estimate, or None before enough rows have been seen (read-only: the
+        state and every later estimate are the same whether or not it is called)."""
+        if self._cache is None:
+            self._cache = (self._solve(),)
+        return self._cache[0]
+
+    def _bias_now(self) -> np.ndarray:
+        """The bias of the prefix and the window, without touching the cached smoothing."""
+        if not self.config.bias_compensation:
+            return np.zeros_like(self.prefix.bias)
+        saved = [block.smoothed for block in self.window]
+        bias = self._smooth()
+        for block, smoothed in zip(self.window, saved, strict=True):
+            block.smoothed = smoothed
+        return bias
+
+    def _static_system(self, acc: _Accumulated) -> tuple:
+        """The system over the unknowns solved for: [theta, (c), H], with the scales fixed
+        at 1 unless estimated; returns (A, g, yy, index of the kept static unknowns)."""
+        lay = self.layout
+        a, g, yy = acc.a.copy(), acc.g.copy(), acc.yy
+        a[:lay.n_static, :lay.n_static] -= acc.bias
+        if self.config.estimate_scale:
+            return a, g, yy, np.arange(lay.n_static), acc
+        fixed = np.array([lay.scale(i) for i in range(lay.s)])
+        keep = np.setdiff1d(np.arange(lay.n), fixed)
+        ones = np.ones(len(fixed))
+        g_k = g[keep] - a[np.ix_(keep, fixed)] @ ones
+        yy = yy - 2.0 * float(g[fixed] @ ones) + float(ones @ a[np.ix_(fixed, fixed)] @ ones)
+        return a[np.ix_(keep, keep)], g_k, yy, np.arange(N_THETA), acc
+
+    def _solve(self) -> Estimate | None:
+        if self.blocks < MIN_BLOCKS:
             return None
-        a = self.information.copy()
-        a[:N_THETA, :N_THETA] -= self.bias
+        acc = _Accumulated(self.total.a, self.total.g, self.total.yy, self._bias_now(),
+                           self.total.h_info)
+        a, g, yy, static, acc = self._static_system(acc)
+        n_static = len(static)
         try:
-            x = np.linalg.solve(a, self.vector)
+            x = np.linalg.solve(a, g)
         except np.linalg.LinAlgError:
-            x = np.linalg.lstsq(a, self.vector, rcond=None)[0]
+            x = np.linalg.lstsq(a, g, rcond=None)[0]
+        # the information about the static unknowns, the H marginalised
+        a_sh, a_hh = a[:n_static, n_static:], a[n_static:, n_static:]
+        info = a[:n_static, :n_static] - a_sh @ np.linalg.lstsq(a_hh, a_sh.T, rcond=None)[0]
+        info = 0.5 * (info + info.T)
         theta_lin = x[:N_THETA]
-        info = self._theta_information(a)
         if not (np.all(np.isfinite(theta_lin)) and np.all(np.isfinite(info))):
             return None  # nothing identifiable yet (e.g. no excitation at all)
-        theta = theta_lin if is_physical(theta_lin) else project(theta_lin, info)[0]
+        theta_info = self._theta_marginal(info)
+        theta = theta_lin if is_physical(theta_lin) else project(theta_lin, theta_info)[0]
         if not (np.all(np.isfinite(theta)) and is_physical(theta)):
             # the projection failed in the information metric (a wild early solution):
             # project in a plain metric instead, never publish a non-physical body
             theta = project(theta_lin, np.eye(N_THETA))[0]
         if not (np.all(np.isfinite(theta)) and is_physical(theta)):
             return None
-        scale = np.sqrt(np.maximum(np.abs(np.diag(info)), 1e-300))
-        eig = np.linalg.eigvalsh(info / np.outer(scale, scale))
+        scale = np.sqrt(np.maximum(np.abs(np.diag(theta_info)), 1e-300))
+        eig = np.linalg.eigvalsh(theta_info / np.outer(scale, scale))
         condition = float(eig[-1] / max(eig[0], 1e-300))
-        dof = max(self._dof - N_UNKNOWN, 1)
-        chi2_dof = self._residual(x) / dof
+        # residual of the rows at the solution (the bias is not data)
+        a_data = a.copy()
+        a_data[:n_static, :n_static] += acc.bias[np.ix_(static, static)]
+        chi2 = max(float(x @ a_data @ x - 2 * x @ g + yy), 0.0)
+        chi2_dof = chi2 / max(self._dof, 1)
         try:
-            # a residual larger than the noise model predicts widens the band, never narrows
-            covariance = max(chi2_dof, 1.0) * np.linalg.inv(info)
+            full = np.linalg.inv(info)
         except np.linalg.LinAlgError:
-            covariance = np.full((N_THETA, N_THETA), np.inf)
+            full = np.full_like(info, np.inf)
+        bare = full[:N_THETA, :N_THETA]
+        covariance = max(chi2_dof, 1.0) * bare  # a residual too large widens, never narrows
         std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
         cfg = self.config
         converged = bool(condition < cfg.max_condition and np.all(eig > 0)
                          and is_converged(theta, covariance, cfg.converged_rel_std))
-        return Estimate(self.stamp, self.samples, theta, theta_lin, covariance, std, condition,
-                        converged, is_physical(theta), float(chi2_dof))
+        scales = x[N_THETA:n_static] if cfg.estimate_scale else np.ones(0)
+        scales_std = (np.sqrt(np.maximum(np.diag(full)[N_THETA:], 0.0)) * max(chi2_dof, 1.0)
+                      ** 0.5 if cfg.estimate_scale else np.zeros(0))
+        return Estimate(self.stamp, self.samples, theta, theta_lin, covariance, std,
+                        condition, converged, is_physical(theta), chi2_dof, bare, scales,
+                        scales_std)
 
-    def _residual(self, x: np.ndarray) -> float:
-        """Weighted residual sum of squares of the accumulated rows at x, from the
-        information form: x^T A x - 2 x^T g + sum y^T W y."""
-        a, g = self.information, self.vector
-        return float(max(x @ a @ x - 2 * x @ g + self._yy, 0.0))
+    @staticmethod
+    def _theta_marginal(info: np.ndarray) -> np.ndarray:
+        """The information about theta alone (the scales, if any, marginalised)."""
+        if len(info) == N_THETA:
+            return info
+        a_tc, a_cc = info[:N_THETA, N_THETA:], info[N_THETA:, N_THETA:]
+        out = info[:N_THETA, :N_THETA] - a_tc @ np.linalg.lstsq(a_cc, a_tc.T, rcond=None)[0]
+        return 0.5 * (out + out.T)
+
+
+__all__ = ['Estimate', 'EstimatorConfig', 'MomentumEstimator', 'Sample', 'error_bounds',
+           'estimator_config', 'is_converged', 'preset_config']

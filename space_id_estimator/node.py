@@ -23,7 +23,7 @@ from space_id_common.measurements import Measurement
 from space_id_common.noise import PRESETS
 from space_id_common.robot import load_robot_model
 from space_id_common.timebase import to_ns
-from space_id_estimator.estimator import Estimate, EstimatorConfig, MomentumEstimator
+from space_id_estimator.estimator import Estimate, MomentumEstimator, preset_config
 from space_id_ros import contract
 from space_id_ros.conversions import fill_covariance, fill_inertia
 from space_id_ros.diagnostics import OK, WARN, diagnostic_array
@@ -35,8 +35,10 @@ from space_id_ros.qos import profile
 PARAMS = (
     Param('rows', 'all', 'row selection: all (free flight + contact); contact_only needs the '
           "controller's phase, which the graph does not carry (docs/graph.md)", choices=('all',)),
-    Param('noise', 'nominal', 'noise preset whose base-wrench sigma the estimator assumes '
-          '(a WrenchStamped has no covariance)', choices=tuple(PRESETS)),
+    Param('noise', 'nominal', 'noise preset whose sensor sigmas the estimator assumes (a '
+          'WrenchStamped and a JointState carry no covariance)', choices=tuple(PRESETS)),
+    Param('sources', ['base_wrench'], 'row sources: base_wrench (robot + target, the base '
+          'control wrench), joint_effort (the arm alone, its joint efforts), or both'),
     Param('control_dt', 0.005, 'measurement period, s', low=1e-6),
     Param('block', 0.5, 's of samples averaged into one row', low=1e-6),
     Param('publish_period', 1.0, 'simulated seconds between published estimates', low=1e-3),
@@ -63,13 +65,12 @@ class EstimatorNode(Node):
     def __init__(self) -> None:
         super().__init__('estimator')
         self.params = declare(self, PARAMS)
-        preset = PRESETS[self.params['noise']]
         self.robot = load_robot_model()
         self.state_file = Path(self.params['state_file']) if self.params['state_file'] \
             else None
         try:
-            config = EstimatorConfig(rows=self.params['rows'], block=self.params['block'],
-                                     wrench_sigma=(preset.base_force, preset.base_torque))
+            config = preset_config(self.params['noise'], tuple(self.params['sources']),
+                                   self.params['rows'], block=self.params['block'])
             if self.state_file is not None and self.state_file.is_file():
                 self.estimator = MomentumEstimator.load(self.state_file, self.robot)
                 if self.estimator.config != config:

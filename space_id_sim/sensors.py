@@ -1,4 +1,8 @@
-"""Measurement model: true state plus the seeded white noise of a preset."""
+"""Measurement and actuation models: the seeded white noise and scale errors of a preset.
+
+Each model draws from its own seeded generator in a fixed order, so the same scenario and
+seed give the same measurements and the same actuation errors bit for bit.
+"""
 
 import numpy as np
 import pinocchio as pin
@@ -16,8 +20,27 @@ def _perturb_attitude(quaternion_xyzw: np.ndarray, rotation_noise: np.ndarray) -
     return quaternion.coeffs().copy()
 
 
+class ActuationModel:
+    """What acts, given what was commanded: (1 + scale error) command + white noise, drawn
+    once per control period (the command is held over it)."""
+
+    def __init__(self, preset: NoisePreset, seed: int) -> None:
+        self.preset = preset
+        self.rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, 1])))
+        self._sigma = np.concatenate([np.full(6, preset.joint_actuation),
+                                      preset.wrench_actuation_sigma])
+        self._gain = 1.0 + preset.actuation_scale_error
+
+    def act(self, joint_torque: np.ndarray,
+            base_wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(joint torques, base wrench) that act over the period."""
+        e = self.rng.standard_normal(12) * self._sigma
+        return (self._gain * np.asarray(joint_torque, float) + e[:6],
+                self._gain * np.asarray(base_wrench, float) + e[6:])
+
+
 class SensorModel:
-    """Draws the noise of one preset from a seeded generator in a fixed order."""
+    """Draws the measurement noise of one preset from a seeded generator in a fixed order."""
 
     def __init__(self, preset: NoisePreset, seed: int) -> None:
         self.preset = preset
@@ -27,13 +50,10 @@ class SensorModel:
             np.full(6, p.joint_position), np.full(6, p.joint_velocity),
             np.full(3, p.base_position), np.full(3, p.base_attitude),
             np.full(3, p.base_linear_velocity), np.full(3, p.base_angular_velocity),
-            np.full(3, p.base_force), np.full(3, p.base_torque),
-            np.full(3, p.target_position), np.full(3, p.target_attitude),
-            np.full(3, p.target_linear_velocity), np.full(3, p.target_angular_velocity),
+            p.wrench_sigma, p.target_pose_sigma, p.target_twist_sigma, p.effort_sigma,
         ])
-        self.target_pose_sigma = np.array([p.target_position] * 3 + [p.target_attitude] * 3)
-        self.target_twist_sigma = np.array(
-            [p.target_linear_velocity] * 3 + [p.target_angular_velocity] * 3)
+        self.target_pose_sigma = p.target_pose_sigma
+        self.target_twist_sigma = p.target_twist_sigma
 
     def measure(
         self,
@@ -48,15 +68,17 @@ class SensorModel:
         arm_q_index: np.ndarray,
         arm_v_index: np.ndarray,
     ) -> Measurement:
-        """One noisy measurement of the true state (robot q, v; target q, body twist)."""
+        """One noisy measurement of the true state (robot q, v; target q, body twist) and of
+        what acted over the period ending at `stamp` (joint torques, base wrench)."""
         e = self.rng.standard_normal(self._sigma.size) * self._sigma
         wrench = (1.0 + self.preset.wrench_scale_bias) * base_wrench + e[24:30]
+        effort = (1.0 + self.preset.effort_scale_bias) * arm_torque + e[42:48]
         return Measurement(
             step=step,
             stamp=stamp,
             joint_position=q[arm_q_index] + e[0:6],
             joint_velocity=v[arm_v_index] + e[6:12],
-            joint_effort=np.array(arm_torque, float),
+            joint_effort=effort,
             base_position=q[:3] + e[12:15],
             base_orientation=_perturb_attitude(q[3:7], e[15:18]),
             base_twist=v[:6] + e[18:24],

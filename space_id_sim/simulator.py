@@ -1,6 +1,6 @@
 """The simulator core: scenario in, measurements out, commands applied with zero-order hold."""
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
@@ -13,7 +13,7 @@ from space_id_common.scenario import Scenario
 from space_id_common.target import target_inertia
 from space_id_common.timebase import to_ns, to_seconds
 from space_id_sim.contact import ContactLaw
-from space_id_sim.sensors import SensorModel
+from space_id_sim.sensors import ActuationModel, SensorModel
 from space_id_sim.world import ContactSample, World
 
 SEPARATION_DISTANCE = 1e-3  # m: DESIGN.md's separation threshold
@@ -93,6 +93,8 @@ class Simulator:
         q_target, v_target = initial_target_state(scenario, self.robot, q0)
         self.world.set_state(q0, np.zeros(self.robot.model.nv), q_target, v_target)
         self.sensors = SensorModel(PRESETS[scenario.noise], scenario.seed)
+        self.actuators = ActuationModel(PRESETS[scenario.noise], scenario.seed)
+        self._truth_sensors = SensorModel(PRESETS['none'], 0)
         self.monitor = ContactMonitor()
         self.step_index = 0
         self.period_ns = to_ns(scenario.control_dt)
@@ -136,10 +138,21 @@ class Simulator:
             self.step_index, self.time, w.q, w.v, self._applied_torque, self._applied_wrench,
             w.q_target, w.v_target, self.robot.arm_q_index, self.robot.arm_v_index)
 
+    def measure_truth(self) -> Measurement:
+        """What `measure` would give without noise or scale errors (the truth the bound of
+        an experiment is taken at), with the configured noise sigmas of the navigation."""
+        w = self.world
+        m = self._truth_sensors.measure(
+            self.step_index, self.time, w.q, w.v, self._applied_torque, self._applied_wrench,
+            w.q_target, w.v_target, self.robot.arm_q_index, self.robot.arm_v_index)
+        return replace(m, target_pose_sigma=self.sensors.target_pose_sigma,
+                       target_twist_sigma=self.sensors.target_twist_sigma)
+
     def apply(self, command: Command) -> None:
-        """Hold this command over the next control period."""
-        self.joint_torque = np.array(command.joint_torque, float)
-        self.base_wrench = np.array(command.base_wrench, float)
+        """Hold this command over the next control period; what acts over it is the
+        command with the preset's actuation error."""
+        self.joint_torque, self.base_wrench = self.actuators.act(command.joint_torque,
+                                                                 command.base_wrench)
 
     def advance(self) -> None:
         """Integrate one control period with the held command."""
