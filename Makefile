@@ -7,7 +7,9 @@ PY := $(VENV)/bin/python
 RUFF := $(VENV)/bin/ruff
 # Re-run pip only when one of these changes.
 STAMP := $(VENV)/.stamp
-VENV_INPUTS := requirements.txt constraints.txt setup.py setup.cfg package.xml pyproject.toml
+# (a new package folder re-runs the editable install, which maps packages by name)
+VENV_INPUTS := requirements.txt constraints.txt setup.py setup.cfg package.xml pyproject.toml \
+	$(wildcard */__init__.py */*/__init__.py)
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 

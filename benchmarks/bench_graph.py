@@ -14,10 +14,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 
 from loop import run_paper_cube  # noqa: E402
-from rosgraph import SideNode, free_domain, short_scenario  # noqa: E402
+from rosgraph import SideNode, short_scenario  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
-from space_id_bringup.graph import Graph, private_environment  # noqa: E402
+from space_id_bringup.graph import Graph, private_environment, random_domain  # noqa: E402
 
 TARGET_RTF = 5.0
 
@@ -28,7 +28,7 @@ def run(duration: float = 10.0) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         scenario = short_scenario(tmp, duration)
-        domain = free_domain()
+        domain = random_domain()
         side = SideNode('bench_clock', domain)
         clocks = []
         side.node.create_subscription(

@@ -38,14 +38,20 @@ MEASUREMENTS: dict[str, list[str]] = {
 }
 
 
+def shown(command: list[str]) -> str:
+    """The command as a user types it: `space-id ...` or `python benchmarks/...`."""
+    if command[1:3] == ['-m', 'space_id_bringup.cli']:
+        return ' '.join(['space-id', *command[3:]])
+    return ' '.join(['python', *command[1:]])
+
+
 def run(name: str) -> None:
     command = MEASUREMENTS[name]
     print(f'running {name}: {" ".join(command[1:])}', file=sys.stderr)
     out = subprocess.run(command, capture_output=True, text=True, check=True,
                          cwd=DOCS.parent).stdout
     RESULTS.mkdir(exist_ok=True)
-    shown = ['space-id' if part == 'space_id_bringup.cli' else part for part in command[2:]]
-    record = {'command': ' '.join(shown), 'output': json.loads(out)}
+    record = {'command': shown(command), 'output': json.loads(out)}
     (RESULTS / f'{name}.json').write_text(json.dumps(record, indent=1) + '\n')
 
 

@@ -84,3 +84,12 @@ def test_the_offline_estimate_of_a_bag_runs_with_rclpy_unimportable(tmp_path):
     here = estimate_bag(bag)
     assert report['samples'] == here.samples == 800
     np.testing.assert_array_equal(report['estimate']['theta'], here.estimate.theta)
+
+
+def test_the_benchmarks_import():
+    """`make bench` and docs/tables.py run them: a rename elsewhere must not break them."""
+    code = ('import sys; sys.path.insert(0, "benchmarks"); '
+            'import run_all, accuracy; print(sorted(run_all.BENCHMARKS))')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=120, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-2000:]
