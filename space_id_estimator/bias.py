@@ -39,6 +39,12 @@ class WalkBias:
         self._predicted = np.zeros((6, 6))  # information about the next H before its rows
         self._total: np.ndarray | None = None
 
+    def __getstate__(self) -> dict:
+        """The state without the derived cache of `total()`."""
+        state = dict(self.__dict__)
+        state['_total'] = None
+        return state
+
     def add(self, weight: np.ndarray, basis: np.ndarray) -> None:
         """A block's row weight and its noise basis (already scaled by sigma / sqrt(n))."""
         self._total = None

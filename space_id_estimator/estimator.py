@@ -150,10 +150,11 @@ def _array_bytes(obj) -> int:
         return sum(_array_bytes(v) for v in obj.values())
     if isinstance(obj, list | tuple | deque):
         return sum(_array_bytes(v) for v in obj)
-    if hasattr(obj, '__dict__'):
-        return _array_bytes(vars(obj))
-    slots = getattr(type(obj), '__slots__', ())
-    return sum(_array_bytes(getattr(obj, name, None)) for name in slots)
+    if hasattr(obj, '__dict__') or hasattr(type(obj), '__slots__'):
+        state = obj.__getstate__()  # what a snapshot keeps (derived caches left out)
+        parts = state if isinstance(state, tuple) else (state,)
+        return sum(_array_bytes(part) for part in parts if part is not None)
+    return 0
 
 
 class _Block:

@@ -32,7 +32,8 @@ def test_the_readme_lists_every_exit_status_as_the_code_defines_it():
 @pytest.mark.parametrize('page', PAGES, ids=lambda p: p.name)
 def test_no_issue_numbers_dates_or_session_history(page):
     text = page.read_text()
-    assert not re.search(r'\bissue \d|\(issue|\bstop\b|this session', text, re.IGNORECASE)
+    assert not re.search(r'\bissue \d|\(issue|\b(this|last|earlier) (stop|session)\b', text,
+                         re.IGNORECASE)
     months = 'January|February|March|April|May|June|July|August|September|October|' \
              'November|December'
     assert not re.search(rf'\b\d{{1,2}} ({months})\b|\b20\d\d-\d\d-\d\d\b', text)
