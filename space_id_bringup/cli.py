@@ -5,7 +5,7 @@ import json
 import sys
 from pathlib import Path
 
-from space_id_bringup.reports import estimate_report, results_table
+from space_id_bringup.reports import efficiency, estimate_report, results_table
 from space_id_common.exit_codes import ExitCode, describe
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import Scenario, ScenarioError, load_scenario, with_overrides
@@ -62,23 +62,34 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from space_id_bringup.closed_loop import estimator_config, run_closed_loop
     from space_id_bringup.plots import plot_estimates, plot_runs
+    from space_id_common.measurements import TargetTruth
     from space_id_common.robot import load_robot_model
+    from space_id_estimator.bound import InformationBound
     from space_id_estimator.estimator import MomentumEstimator
 
     scenario = with_overrides(_load(args.scenario), noise=args.noise, seed=args.seed,
                               duration=args.duration, sources=_sources(args.sources))
     robot = load_robot_model()
     _start(args.scenario, scenario, robot)
-    estimator = MomentumEstimator(robot, estimator_config(scenario))
-    result = run_closed_loop(scenario, robot, estimator=estimator, progress=not args.json)
-    report = {'scenario': scenario.name, **result.estimate, 'contact': result.contact,
-              'controller': result.controller, 'timing': result.timing}
+    config = estimator_config(scenario)
+    estimator = MomentumEstimator(robot, config)
+    spec = scenario.target
+    truth = TargetTruth(spec.mass, spec.com, spec.inertia)
+    bound = InformationBound(robot, config, truth.theta)
+    result = run_closed_loop(scenario, robot, estimator=estimator, progress=not args.json,
+                             bound=bound)
+    floor = bound.bounds()
+    report = {'scenario': scenario.name, 'sources': list(config.sources), **result.estimate,
+              'bound': floor, 'efficiency': efficiency(result.estimate['errors'], floor),
+              'contact': result.contact, 'controller': result.controller,
+              'timing': result.timing}
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         report['plots'] = plot_runs(out, {scenario.name: result.history})
         report['plots'].append(str(plot_estimates(out / 'estimate.png', result.estimates,
-                                                  result.truth, scenario.name)))
+                                                  result.truth, scenario.name,
+                                                  bound=floor)))
         (out / 'results.json').write_text(json.dumps(report, indent=2) + '\n')
     if args.json:
         print(json.dumps(report))
@@ -150,7 +161,8 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         return ExitCode.OK
     if args.seeds < 1:
         raise CliError(f'--seeds: must be >= 1 (got {args.seeds})')
-    report = identification.run_calibration(out, args.seeds, args.duration, args.jobs)
+    report = identification.run_calibration(out, args.seeds, args.duration, args.jobs,
+                                            noise=args.noise or 'nominal')
     print(json.dumps(report) if args.json else identification.format_calibration(report))
     return ExitCode.OK
 
@@ -209,6 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument('--seeds', type=int, default=20,
                             help='calibration: seeds per target (default 20)')
     experiment.add_argument('--jobs', type=int, help='worker processes (default: CPU count)')
+    experiment.add_argument('--noise', choices=['none', 'nominal', 'harsh'],
+                            help='calibration: the noise preset (default nominal)')
     experiment.add_argument('--rows', choices=['all', 'contact_only'], default='all',
                             help='targets: row selection of the estimator')
     experiment.set_defaults(func=_cmd_experiment)

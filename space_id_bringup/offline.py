@@ -123,6 +123,12 @@ def estimate_bag(path: str | Path, noise: str | None = None, control_dt: float =
     with reader:
         namespace = _namespace_of(reader.topics)
         names = {contract.resolve(namespace, t): t for t in contract.MEASUREMENT_TOPICS}
+        for source in sources:
+            needed = [contract.resolve(namespace, t) for t in contract.SOURCE_TOPICS[source]]
+            lacking = [t for t in needed if t not in reader.topics]
+            if lacking:
+                raise BagError(f'{path}: sources: {source} needs {lacking}, missing from the '
+                               'bag' + (f' ({reader.note})' if reader.note else ''))
         missing = [t for t in names if t not in reader.topics]
         if missing:
             raise BagError(f'{path}: missing topics {missing}'

@@ -67,8 +67,11 @@ def plot_runs(out: Path, runs: dict[str, dict], prefix: str = '') -> list[str]:
     return paths
 
 
-def plot_estimates(path: Path, estimates: dict, truth, title: str) -> Path:
-    """Each parameter's estimate over time with its reported 3-sigma band and the truth."""
+def plot_estimates(path: Path, estimates: dict, truth, title: str,
+                   bound: dict | None = None) -> Path:
+    """Each parameter's estimate over time with its reported 3-sigma band, the truth, and
+    (given the run's Cramér-Rao bound) the truth +- 3 bound standard deviations: the band no
+    estimator could be sure to beat with these data."""
     fig, axes = plt.subplots(5, 2, figsize=(11, 11), sharex=True)
     t = estimates['t']
     values, std = estimates['parameters'], estimates['parameters_std']
@@ -82,6 +85,10 @@ def plot_estimates(path: Path, estimates: dict, truth, title: str) -> Path:
             spread = max(abs(true[k]) * 0.2, 0.05 if k < 4 else 5.0)
             ax.set_ylim(true[k] - spread, true[k] + spread)
         ax.axhline(true[k], color='k', ls='--', lw=1.0, label='truth')
+        if bound is not None:
+            for sign in (-1.0, 1.0):
+                ax.axhline(true[k] + sign * 3.0 * bound['std'][k], color='tab:red', ls=':',
+                           lw=1.0, label='truth +- 3 x bound' if sign > 0 else None)
         ax.set_ylabel(f'{LABELS[k]} [{UNITS[k]}]')
         ax.grid(alpha=0.3)
     axes[0, 0].legend(loc='best', fontsize=8)

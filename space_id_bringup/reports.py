@@ -32,6 +32,16 @@ def estimate_report(estimate, truth=None) -> dict:
     return {'estimate': est, 'truth': true, 'errors': errors}
 
 
+ERRORS = ('mass_rel', 'com_m', 'inertia_rel_fro')  # one per parameter group
+
+
+def efficiency(errors: dict | None, bound: dict | None) -> dict | None:
+    """Each error over its Cramér-Rao bound (1: as good as the data allow)."""
+    if not errors or not bound:
+        return None
+    return {k: errors[k] / bound[k] if bound[k] > 0 else None for k in ERRORS}
+
+
 def results_table(report: dict) -> str:
     """One aligned `key value` line per entry of a results object."""
     rows = [('scenario', report.get('scenario', report.get('bag')))]
@@ -51,6 +61,9 @@ def results_table(report: dict) -> str:
                  ('converged / physical', f"{est['converged']} / {est['physical']} "
                   f"(chi2/dof {est['chi2_dof']:.2f})")]
         rows += [(f'errors.{k}', v) for k, v in (report.get('errors') or {}).items()]
+        rows += [(f'bound.{k}', v) for k, v in (report.get('bound') or {}).items()
+                 if k != 'std']
+        rows += [(f'efficiency.{k}', v) for k, v in (report.get('efficiency') or {}).items()]
     for key in ('samples', 'noise', 'rejected', 'recovered'):
         if report.get(key) is not None:
             rows.append((key, report[key]))

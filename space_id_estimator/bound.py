@@ -15,15 +15,16 @@ from space_id_common.measurements import Measurement
 from space_id_common.robot import RobotModel
 from space_id_estimator.estimator import EstimatorConfig, error_bounds
 from space_id_estimator.information import (
-    N_THETA,
     Block,
     Layout,
+    Normal,
     block_information,
-    features,
     row_covariance,
     walk,
 )
 from space_id_estimator.rows import RowBuilder
+
+BATCH = 0.5  # s of navigation samples turned into rows at a time
 
 
 class InformationBound:
@@ -33,53 +34,65 @@ class InformationBound:
         config.check()
         self.config = config
         self.theta = np.asarray(theta, float)
-        self.layout = lay = Layout(len(config.sources))
+        self.layout = lay = Layout(len(config.sources), config.estimate_scale)
         force, torque = config.wrench_sigma
         self.builder = RowBuilder(robot, config.sources, np.repeat([force, torque], 3),
                                   np.asarray(config.effort_sigma, float), config.max_gap)
         lin, ang = config.row_floor
         self._floor = np.diag([lin**2] * 3 + [ang**2] * 3)
         self._state_sigma = np.asarray(config.state_sigma, float)
-        self.a = np.zeros((lay.n, lay.n))
-        self.g = np.zeros(lay.n)
-        self.yy = 0.0
+        self.normal = Normal.zero(lay.n)
         self._pending_walk = np.zeros((lay.s, 6, 6))
         self._pending_broken = np.zeros(lay.s, bool)
         self.samples = 0
 
     def ingest(self, m: Measurement, in_contact: bool = True) -> None:
-        lay = self.layout
-        sample = self.builder.add(m, in_contact)
+        self.builder.add(m, in_contact)
         self.samples += 1
-        walk_cov = sample.walk + self._pending_walk
-        broken = sample.broken | self._pending_broken
-        if self.config.rows == 'contact_only' and not in_contact:
-            self._pending_walk, self._pending_broken = walk_cov, broken
-            return
-        self._pending_walk = np.zeros_like(self._pending_walk)
-        self._pending_broken = np.zeros_like(self._pending_broken)
-        block = Block(lay, sample)
-        block.add(features(sample, lay), sample)
-        cov = row_covariance(sample.basis, sample.sigma, self.theta, sample.state_map,
-                             self._state_sigma, self._floor, np.zeros((lay.s, 6, 6)),
-                             self._floor, lay)
-        weight = np.linalg.inv(cov)
-        self.a, self.g, self.yy = walk(self.a, self.g, self.yy, walk_cov, broken, lay)
-        a, g, yy = block_information(block, 0.5 * (weight + weight.T), lay)
-        self.a, self.g, self.yy = self.a + a, self.g + g, self.yy + yy
+        pending = self.builder.pending()
+        if len(pending) and pending[-1] - pending[0] >= BATCH and \
+                self.builder.ready(pending[-1]):
+            self._add(self.builder.rows(pending[-1]))
 
-    def ingest_wrench(self, *sample) -> None:
-        self.builder.add_wrench(*sample)
-        self.samples += 1
+    def ingest_wrench(self, stamp: float, base_position, base_orientation,
+                      base_wrench) -> None:
+        if self.builder.c0 is not None:
+            self.builder.add_wrench(stamp, base_wrench)
+            self.samples += 1
+
+    def _add(self, rows) -> None:
+        """Every row its own block, weighted exactly at theta, every H walking per row."""
+        lay = self.layout
+        for i in range(len(rows)):
+            walk_cov = rows.walk[i] + self._pending_walk
+            broken = rows.broken[i] | self._pending_broken
+            if self.config.rows == 'contact_only' and not rows.in_contact[i]:
+                self._pending_walk, self._pending_broken = walk_cov, broken
+                continue
+            self._pending_walk = np.zeros_like(self._pending_walk)
+            self._pending_broken = np.zeros_like(self._pending_broken)
+            row = rows.part(slice(i, i + 1))
+            block = Block(lay, row)
+            cov = row_covariance(row.basis[0], row.sigma[0], self.theta, row.state_map[0],
+                                 self._state_sigma, self._floor, np.zeros((lay.s, 6, 6)),
+                                 self._floor, lay)
+            weight = np.linalg.inv(cov)
+            self.normal = walk(self.normal, walk_cov, broken, lay) + \
+                block_information(block, 0.5 * (weight + weight.T), lay)
+
+    def _flush(self) -> None:
+        pending = self.builder.pending()
+        if len(pending) and self.builder.ready(pending[-1]):
+            self._add(self.builder.rows(pending[-1]))
 
     def covariance(self) -> np.ndarray:
-        """(10, 10) the bound on the covariance of theta."""
+        """(10, 10) the bound on the covariance of theta (every row so far; the scales, if
+        estimated, marginalised at their nominal value 1)."""
+        self._flush()
         lay = self.layout
-        keep = (np.arange(lay.n) if self.config.estimate_scale
-                else np.setdiff1d(np.arange(lay.n), [lay.scale(i) for i in range(lay.s)]))
-        a = self.a[np.ix_(keep, keep)]
-        covariance = np.linalg.pinv(a, hermitian=True)
-        return covariance[:N_THETA, :N_THETA]
+        full = np.linalg.pinv(self.normal.yy, hermitian=True)[:lay.n_static, :lay.n_static]
+        x = np.concatenate([self.theta, np.ones(lay.n_scales)])
+        return lay.physical(x, full)[1]
 
     def bounds(self) -> dict:
         """The RMS errors the bound allows: relative mass, CoM (m), relative Frobenius

@@ -38,9 +38,11 @@ def _start(theta: np.ndarray) -> np.ndarray:
     return phi
 
 
-def project(theta_hat: np.ndarray, information: np.ndarray) -> tuple[np.ndarray, bool]:
+def project(theta_hat: np.ndarray, information: np.ndarray,
+            max_evaluations: int = MAX_EVALUATIONS) -> tuple[np.ndarray, bool]:
     """Nearest physical parameters to theta_hat in the metric of `information` (possibly
-    non-finite or non-physical when theta_hat is far from any body: callers check)."""
+    non-finite or non-physical when theta_hat is far from any body: callers check); a
+    smaller evaluation budget gives a rougher (still physical) answer sooner."""
     theta_hat = np.asarray(theta_hat, float)
     try:
         root = np.linalg.cholesky(information + 1e-12 * np.trace(information) * np.eye(10)).T
@@ -64,5 +66,5 @@ def project(theta_hat: np.ndarray, information: np.ndarray) -> tuple[np.ndarray,
     with np.errstate(over='ignore', invalid='ignore'):
         sol = least_squares(residual, phi0, jac=jacobian, method='trf',
                             bounds=(lower, np.inf), xtol=1e-14, ftol=1e-14, gtol=1e-14,
-                            max_nfev=MAX_EVALUATIONS)
+                            max_nfev=max_evaluations)
     return theta_from_log_cholesky(sol.x), bool(sol.success)

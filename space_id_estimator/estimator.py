@@ -5,19 +5,22 @@ parameters theta (and a scale per source when a scale bias is estimated); inform
 accumulates them with each source's momentum H walking (a Kalman smoother in information
 form). Three kinds of noise, each treated where it enters (docs/estimator.md):
 
-- the relative-navigation noise of the target's pose and twist is in the regressor. Every
-  sample row counts (blocks keep exact second moments), weighted by the inverse of its
-  noise covariance propagated through the regressor at the current estimate (linear and
-  angular rows, both sources, and their correlation: the regressor is common); the
-  errors-in-variables bias of that noise is subtracted (bias-compensated least squares);
+- the relative-navigation noise of the target's pose and twist is in the regressor. Each
+  block's mean row is weighted by the inverse of its noise covariance propagated through
+  the regressor at the current estimate (linear and angular rows, both sources, and their
+  correlation: the regressor is common), and solved with an instrument (information.py's
+  Block): the regressor of the twist the target's momentum predicts, which does not
+  carry the block's navigation noise, so that noise is no errors-in-variables bias;
 - the noise integrated into each source's impulse makes its H walk;
 - the robot's own measurement noise is a floor on every row.
 
-No row keeps a weight made from a wrong early estimate: the last `window` blocks are kept
-as second moments and re-weighted at the latest estimate every `relinearise` blocks; a
-block leaves the window (its information then final) weighted at the estimate of that
-time. Memory is the window whatever the run length. The result is projected onto physical
-rigid bodies; its covariance is the inverse of the information about theta.
+No row keeps a weight or an instrument made from a wrong early estimate: the last
+`window` blocks are kept as mean rows and re-weighted and re-instrumented at the latest
+estimate every `relinearise` s; a block leaves the window (its equations then final) with
+those of the estimate of that time. The rows are linear in the unknowns whatever the
+point, so a block that left early costs efficiency, never a bias. Memory is the window whatever
+the run length. The result is projected onto physical rigid bodies; its covariance is the
+inverse of the information about theta.
 """
 
 import pickle
@@ -39,31 +42,39 @@ from space_id_common.parameters import (
 )
 from space_id_common.robot import RobotModel
 from space_id_common.scenario import Scenario
-from space_id_estimator.consistency import is_physical, project
+from space_id_estimator.consistency import MAX_EVALUATIONS, is_physical, project
 from space_id_estimator.information import (
     N_THETA,
     Block,
     Layout,
+    Normal,
     block_information,
-    features,
-    h_walk,
+    chain_mean,
+    chain_see,
+    chain_start,
+    chain_walk,
     row_covariance,
-    theta_bias,
     walk,
 )
-from space_id_estimator.rows import SOURCES, RowBuilder, Sample
+from space_id_estimator.rows import SOURCES, RowBatch, RowBuilder
 
 ROW_SELECTIONS = ('all', 'contact_only')
 SNAPSHOT_VERSION = 2
 MIN_BLOCKS = 3  # closed blocks before a first estimate
+ROUGH_EVALUATIONS = 40  # of a projection for the weights (a published one: MAX_EVALUATIONS)
 
 
 @dataclass(frozen=True)
 class EstimatorConfig:
     rows: str = 'all'  # all | contact_only
     sources: tuple[str, ...] = ('base_wrench',)
-    block: float = 0.25  # s of samples held at one H (each sample still its own rows)
-    bias_compensation: bool = True
+    block: float = 0.5  # s of samples held at one H (chosen by measurement: docs/estimator.md)
+    # a block ends early once the target's momentum has changed by this many of one
+    # sample's row noise (an impact: short blocks keep what the change tells)
+    split: float = 10.0
+    # rows solved with the predicted regressor as the instrument (False: the plain least
+    # squares, biased by the navigation noise in the regressor)
+    instrument: bool = True
     # per-sample noise of the measured base wrench (N, N m) and joint efforts (N m; a
     # WrenchStamped and a JointState carry no covariance, so the user states them)
     wrench_sigma: tuple[float, float] = (0.0, 0.0)
@@ -79,8 +90,11 @@ class EstimatorConfig:
     max_gap: float = 0.05  # s: a longer gap in the samples breaks the impulse chain
     converged_rel_std: float = 0.05  # mass and principal-inertia deviations below it
     max_condition: float = 1e10
-    window: int = 40  # blocks kept as moments and re-weighted
-    relinearise: int = 4  # blocks between re-weightings of the window
+    window: float = 10.0  # s of the latest blocks kept as moments and re-weighted
+    # s to the first re-weighting of the window; the interval doubles up to `window` (the
+    # first estimates move fast, later ones hardly: every block is re-weighted at least
+    # once while in the window)
+    relinearise: float = 1.0
 
     def check(self) -> None:
         """ValueError naming the first bad field."""
@@ -97,12 +111,12 @@ class EstimatorConfig:
             values = np.asarray(getattr(self, name), float)
             if not np.all(np.isfinite(values)) or np.any(values < 0):
                 raise ValueError(f'{name}: must be finite and >= 0 (got {list(values)!r})')
-        for name, size in (('effort_sigma', 6), ('state_sigma', 15)):
+        for name, size in (('wrench_sigma', 2), ('effort_sigma', 6), ('state_sigma', 15)):
             if len(getattr(self, name)) != size:
                 raise ValueError(f'{name}: needs {size} values '
                                  f'(got {len(getattr(self, name))})')
-        if self.window < 1 or self.relinearise < 1:
-            raise ValueError('window and relinearise: must be >= 1 block')
+        if not (self.window > 0 and self.relinearise > 0):
+            raise ValueError('window and relinearise: must be > 0 s')
 
 
 def preset_config(noise: str, sources: tuple[str, ...] = ('base_wrench',),
@@ -113,15 +127,15 @@ def preset_config(noise: str, sources: tuple[str, ...] = ('base_wrench',),
     if noise not in PRESETS:
         raise ValueError(f'noise: must be one of {", ".join(PRESETS)} (got {noise!r})')
     preset = PRESETS[noise]
-    config = EstimatorConfig(
-        rows=rows, sources=tuple(sources),
-        wrench_sigma=(preset.base_force, preset.base_torque),
-        effort_sigma=tuple(preset.effort_sigma.tolist()),
-        state_sigma=tuple(np.repeat([preset.base_position, preset.base_linear_velocity,
-                                     preset.base_angular_velocity, preset.joint_velocity],
-                                    [3, 3, 3, 6]).tolist()),
-        estimate_scale=bool(preset.wrench_scale_bias or preset.effort_scale_bias),
-        **overrides)
+    values = {
+        'rows': rows, 'sources': tuple(sources),
+        'wrench_sigma': (preset.base_force, preset.base_torque),
+        'effort_sigma': tuple(preset.effort_sigma.tolist()),
+        'state_sigma': tuple(np.repeat([preset.base_position, preset.base_linear_velocity,
+                                        preset.base_angular_velocity, preset.joint_velocity],
+                                       [3, 3, 3, 6]).tolist()),
+        'estimate_scale': bool(preset.wrench_scale_bias or preset.effort_scale_bias)}
+    config = EstimatorConfig(**{**values, **overrides})
     config.check()
     return config
 
@@ -147,7 +161,9 @@ class Estimate:
     physical: bool
     chi2_dof: float  # weighted residual per degree of freedom (about 1 if the noise is right)
     information_covariance: np.ndarray = field(repr=False)  # (10, 10), not widened
-    scale: np.ndarray = field(default_factory=lambda: np.ones(0))  # per source, if estimated
+    # estimated sensor scales: measured = acting / c (the base wrench's, then the joint
+    # efforts'; with one source, its own), when scales are estimated
+    scale: np.ndarray = field(default_factory=lambda: np.ones(0))
     scale_std: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
@@ -187,7 +203,8 @@ class Estimate:
 
 def error_bounds(theta: np.ndarray, covariance: np.ndarray) -> dict:
     """RMS errors a covariance of theta implies, in the report's terms: relative mass,
-    CoM distance (m), relative Frobenius norm of the inertia about the CoM."""
+    CoM distance (m), relative Frobenius norm of the inertia about the CoM; and `std`, the
+    standard deviation of each physical parameter (parameters.py's order)."""
     values = physical_parameters(theta)
     cov = physical_covariance(theta, covariance)
     com, inertia = GROUP_INDEX['com'], GROUP_INDEX['inertia']
@@ -196,7 +213,8 @@ def error_bounds(theta: np.ndarray, covariance: np.ndarray) -> dict:
     return {'mass_rel': float(np.sqrt(max(cov[0, 0], 0.0)) / values[0]),
             'com_m': float(np.sqrt(max(np.trace(cov[np.ix_(com, com)]), 0.0))),
             'inertia_rel_fro': float(np.sqrt(max(np.sum(weights * np.diag(
-                cov[np.ix_(inertia, inertia)])), 0.0)) / norm)}
+                cov[np.ix_(inertia, inertia)])), 0.0)) / norm),
+            'std': np.sqrt(np.maximum(np.diag(cov), 0.0)).tolist()}
 
 
 def is_converged(theta: np.ndarray, covariance: np.ndarray, rel_std: float) -> bool:
@@ -228,17 +246,6 @@ def _array_bytes(obj) -> int:
     return 0
 
 
-@dataclass
-class _Accumulated:
-    """The information over [theta, c, H] and the errors-in-variables bias."""
-
-    a: np.ndarray
-    g: np.ndarray
-    yy: float
-    bias: np.ndarray
-    h_info: np.ndarray  # H-only filtered information (the bias smoother's forward pass)
-
-
 class MomentumEstimator:
     """Accumulates momentum-balance rows from measurements; solves on demand."""
 
@@ -246,7 +253,7 @@ class MomentumEstimator:
         self.robot = robot
         self.config = config or EstimatorConfig()
         self.config.check()
-        self.layout = Layout(len(self.config.sources))
+        self.layout = Layout(len(self.config.sources), self.config.estimate_scale)
         force, torque = self.config.wrench_sigma
         lin, ang = self.config.row_floor
         self._floor = np.diag([lin**2] * 3 + [ang**2] * 3)
@@ -261,15 +268,19 @@ class MomentumEstimator:
         """Forget every row (the reference point is chosen again from the next sample)."""
         cfg, lay = self.config, self.layout
         self.builder = RowBuilder(self.robot, cfg.sources, *self._builder_args, cfg.max_gap)
-        self.prefix = _Accumulated(np.zeros((lay.n, lay.n)), np.zeros(lay.n), 0.0,
-                                   np.zeros((lay.n_static, lay.n_static)),
-                                   np.zeros((lay.rows, lay.rows)))
+        self.prefix = Normal.zero(lay.n)
         self.window: deque[Block] = deque()
         self.total = self.prefix  # prefix and window, each block at its cached weight
-        self._block: Block | None = None
         self._pending_walk = np.zeros((lay.s, 6, 6))
         self._pending_broken = np.zeros(lay.s, bool)
-        self._theta_weights: np.ndarray | None = None
+        self._theta_weights: np.ndarray | None = None  # the point of weights, instruments
+        self._d = 1.0  # and the reference scale unknown there
+        # the information about the reference source's H (information.py's chain): after
+        # the folded blocks, and after every block (what predicts a new block's momentum)
+        self._chain_prefix = chain_start()
+        self._chain = chain_start()
+        self._next_relinearise = -np.inf
+        self._interval = 0.0
         self._dof = -lay.n  # rows minus unknowns
         self._cache: tuple | None = None
         self.rows = 0  # samples that contributed rows
@@ -283,6 +294,11 @@ class MomentumEstimator:
         """Samples lost inside bridged gaps."""
         return self.builder.bridged
 
+    @property
+    def pending(self) -> int:
+        """Navigation samples waiting for their block (less than a block's worth)."""
+        return len(self.builder.pending())
+
     # ------------------------------------------------------------------ snapshots
     def __getstate__(self) -> dict:
         """Everything learnt so far, without the robot model (rebuilt on load)."""
@@ -291,9 +307,8 @@ class MomentumEstimator:
         state.pop('_cache')  # derived
         state['builder'] = None
         builder = self.builder
-        state['_builder_state'] = {'c0': builder.c0, 'stamp': builder.stamp, 'sources': [
-            {k: v for k, v in vars(s).items() if k not in ('model', 'data')}
-            for s in builder.sources]}
+        state['_builder_state'] = {k: v for k, v in vars(builder).items()
+                                   if k not in ('robot', 'model', 'data')}
         return state
 
     def snapshot(self) -> bytes:
@@ -327,134 +342,197 @@ class MomentumEstimator:
         builder = estimator.builder
         state['builder'] = builder
         estimator.__dict__.update(state)
-        builder.c0, builder.stamp = builder_state['c0'], builder_state['stamp']
-        for source, values in zip(builder.sources, builder_state['sources'], strict=True):
-            source.__dict__.update(values)
+        builder.__dict__.update(builder_state)
         return estimator
 
     # ------------------------------------------------------------------ ingest
     def ingest(self, m: Measurement, in_contact: bool = True) -> None:
-        """Add one sample; with rows = contact_only, samples out of contact only advance the
-        impulses (the balance still needs every input). ValueError if it does not advance
-        time (nothing is changed then)."""
-        sample = self.builder.add(m, in_contact)
+        """Add one sample of every sensor; with rows = contact_only, rows out of contact are
+        left out (their impulses still count: the balance needs every input). ValueError
+        if it does not advance time (nothing is changed then)."""
+        self.builder.add(m, in_contact)
         self.samples += 1
         self.stamp = m.stamp
-        self.gaps += int(sample.broken.any())
-        if self.config.rows == 'contact_only' and not in_contact:
-            self._pending_walk += sample.walk
-            self._pending_broken |= sample.broken
-            self._close_block()
-            return
-        if self._pending_walk.any() or self._pending_broken.any():
-            sample.walk = sample.walk + self._pending_walk
-            sample.broken = sample.broken | self._pending_broken
-            self._pending_walk = np.zeros_like(self._pending_walk)
-            self._pending_broken = np.zeros_like(self._pending_broken)
-        if sample.broken.any():
-            self._close_block()  # a break falls between blocks
-        block = self._block
-        if block is None:
-            block = self._block = Block(self.layout, sample)
-        block.add(features(sample, self.layout), sample)
-        self.rows += 1
-        if sample.stamp - block.start >= self.config.block - 1e-9:
-            self._close_block()
+        self._process()
 
     def ingest_wrench(self, stamp: float, base_position: np.ndarray | None,
                       base_orientation: np.ndarray | None, base_wrench: np.ndarray) -> None:
-        """A sample without the target's measurement: the impulses go on, no row."""
+        """A base wrench without the rest of its stamp (the target's measurement lost for
+        a moment): the impulse goes on, no row; the base pose is interpolated."""
         if self.builder.c0 is None:
             return
-        self.builder.add_wrench(stamp, base_position, base_orientation, base_wrench)
+        self.builder.add_wrench(stamp, base_wrench)
         self.samples += 1
         self.stamp = stamp
 
-    def _close_block(self) -> None:
-        block = self._block
-        if block is None:
-            return
-        self._block = None
-        self._weigh(block, self._theta_weights)
+    def _process(self) -> None:
+        """Make the rows of every block's worth of navigation samples the streams cover."""
+        span = self.config.block - 1e-9
+        while True:
+            pending = self.builder.pending()
+            if not pending or pending[-1] - pending[0] < span:
+                return
+            until = next(t for t in pending if t - pending[0] >= span)
+            if not self.builder.ready(until):
+                return
+            self._add_rows(self.builder.rows(until))
+
+    def _add_rows(self, rows) -> None:
+        """Rows of one block's worth of time as blocks: broken where a chain broke, where
+        contact_only leaves rows out, and where the target's momentum changes fast."""
+        keep = np.ones(len(rows), bool)
+        if self.config.rows == 'contact_only':
+            keep = rows.in_contact
+            self._carry_left_out(rows, keep)
+        self.gaps += int(rows.broken[keep].any(axis=1).sum())
+        index = np.flatnonzero(keep)
+        momentum = (rows.impulse + rows.rest)[:, 0]  # of the first source: the target's
+        start = 0
+        while start < len(index):
+            first = index[start]
+            sigma = self._row_sigma(rows.basis[first], rows.sigma[first],
+                                    rows.state_map[first])
+            # a block ends where a chain breaks, a row is left out, or the target's momentum
+            # has changed fast (an impact): averaged, the rows would lose what it tells
+            later = index[start + 1:]
+            contiguous = later == first + np.arange(1, len(later) + 1)
+            ends = ~contiguous | rows.broken[later].any(axis=1)
+            stop = start + 1 + (int(np.argmax(ends)) if ends.any() else len(later))
+            changed = np.max(np.abs(momentum[index[start + 1:stop]] - momentum[first])
+                             / sigma, axis=1) > self.config.split
+            if changed.any():
+                stop = start + 2 + int(np.argmax(changed))
+            self._close_block(Block(self.layout, rows.part(index[start:stop])))
+            self.rows += stop - start
+            start = stop
+
+    def _carry_left_out(self, rows: RowBatch, keep: np.ndarray) -> None:
+        """The walk (and a break) of a row left out go to the next row kept."""
+        walk, broken = rows.walk.copy(), rows.broken.copy()
+        carry_walk, carry_broken = self._pending_walk, self._pending_broken
+        for i in range(len(rows)):
+            walk[i] += carry_walk
+            broken[i] |= carry_broken
+            if keep[i]:
+                carry_walk = np.zeros_like(carry_walk)
+                carry_broken = np.zeros_like(carry_broken)
+            else:
+                carry_walk, carry_broken = walk[i].copy(), broken[i].copy()
+        self._pending_walk, self._pending_broken = carry_walk, carry_broken
+        rows.walk, rows.broken = walk, broken
+
+    def _close_block(self, block: Block) -> None:
+        self._weigh(block, self._theta_weights, self._instrument_new)
         self.total = self._step(self.total, block)
         self.window.append(block)
         self.blocks += 1
-        self._dof += self.layout.rows * block.n - 6 * int(block.broken.sum())
+        self._dof += self.layout.rows - 6 * int(block.broken.sum())
         self._cache = None
-        if self.blocks >= MIN_BLOCKS and self.blocks % self.config.relinearise == 0:
+        if self.blocks >= MIN_BLOCKS and block.end >= self._next_relinearise:
+            self._interval = min(2.0 * self._interval, self.config.window) \
+                if self._interval else self.config.relinearise
+            self._next_relinearise = block.end + self._interval
             self._relinearise()
-        while len(self.window) > self.config.window:
+        while len(self.window) > 1 and \
+                self.window[0].end < block.end - self.config.window - 1e-9:
             self._fold_oldest()
 
     # ------------------------------------------------------------------ weighting
-    def _weigh(self, block: Block, theta: np.ndarray | None) -> None:
-        """The block's row weight at theta and its information with it."""
+    def _row_sigma(self, basis: np.ndarray, sigma: np.ndarray,
+                   state_map: np.ndarray) -> np.ndarray:
+        """(6,) one row's noise, first source."""
+        cov = row_covariance(basis, sigma, self._theta_weights, state_map, self._state_sigma,
+                             self._floor, np.zeros((self.layout.s, 6, 6)), self._prior,
+                             self.layout)
+        return np.sqrt(np.diag(cov)[:6])
+
+    def _weigh(self, block: Block, theta: np.ndarray | None, instrument=None) -> None:
+        """The block's row weight at theta, its instrument (`instrument(block)`, which may
+        need the weight) and its equations with them."""
         cov = row_covariance(block.basis, block.sigma, theta, block.state_map,
                              self._state_sigma, self._floor, block.per_sample_walk(),
                              self._prior, self.layout)
         weight = np.linalg.inv(cov)
         block.weight = 0.5 * (weight + weight.T)
+        if instrument is not None:
+            instrument(block)
         block.contribution = block_information(block, block.weight, self.layout)
 
-    def _step(self, acc: _Accumulated, block: Block) -> _Accumulated:
-        """`acc` walked to the block and the block's rows added (its cached weight)."""
-        lay = self.layout
-        a, g, yy = walk(acc.a, acc.g, acc.yy, block.walk, block.broken, lay)
-        ab, gb, yb = block.contribution
-        info = h_walk(acc.h_info, block.walk, block.broken, lay) + block.n * block.weight
-        return _Accumulated(a + ab, g + gb, yy + yb, acc.bias, info)
+    def _offset_seen(self, info: tuple, block: Block) -> tuple:
+        """The chain information after the block's walk and its offset at the point."""
+        info = chain_walk(info, block.walk[0], bool(block.broken[0]))
+        covariance = np.linalg.inv(block.weight)[:6, :6] / block.n
+        return chain_see(info, block.momentum_offset(self._theta_weights, self._d), covariance)
 
-    def _smooth(self) -> np.ndarray:
-        """Each window block's smoothed H covariance (fixed lag: the window), and the
-        errors-in-variables bias of the prefix and the window."""
-        lay = self.layout
-        filtered, info = [], self.prefix.h_info
-        for block in self.window:
-            info = h_walk(info, block.walk, block.broken, lay) + block.n * block.weight
-            filtered.append(info)
-        back = np.zeros((lay.rows, lay.rows))
-        bias = self.prefix.bias.copy()
-        for j in range(len(filtered) - 1, -1, -1):
-            block = self.window[j]
-            block.smoothed = np.linalg.inv(filtered[j] + back + 1e-12 * np.eye(lay.rows))
-            back = h_walk(back + block.n * block.weight, block.walk, block.broken, lay)
-            if self.config.bias_compensation:
-                bias += theta_bias(block, block.weight, block.smoothed, lay)
-        return bias
+    def _step(self, acc: Normal, block: Block) -> Normal:
+        """`acc` walked to the block and the block's rows added (its cached weight)."""
+        return walk(acc, block.walk, block.broken, self.layout) + block.contribution
 
     def _fold_oldest(self) -> None:
-        """The oldest window block becomes final with the weight it has (that of the
-        latest re-weighting), its bias with the smoothed covariance of that time."""
+        """The oldest window block becomes final with the weight and instrument it has
+        (those of the latest re-linearisation)."""
         block = self.window.popleft()
-        if block.smoothed is None:
-            self.window.appendleft(block)
-            self._smooth()
-            block = self.window.popleft()
-        prefix = self._step(self.prefix, block)
-        if self.config.bias_compensation:
-            prefix.bias = prefix.bias + theta_bias(block, block.weight, block.smoothed,
-                                                   self.layout)
-        self.prefix = prefix
+        self.prefix = self._step(self.prefix, block)
+        if self._theta_weights is not None:
+            self._chain_prefix = self._offset_seen(self._chain_prefix, block)
         self._cache = None
 
+    def _instrument_new(self, block: Block) -> None:
+        """A new block's instrument at the current point, its momentum predicted from the
+        blocks before it (none: the row itself)."""
+        if not self.config.instrument or self._theta_weights is None:
+            return
+        predicted = chain_mean(chain_walk(self._chain, block.walk[0], bool(block.broken[0])))
+        if predicted is not None:
+            block.instrument_at(self._theta_weights,
+                                block.reference_change(self._d) + predicted)
+        self._chain = self._offset_seen(self._chain, block)
+
+    def _instrument_window(self) -> None:
+        """Every window block's instrument at the current point, the target's momentum at
+        each predicted from the others (a Kalman smoother of the reference H, the block
+        itself left out: its own navigation noise stays out of its instrument)."""
+        window = self.window
+        before, info = [], self._chain_prefix
+        for block in window:  # forward: what the blocks before each say
+            before.append(chain_walk(info, block.walk[0], bool(block.broken[0])))
+            info = self._offset_seen(info, block)
+        self._chain = info
+        after = chain_start()
+        for k in range(len(window) - 1, -1, -1):  # backward: what the blocks after say
+            block = window[k]
+            both = (before[k][0] + after[0], before[k][1] + after[1])
+            predicted = chain_mean(both)
+            block.instrument_at(self._theta_weights, None if predicted is None else
+                                block.reference_change(self._d) + predicted)
+            after = chain_walk(chain_see(after, block.momentum_offset(self._theta_weights,
+                                                                      self._d),
+                                         np.linalg.inv(block.weight)[:6, :6] / block.n),
+                               block.walk[0], bool(block.broken[0]))
+
     def _reweigh(self, theta: np.ndarray | None) -> None:
-        """Every window block weighted at theta; the total accumulated again."""
+        """Every window block weighted (and instrumented) at theta; the total accumulated
+        again."""
         total = self.prefix
         for block in self.window:
             self._weigh(block, theta)
+        if self.config.instrument and theta is not None:
+            self._instrument_window()
+        for block in self.window:
+            block.contribution = block_information(block, block.weight, self.layout)
             total = self._step(total, block)
         self.total = total
 
     def _relinearise(self) -> None:
-        """Weights from the latest estimate: the window re-weighted (twice while the first
-        estimates move fast)."""
+        """Weights and instruments from the latest estimate: the window re-weighted and
+        re-instrumented (twice while the first estimates move fast)."""
         for _ in range(2 if self._theta_weights is None else 1):
-            estimate = self._solve()
+            estimate = self._solve(rough=True)
             if estimate is None:
                 return
             self._theta_weights = estimate.theta.copy()
+            self._d = 1.0 / estimate.scale[0] if self.layout.scaled else 1.0
             self._reweigh(self._theta_weights)
-        self._smooth()
         self._cache = None
 
     # ------------------------------------------------------------------ solving
@@ -465,91 +543,62 @@ class MomentumEstimator:
             self._cache = (self._solve(),)
         return self._cache[0]
 
-    def _bias_now(self) -> np.ndarray:
-        """The bias of the prefix and the window, without touching the cached smoothing."""
-        if not self.config.bias_compensation:
-            return np.zeros_like(self.prefix.bias)
-        saved = [block.smoothed for block in self.window]
-        bias = self._smooth()
-        for block, smoothed in zip(self.window, saved, strict=True):
-            block.smoothed = smoothed
-        return bias
-
-    def _static_system(self, acc: _Accumulated) -> tuple:
-        """The system over the unknowns solved for: [theta, (c), H], with the scales fixed
-        at 1 unless estimated; returns (A, g, yy, index of the kept static unknowns)."""
-        lay = self.layout
-        a, g, yy = acc.a.copy(), acc.g.copy(), acc.yy
-        a[:lay.n_static, :lay.n_static] -= acc.bias
-        if self.config.estimate_scale:
-            return a, g, yy, np.arange(lay.n_static), acc
-        fixed = np.array([lay.scale(i) for i in range(lay.s)])
-        keep = np.setdiff1d(np.arange(lay.n), fixed)
-        ones = np.ones(len(fixed))
-        g_k = g[keep] - a[np.ix_(keep, fixed)] @ ones
-        yy = yy - 2.0 * float(g[fixed] @ ones) + float(ones @ a[np.ix_(fixed, fixed)] @ ones)
-        return a[np.ix_(keep, keep)], g_k, yy, np.arange(N_THETA), acc
-
-    def _solve(self) -> Estimate | None:
+    def _solve(self, rough: bool = False) -> Estimate | None:
+        """The estimate from every block so far (None when there is none yet); `rough`
+        (for the weights) projects a linear solution that is no rigid body on a small
+        budget: the weights need a body near the estimate, not the nearest one."""
         if self.blocks < MIN_BLOCKS:
             return None
-        acc = _Accumulated(self.total.a, self.total.g, self.total.yy, self._bias_now(),
-                           self.total.h_info)
-        a, g, yy, static, acc = self._static_system(acc)
-        n_static = len(static)
+        lay = self.layout
+        ns = lay.n_static
+        total = self.total
         try:
-            x = np.linalg.solve(a, g)
+            x = np.linalg.solve(total.zy, total.gz)
         except np.linalg.LinAlgError:
-            x = np.linalg.lstsq(a, g, rcond=None)[0]
+            x = np.linalg.lstsq(total.zy, total.gz, rcond=None)[0]
         # the information about the static unknowns, the H marginalised
-        a_sh, a_hh = a[:n_static, n_static:], a[n_static:, n_static:]
-        info = a[:n_static, :n_static] - a_sh @ np.linalg.lstsq(a_hh, a_sh.T, rcond=None)[0]
+        a = total.zz
+        a_sh, a_hh = a[:ns, ns:], a[ns:, ns:]
+        info = a[:ns, :ns] - a_sh @ np.linalg.lstsq(a_hh, a_sh.T, rcond=None)[0]
         info = 0.5 * (info + info.T)
-        theta_lin = x[:N_THETA]
-        if not (np.all(np.isfinite(theta_lin)) and np.all(np.isfinite(info))):
+        if not (np.all(np.isfinite(x[:ns])) and np.all(np.isfinite(info))):
             return None  # nothing identifiable yet (e.g. no excitation at all)
-        theta_info = self._theta_marginal(info)
-        theta = theta_lin if is_physical(theta_lin) else project(theta_lin, theta_info)[0]
+        try:
+            full = np.linalg.inv(info)
+        except np.linalg.LinAlgError:
+            full = np.full_like(info, np.inf)
+        theta_lin, bare, scales, scales_std = lay.physical(x[:ns], full)
+        if not np.all(np.isfinite(theta_lin)):
+            return None
+        try:
+            theta_info = np.linalg.inv(bare)
+        except np.linalg.LinAlgError:
+            theta_info = np.linalg.pinv(bare, hermitian=True)
+        theta_info = 0.5 * (theta_info + theta_info.T)
+        budget = ROUGH_EVALUATIONS if rough else MAX_EVALUATIONS
+        theta = theta_lin if is_physical(theta_lin) else \
+            project(theta_lin, theta_info, budget)[0]
         if not (np.all(np.isfinite(theta)) and is_physical(theta)):
             # the projection failed in the information metric (a wild early solution):
             # project in a plain metric instead, never publish a non-physical body
-            theta = project(theta_lin, np.eye(N_THETA))[0]
+            theta = project(theta_lin, np.eye(N_THETA), budget)[0]
         if not (np.all(np.isfinite(theta)) and is_physical(theta)):
             return None
         scale = np.sqrt(np.maximum(np.abs(np.diag(theta_info)), 1e-300))
         eig = np.linalg.eigvalsh(theta_info / np.outer(scale, scale))
         condition = float(eig[-1] / max(eig[0], 1e-300))
-        # residual of the rows at the solution (the bias is not data)
-        a_data = a.copy()
-        a_data[:n_static, :n_static] += acc.bias[np.ix_(static, static)]
-        chi2 = max(float(x @ a_data @ x - 2 * x @ g + yy), 0.0)
+        chi2 = total.residual(x)
         chi2_dof = chi2 / max(self._dof, 1)
-        try:
-            full = np.linalg.inv(info)
-        except np.linalg.LinAlgError:
-            full = np.full_like(info, np.inf)
-        bare = full[:N_THETA, :N_THETA]
-        covariance = max(chi2_dof, 1.0) * bare  # a residual too large widens, never narrows
+        inflation = max(chi2_dof, 1.0)  # a residual too large widens, never narrows
+        covariance = inflation * bare
         std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
         cfg = self.config
         converged = bool(condition < cfg.max_condition and np.all(eig > 0)
                          and is_converged(theta, covariance, cfg.converged_rel_std))
-        scales = x[N_THETA:n_static] if cfg.estimate_scale else np.ones(0)
-        scales_std = (np.sqrt(np.maximum(np.diag(full)[N_THETA:], 0.0)) * max(chi2_dof, 1.0)
-                      ** 0.5 if cfg.estimate_scale else np.zeros(0))
         return Estimate(self.stamp, self.samples, theta, theta_lin, covariance, std,
                         condition, converged, is_physical(theta), chi2_dof, bare, scales,
-                        scales_std)
-
-    @staticmethod
-    def _theta_marginal(info: np.ndarray) -> np.ndarray:
-        """The information about theta alone (the scales, if any, marginalised)."""
-        if len(info) == N_THETA:
-            return info
-        a_tc, a_cc = info[:N_THETA, N_THETA:], info[N_THETA:, N_THETA:]
-        out = info[:N_THETA, :N_THETA] - a_tc @ np.linalg.lstsq(a_cc, a_tc.T, rcond=None)[0]
-        return 0.5 * (out + out.T)
+                        np.sqrt(inflation) * scales_std)
 
 
-__all__ = ['Estimate', 'EstimatorConfig', 'MomentumEstimator', 'Sample', 'error_bounds',
+__all__ = ['Estimate', 'EstimatorConfig', 'MomentumEstimator', 'RowBatch', 'error_bounds',
            'estimator_config', 'is_converged', 'preset_config']

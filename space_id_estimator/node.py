@@ -23,7 +23,12 @@ from space_id_common.measurements import Measurement
 from space_id_common.noise import PRESETS
 from space_id_common.robot import load_robot_model
 from space_id_common.timebase import to_ns
-from space_id_estimator.estimator import Estimate, MomentumEstimator, preset_config
+from space_id_estimator.estimator import (
+    Estimate,
+    EstimatorConfig,
+    MomentumEstimator,
+    preset_config,
+)
 from space_id_ros import contract
 from space_id_ros.conversions import fill_covariance, fill_inertia
 from space_id_ros.diagnostics import OK, WARN, diagnostic_array
@@ -39,8 +44,13 @@ PARAMS = (
           'WrenchStamped and a JointState carry no covariance)', choices=tuple(PRESETS)),
     Param('sources', ['base_wrench'], 'row sources: base_wrench (robot + target, the base '
           'control wrench), joint_effort (the arm alone, its joint efforts), or both'),
+    Param('wrench_sigma', [-1.0], 'per-sample noise of the measured base wrench [force N, '
+          "torque N m] (a WrenchStamped has no covariance); [-1]: the noise preset's"),
+    Param('effort_sigma', [-1.0], 'per-sample noise of the measured joint efforts, N m, one '
+          "per joint (a JointState has no covariance); [-1]: the noise preset's"),
     Param('control_dt', 0.005, 'measurement period, s', low=1e-6),
-    Param('block', 0.5, 's of samples averaged into one row', low=1e-6),
+    Param('block', EstimatorConfig.block, 's of rows averaged into one block (held at one '
+          'momentum; shorter where an impact changes it fast)', low=1e-6),
     Param('publish_period', 1.0, 'simulated seconds between published estimates', low=1e-3),
     Param('state_file', '', 'snapshot of the estimator: loaded at start if it exists, written '
           'at shutdown (a restart continues where it stopped); empty: none'),
@@ -69,8 +79,10 @@ class EstimatorNode(Node):
         self.state_file = Path(self.params['state_file']) if self.params['state_file'] \
             else None
         try:
+            stated = {key: tuple(self.params[key]) for key in ('wrench_sigma', 'effort_sigma')
+                      if list(self.params[key]) != [-1.0]}
             config = preset_config(self.params['noise'], tuple(self.params['sources']),
-                                   self.params['rows'], block=self.params['block'])
+                                   self.params['rows'], block=self.params['block'], **stated)
             if self.state_file is not None and self.state_file.is_file():
                 self.estimator = MomentumEstimator.load(self.state_file, self.robot)
                 if self.estimator.config != config:

@@ -2,14 +2,21 @@
 
 Target spatial momentum about a fixed reference point, world axes, is linear in the ten
 inertia parameters theta (pinocchio's order): h_T = Y(oMt, v_T) theta with
-Y = X*(oMt) bodyRegressor(0, v_T). Robot momentum and base-wrench impulse are known from
-the robot's own measurements.
+Y = X*(oMt) bodyRegressor(0, v_T). bodyRegressor(0, a) is linear in a, so a batch of
+twists takes pinocchio's regressors of the six unit twists, combined; X* is pinocchio's
+dual action matrix of each placement.
 """
 
 import numpy as np
 import pinocchio as pin
 
 _BASIS = np.eye(6)
+# pinocchio's body regressors of the unit twists: Y_body(v) = sum_i v_i _UNIT_TWISTS[i]
+_UNIT_TWISTS = np.array([pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(e)) for e in _BASIS])
+# skew matrices of the unit axes, and the same acting on both halves of a spatial force
+_SKEW = np.array([pin.skew(axis) for axis in np.eye(3)])  # (3, 3, 3)
+_SPIN = np.zeros((3, 6, 6))
+_SPIN[:, :3, :3] = _SPIN[:, 3:, 3:] = _SKEW
 
 
 def momentum_regressor(placement: pin.SE3, body_twist: np.ndarray) -> np.ndarray:
@@ -18,24 +25,36 @@ def momentum_regressor(placement: pin.SE3, body_twist: np.ndarray) -> np.ndarray
     return placement.toDualActionMatrix() @ body
 
 
-# constant pieces of the noise basis: skew matrices of the unit axes, the same acting on
-# both halves of a spatial force, and the body regressors of unit twists
-_SKEW = np.array([pin.skew(axis) for axis in np.eye(3)])  # (3, 3, 3)
-_SPIN = np.zeros((3, 6, 6))
-_SPIN[:, :3, :3] = _SPIN[:, 3:, 3:] = _SKEW
-_UNIT_TWISTS = np.array([pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(e)) for e in _BASIS])
+def dual_actions(positions: np.ndarray, quaternions: np.ndarray) -> np.ndarray:
+    """(n, 6, 6) pinocchio's dual action matrices of n placements [p, x y z w]."""
+    placements = np.hstack([positions, quaternions])
+    return np.array([pin.XYZQUATToSE3(x).toDualActionMatrix() for x in placements])
+
+
+def momentum_regressors(duals: np.ndarray, body_twists: np.ndarray) -> np.ndarray:
+    """(n, 6, 10) regressors of n samples (dual action matrices, body twists)."""
+    body = np.einsum('ni,iak->nak', body_twists, _UNIT_TWISTS)
+    return duals @ body
+
+
+def noise_bases(duals: np.ndarray, body_twists: np.ndarray) -> np.ndarray:
+    """(n, 12, 6, 10): first-order change of each regressor per unit of each noise
+    component of the relative-navigation measurement, in the order of its covariance:
+    position (world), attitude (small rotation in the target frame), linear and angular
+    body twist."""
+    body = np.einsum('ni,iak->nak', body_twists, _UNIT_TWISTS)  # (n, 6, 10)
+    world = duals @ body
+    n = len(body_twists)
+    out = np.zeros((n, 12, 6, 10))
+    duals = duals[:, None]  # broadcast over the noise components
+    # moving the frame by dp adds dp x (linear momentum) to the angular part
+    out[:, :3, 3:] = _SKEW[None] @ world[:, None, :3]
+    # rotating it by a small dphi (body frame) rotates the body momentum
+    out[:, 3:6] = duals @ (_SPIN[None] @ body[:, None])
+    out[:, 6:] = duals @ _UNIT_TWISTS[None]
+    return out
 
 
 def noise_basis(placement: pin.SE3, body_twist: np.ndarray) -> np.ndarray:
-    """(12, 6, 10): first-order change of the regressor per unit of each noise component of
-    the relative-navigation measurement, in the order of its covariance: position (world),
-    attitude (small rotation in the target frame), linear and angular body twist."""
-    body = pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(body_twist))
-    dual = placement.toDualActionMatrix()
-    out = np.zeros((12, 6, body.shape[1]))
-    # moving the frame by dp adds dp x (linear momentum) to the angular part
-    out[:3, 3:] = np.einsum('jab,bk->jak', _SKEW, (dual @ body)[:3])
-    # rotating it by a small dphi (body frame) rotates the body momentum
-    out[3:6] = np.einsum('ab,jbc,ck->jak', dual, _SPIN, body)
-    out[6:] = np.einsum('ab,jbk->jak', dual, _UNIT_TWISTS)
-    return out
+    """(12, 6, 10) noise basis of one sample (see noise_bases)."""
+    return noise_bases(placement.toDualActionMatrix()[None], np.asarray(body_twist)[None])[0]

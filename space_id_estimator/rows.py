@@ -1,244 +1,331 @@
-"""Row sources: what each measurement contributes to the momentum balance of the target.
+"""Row sources: what the measurements contribute to the momentum balance of the target.
 
 With momenta and impulses about a fixed reference point c0 (the target's first measured
-position) in world axes, every sample k gives, for each source a, six equations
+position) in world axes, every navigation sample n gives, for each source a, six equations
 
-    Y_k theta - c_a K_a,k - H_a = L_a,k
+    Y_n theta - c_a K_a,n - H_a = L_a,n
 
-in the ten inertia parameters theta (pinocchio's order), where Y_k theta is the target's
-momentum (regressor.py), K_a,k the source's measured impulse since the start, c_a its
+in the ten inertia parameters theta (pinocchio's order), where Y_n theta is the target's
+momentum (regressor.py), K_a,n the source's measured impulse since the start, c_a its
 scale (1 unless a scale bias is estimated), H_a the unknown constant of the source (it
-walks with the noise integrated into K_a) and L_a,k the rest of the source's balance:
+walks with the noise integrated into K_a) and L_a,n the rest of the source's balance:
 
 - `base_wrench` (DESIGN.md, the paper's rows): robot + target, the base control wrench
   the only external wrench. K = the measured base-wrench impulse, L = -h_R, the robot's
-  own momentum (pin.computeCentroidalMomentum); H = the total momentum.
+  own momentum (pinocchio's centroidal map); H = the total momentum.
 - `joint_effort`: the arm alone. Its generalised momentum p = M(q) v obeys
-  dp/dt = tau + C(q, v)^T v + J^T W (a momentum observer), so over each period the contact
-  wrench impulse on the gripper is J^-T (dp - tau dt - C^T v dt), J the arm columns of the
-  gripper body's world Jacobian: the target receives its opposite. K = sum J^-T tau dt
-  with the measured joint efforts, L = -sum J^-T (dp - C^T v dt); H = the target's initial
-  momentum. Neither the base wrench nor the base's lever to the target enters.
+  dp/dt = tau + C(q, v)^T v + J^T W (a momentum observer), so over each joint-state period
+  the contact wrench impulse on the gripper is J^-T (dp - tau dt - C^T v dt), J the arm
+  columns of the gripper body's world Jacobian: the target receives its opposite.
+  K = sum J^-T tau dt with the measured joint efforts, L = -sum J^-T (dp - C^T v dt);
+  H = the target's initial momentum. Neither the base wrench nor the base's lever enters.
 
-Both sources share the target's regressor (and so its navigation noise); each has its own
-walking H.
+Each sensor is a stream at its own rate (DESIGN.md, "Sensor rates and latency"): the
+impulses are integrated at the rates of their own sensors (each base-wrench and joint-effort
+sample is what acted over the period ending at its stamp), the robot's state is
+interpolated to the navigation stamps, and rows are made at the navigation stamps once
+every stream has data past them: a late sample is placed by its stamp. The work is done in
+batches (vectorised between pinocchio calls), when the estimator asks for the rows up to
+a stamp.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import pinocchio as pin
+from scipy.signal import lfilter
 
 from space_id_common.measurements import Measurement
 from space_id_common.robot import RobotModel
 from space_id_common.scenario import ROW_SOURCES as SOURCES
-from space_id_estimator.regressor import momentum_regressor, noise_basis
+from space_id_estimator.regressor import dual_actions, momentum_regressors, noise_bases
 
 ROUGHNESS_GAIN = 0.02  # per sample, of the running mean square of a held input's change
+# below this smallest singular value of the arm's gripper Jacobian the contact wrench cannot
+# be resolved from the joint efforts (the controller stops the arm at 0.05)
+MIN_SINGULAR = 1e-3
+_POSITION, _TWIST = slice(0, 3), slice(7, 13)  # of a base sample [p, quat, twist]
 
 
 @dataclass
-class Sample:
-    """The rows of one sample, for every configured source (index a)."""
+class RowBatch:
+    """The rows of n navigation samples, for every configured source (index a)."""
 
-    stamp: float
-    regressor: np.ndarray  # (6, 10) Y_k, about c0, world axes
-    basis: np.ndarray  # (12, 6, 10): dY / d(navigation noise component)
-    sigma: np.ndarray  # (12,) navigation noise: pose (position, attitude), twist
-    impulse: np.ndarray  # (S, 6) K_a,k
-    rest: np.ndarray  # (S, 6) L_a,k
-    walk: np.ndarray  # (S, 6, 6) covariance of each H_a's walk since the previous sample
-    broken: np.ndarray  # (S,) bool: the source's chain broke before this sample (a gap)
-    in_contact: bool
-    # (S, 6, 15): d L_a / d(base position, base twist, joint rates): how the noise of the
-    # robot's own measurements enters each source's rows
+    stamp: np.ndarray  # (n,)
+    regressor: np.ndarray  # (n, 6, 10) Y_n, about c0, world axes
+    dual: np.ndarray  # (n, 6, 6) the target's dual action matrix (placement about c0)
+    twist: np.ndarray  # (n, 6) the target's measured body twist
+    basis: np.ndarray  # (n, 12, 6, 10): dY / d(navigation noise component)
+    sigma: np.ndarray  # (n, 12) navigation noise: pose (position, attitude), twist
+    impulse: np.ndarray  # (n, S, 6) K_a,n
+    rest: np.ndarray  # (n, S, 6) L_a,n
+    walk: np.ndarray  # (n, S, 6, 6) covariance of each H_a's walk since the previous row
+    broken: np.ndarray  # (n, S) bool: the source's chain broke before this row (a gap)
+    in_contact: np.ndarray  # (n,) bool
+    # (n, S, 6, 15): d L_a / d(base position, base twist, joint rates): how the noise of
+    # the robot's own measurements enters each source's rows
     state_map: np.ndarray
 
+    def __len__(self) -> int:
+        return len(self.stamp)
 
-def _shift(c0: np.ndarray) -> np.ndarray:
-    """Wrench (or momentum) about the world origin -> about c0: [f, n - c0 x f]."""
-    x = np.eye(6)
-    x[3:, :3] = -pin.skew(c0)
-    return x
+    def part(self, index) -> 'RowBatch':
+        """The rows at `index` (a slice or an index array)."""
+        return RowBatch(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+
+
+class _Stream:
+    """Time-ordered samples of one sensor, waiting to be integrated."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.times: list[float] = []
+        self.values: list[np.ndarray] = []
+        self.last: float | None = None  # the latest stamp ever pushed
+
+    def push(self, stamp: float, value: np.ndarray) -> None:
+        if self.last is not None and not stamp > self.last:
+            raise ValueError(f'{self.name}: time step {stamp - self.last:.9g} s <= 0 at stamp '
+                             f'{stamp:.9f} s: sample refused')
+        self.times.append(stamp)
+        self.values.append(value)
+        self.last = stamp
+
+    def covers(self, stamp: float) -> bool:
+        return self.last is not None and self.last >= stamp - 1e-12
+
+    def take_through(self, stamp: float) -> tuple[np.ndarray, np.ndarray]:
+        """Every sample up to the first at or after `stamp` (they leave the stream)."""
+        count = next((i + 1 for i, t in enumerate(self.times) if t >= stamp - 1e-12),
+                     len(self.times))
+        times, values = np.array(self.times[:count]), _stack(self.values[:count])
+        del self.times[:count], self.values[:count]
+        return times, values
+
+    def drop_before(self, stamp: float) -> None:
+        """Forget the samples before `stamp` but the last one (an integration start)."""
+        keep = max(sum(1 for t in self.times if t < stamp - 1e-12) - 1, 0)
+        del self.times[:keep], self.values[:keep]
+
+
+def _stack(values: list) -> np.ndarray:
+    """(n, width) of samples kept as arrays or as tuples of arrays (field by field)."""
+    if not values or not isinstance(values[0], tuple):
+        return np.array(values)
+    return np.hstack([np.array(field) for field in zip(*values, strict=True)])
+
+
+def _interpolate(times: np.ndarray, values: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Linear interpolation of rows of `values` (held at the ends)."""
+    index = np.searchsorted(times, at)
+    inside = np.minimum(index, len(times) - 1)
+    if np.array_equal(times[inside], at):  # every stamp a sample: no interpolation
+        return values[inside]
+    flat = values.reshape(len(values), -1)
+    out = np.array([np.interp(at, times, column) for column in flat.T]).T
+    return out.reshape((len(at),) + values.shape[1:])
+
+
+def _base_at(times: np.ndarray, values: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Base samples [p, quat, twist] interpolated to `at` (the quaternion normalised)."""
+    if len(times) == len(at) and np.array_equal(times, at):
+        return values
+    out = _interpolate(times, values, at)
+    out[:, 3:7] /= np.linalg.norm(out[:, 3:7], axis=1, keepdims=True)
+    return out
 
 
 class _Held:
     """A measured input held over each period, with the bridging of lost samples: the
     period is learnt from the stamps; a period spanning lost ones takes the input midway
-    between the last and this one, and its uncertainty (the input's roughness, per lost
-    sample) is returned for the walk."""
+    between the last and this one, its uncertainty (the input's roughness, per lost sample)
+    going to the walk."""
 
     def __init__(self, size: int) -> None:
         self.period: float | None = None
         self.last: np.ndarray | None = None
-        self.previous: np.ndarray | None = None
         self.roughness = np.zeros(size)
         self.bridged = 0
 
-    def step(self, dt: float, value: np.ndarray) -> tuple[int, np.ndarray]:
-        """(lost samples in this period, the stand-in value for them)."""
-        if self.period is None or dt < self.period:
-            self.period = dt
-        previous = self.last if self.last is not None else value
-        lost = max(int(round(dt / self.period)) - 1, 0)
-        if self.last is not None and lost == 0:
-            change = (value - self.last) ** 2
-            self.roughness += ROUGHNESS_GAIN * (change - self.roughness)
-        self.last = value
-        self.bridged += lost
-        return lost, 0.5 * (previous + value)
+    def steps(self, dt: np.ndarray, values: np.ndarray) -> tuple:
+        """(lost samples per period, stand-in value, roughness in force) for a batch."""
+        periods = np.minimum.accumulate(np.concatenate([[self.period or np.inf], dt]))[1:]
+        lost = np.maximum(np.round(dt / periods).astype(int) - 1, 0)
+        previous = np.vstack([self.last if self.last is not None else values[0], values[:-1]])
+        standin = 0.5 * (previous + values)
+        # the running mean square of the change, updated at periods without a loss
+        update = (lost == 0) & (np.arange(len(dt)) > 0 if self.last is None else True)
+        change = (values - previous) ** 2
+        roughness = np.empty_like(values)
+        state = self.roughness
+        if update.any():
+            gain = ROUGHNESS_GAIN
+            filtered, _ = lfilter([gain], [1.0, gain - 1.0], change[update], axis=0,
+                                  zi=((1.0 - gain) * state)[None])
+            at = np.cumsum(update) - 1  # the last update at or before each period
+            roughness = np.where((at >= 0)[:, None], filtered[np.maximum(at, 0)], state)
+            state = filtered[-1]
+        else:
+            roughness[:] = state
+        self.roughness = state
+        self.period = float(periods[-1])
+        self.last = values[-1].copy()
+        self.bridged += int(lost.sum())
+        return lost, periods, standin, roughness
 
 
-class BaseWrenchSource:
+class _Integrator:
+    """Cumulative impulse K, rest L and walk covariance of one source at its samples, with
+    the last state kept for the next batch; interpolated to the navigation stamps."""
+
+    def __init__(self, max_gap: float) -> None:
+        self.max_gap = max_gap
+        self.held = _Held(6)
+        self.time: float | None = None  # the last sample integrated
+        self.k = np.zeros(6)
+        self.rest = np.zeros(6)
+        self.walk = np.zeros((6, 6))  # since the start (cumulative)
+        self.breaks: list[float] = []  # stamps after which the chain broke
+        self.history: tuple | None = None  # (times, K, L, walk) of the last batch
+        self.walk_at_row: np.ndarray | None = None  # cumulative walk at the last row
+
+    def _record(self, times, k, rest, walk) -> None:
+        if self.history is not None:  # keep the last sample of the batch before
+            t0, k0, r0, w0 = (a[-1:] for a in self.history)
+            times, k, rest, walk = (np.concatenate([a, b]) for a, b in
+                                    ((t0, times), (k0, k), (r0, rest), (w0, walk)))
+        self.history = (times, k, rest, walk)
+        self.time = float(times[-1])
+        self.k, self.rest, self.walk = k[-1].copy(), rest[-1].copy(), walk[-1].copy()
+
+    def gaps(self, dt: np.ndarray, times: np.ndarray) -> np.ndarray:
+        broken = dt > self.max_gap
+        self.breaks.extend(times[broken].tolist())
+        return broken
+
+    def at(self, stamps: np.ndarray) -> tuple:
+        """(K, L, cumulative walk) at the navigation stamps."""
+        times, k, rest, walk = self.history
+        return (_interpolate(times, k, stamps), _interpolate(times, rest, stamps),
+                _interpolate(times, walk, stamps))
+
+    def broken_between(self, start: float | None, stamps: np.ndarray) -> np.ndarray:
+        """Whether the chain broke between the last row (`start`) and each row."""
+        out = np.zeros(len(stamps), bool)
+        previous = -np.inf if start is None else start
+        for b in self.breaks:
+            first = np.searchsorted(stamps, b - 1e-12)
+            if b > previous - 1e-12 and first < len(stamps):
+                out[first] = True
+        self.breaks = [b for b in self.breaks if b > stamps[-1] + 1e-12]
+        return out
+
+
+class BaseWrenchSource(_Integrator):
     """Robot + target: the measured base-wrench impulse and the robot's momentum."""
 
     name = 'base_wrench'
 
     def __init__(self, robot: RobotModel, wrench_sigma: np.ndarray, max_gap: float) -> None:
-        self.model = robot.model
-        self.data = robot.model.createData()
+        super().__init__(max_gap)
         self.cov = np.diag(np.square(wrench_sigma))
-        self.max_gap = max_gap
-        self.reset()
+        self.transform: np.ndarray | None = None  # at the last sample
 
-    def reset(self) -> None:
-        self.c0: np.ndarray | None = None
-        self.impulse = np.zeros(6)
-        self.walk = np.zeros((6, 6))
-        self.broken = False
-        self.held = _Held(6)
-        self._base: pin.SE3 | None = None
-        self._stamp: float | None = None
-
-    def _transform(self, base: pin.SE3) -> np.ndarray:
-        """Base-frame wrench -> world axes about c0: [R 0; (p - c0)^ R, R]."""
-        t = np.zeros((6, 6))
-        t[:3, :3] = t[3:, 3:] = base.rotation
-        t[3:, :3] = pin.skew(base.translation - self.c0) @ base.rotation
-        return t
-
-    def advance(self, stamp: float, base: pin.SE3 | None, wrench: np.ndarray) -> None:
-        """The wrench held over (last stamp, stamp], in base_link about its origin; its
-        world form averaged over the base poses at both ends. `base` None: lost, the last
-        one stands in."""
-        base = base if base is not None else self._base
-        if self._stamp is not None:
-            dt = stamp - self._stamp
-            if dt > self.max_gap:  # the wrench over the gap is unknown: the chain breaks
-                self.broken = True
-                self.walk = np.zeros((6, 6))
-            else:
-                lost, standin = self.held.step(dt, wrench)
-                before, after = self._transform(self._base), self._transform(base)
-                world = 0.5 * (before + after)
-                if lost:
-                    period = self.held.period
-                    self.impulse += lost * period * world @ standin
-                    self.walk += lost * period**2 * after @ np.diag(self.held.roughness) \
-                        @ after.T
-                    dt -= lost * period
-                self.impulse += dt * world @ wrench
-                self.walk += dt**2 * after @ self.cov @ after.T
-        self._base, self._stamp = base, stamp
-
-    def rows(self, m: Measurement) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(K, L, dL/d state) at this sample: L = -h_R, the robot's momentum about c0."""
-        ag = pin.computeCentroidalMap(self.model, self.data, m.robot_q)
-        shift = np.eye(6)
-        shift[3:, :3] = pin.skew(self.data.com[0] - self.c0)
-        velocity_map = -shift @ ag
-        rest = velocity_map @ m.robot_v
-        # a base position error moves the robot's CoM, so its momentum's moment about c0:
-        # dL_angular = -dp x h_linear = h_linear x dp
-        position_map = np.zeros((6, 3))
-        position_map[3:] = pin.skew(-rest[:3])
-        return self.impulse.copy(), rest, np.hstack([position_map, velocity_map])
-
-    def take_walk(self) -> tuple[np.ndarray, bool]:
-        walk, broken = self.walk, self.broken
-        self.walk, self.broken = np.zeros((6, 6)), False
-        return walk, broken
+    def integrate(self, times: np.ndarray, wrenches: np.ndarray, base: np.ndarray,
+                  shift: np.ndarray) -> None:
+        """Wrench samples (each held over the period ending at its stamp, base_link about
+        its origin) with the base placements at their stamps; the world form of each is
+        averaged over the base poses at both ends of its period."""
+        transforms = shift @ dual_actions(base[:, _POSITION], base[:, 3:7])
+        if self.time is None:  # the first sample starts the chain
+            self.transform = transforms[0]
+            self.held.last = wrenches[0].copy()
+            self._record(times[:1], np.zeros((1, 6)), np.zeros((1, 6)), np.zeros((1, 6, 6)))
+            times, wrenches, transforms = times[1:], wrenches[1:], transforms[1:]
+            if not len(times):
+                return
+        dt = np.diff(np.concatenate([[self.time], times]))
+        before = np.concatenate([self.transform[None], transforms[:-1]])
+        mean = 0.5 * (before + transforms)
+        lost, periods, standin, roughness = self.held.steps(dt, wrenches)
+        broken = self.gaps(dt, times)
+        kept = np.where(broken, 0.0, dt - lost * periods)
+        bridged = np.where(broken, 0.0, lost * periods)
+        increment = (np.einsum('nab,nb->na', mean, wrenches) * kept[:, None]
+                     + np.einsum('nab,nb->na', mean, standin) * bridged[:, None])
+        variance = (kept**2)[:, None, None] * self.cov + \
+            (bridged * periods)[:, None, None] * (roughness[:, :, None] * np.eye(6))
+        walk = transforms @ variance @ np.transpose(transforms, (0, 2, 1))
+        self.transform = transforms[-1]
+        self._record(times, self.k + np.cumsum(increment, axis=0),
+                     np.zeros((len(times), 6)), self.walk + np.cumsum(walk, axis=0))
 
 
-class JointEffortSource:
+class JointEffortSource(_Integrator):
     """The arm alone: the contact impulse from the arm's generalised-momentum balance."""
 
     name = 'joint_effort'
 
     def __init__(self, robot: RobotModel, effort_sigma: np.ndarray, max_gap: float) -> None:
-        self.model = robot.model
-        self.data = robot.model.createData()
-        self.arm = robot.arm_v_index
-        self.body_joint = robot.last_body_joint
+        super().__init__(max_gap)
         self.cov = np.diag(np.square(effort_sigma))
-        self.max_gap = max_gap
-        self._zero = np.zeros(self.model.nv)
-        self.reset()
+        self.terms: tuple | None = None  # (p_arm, C^T v arm, J arm) at the last sample
+        self._singular = False  # whether the arm was singular at the last sample
+        self.state_maps: np.ndarray | None = None  # at the last batch's samples
 
-    def reset(self) -> None:
-        self.c0: np.ndarray | None = None
-        self.impulse = np.zeros(6)
-        self.rest = np.zeros(6)
-        self.walk = np.zeros((6, 6))
-        self.broken = False
-        self.held = _Held(6)
-        self._state: tuple | None = None  # (stamp, p_arm, C^T v arm, J arm)
-        self.state_map = np.zeros((6, 15))
-
-    def _terms(self, q: np.ndarray, v: np.ndarray) -> tuple:
-        model, data = self.model, self.data
-        mass = pin.crba(model, data, q)
-        mass = np.triu(mass) + np.triu(mass, 1).T
-        momentum = mass[self.arm] @ v  # (M v)_arm
-        coriolis = (pin.computeCoriolisMatrix(model, data, q, v).T @ v)[self.arm]
-        pin.computeJointJacobians(model, data, q)
-        jacobian = pin.getJointJacobian(model, data, self.body_joint, pin.WORLD)[:, self.arm]
-        return momentum, coriolis, jacobian, mass[self.arm]
-
-    def advance(self, stamp: float, q: np.ndarray, v: np.ndarray, effort: np.ndarray) -> None:
-        """The joint efforts measured over (last stamp, stamp], the state at `stamp`."""
-        momentum, coriolis, jacobian, mass_rows = self._terms(q, v)
-        if self._state is not None:
-            last, momentum0, coriolis0, jacobian0 = self._state
-            dt = stamp - last
-            if dt > self.max_gap:
-                self.broken = True
-                self.walk = np.zeros((6, 6))
-            else:
-                lost, standin = self.held.step(dt, effort)
-                mean = 0.5 * (jacobian0 + jacobian)
-                # the contact wrench impulse on the robot, world about c0, is
-                # X J^-T (dp - tau dt - C^T v dt): the target receives its opposite
-                inverse_t = self._x @ np.linalg.inv(mean.T)
-                torque_impulse = (dt - lost * self.held.period) * effort \
-                    + lost * self.held.period * standin
-                self.impulse += inverse_t @ torque_impulse
-                self.rest -= inverse_t @ ((momentum - momentum0)
-                                          - 0.5 * dt * (coriolis0 + coriolis))
-                variance = (dt - lost * self.held.period) ** 2 * self.cov \
-                    + lost * self.held.period**2 * np.diag(self.held.roughness)
-                self.walk += inverse_t @ variance @ inverse_t.T
-                # the noise of this sample's velocity enters L once (it cancels in the
-                # next period's dp but for the change of J): -X J^-T M_arm dv
-                self.state_map = np.hstack([np.zeros((6, 3)), -inverse_t @ mass_rows])
-        self._state = (stamp, momentum, coriolis, jacobian)
-
-    def set_reference(self, c0: np.ndarray) -> None:
-        self.c0 = c0
-        self._x = _shift(c0)
-
-    def rows(self, m: Measurement) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.impulse.copy(), self.rest.copy(), self.state_map
-
-    def take_walk(self) -> tuple[np.ndarray, bool]:
-        walk, broken = self.walk, self.broken
-        self.walk, self.broken = np.zeros((6, 6)), False
-        return walk, broken
+    def integrate(self, times: np.ndarray, efforts: np.ndarray, momentum: np.ndarray,
+                  coriolis: np.ndarray, jacobian: np.ndarray, mass_rows: np.ndarray,
+                  shift: np.ndarray) -> None:
+        """Joint samples: the efforts measured over the period ending at each stamp, the
+        arm's generalised momentum, C^T v and the world Jacobian of the gripper at it. Where
+        the arm is singular the contact wrench cannot be resolved: the chain breaks."""
+        jacobian = jacobian.copy()
+        singular = np.linalg.svd(jacobian, compute_uv=False)[:, -1] < MIN_SINGULAR
+        jacobian[singular] = np.eye(6)  # (a stand-in: those periods are breaks)
+        inverse_t = shift @ np.linalg.inv(np.transpose(jacobian, (0, 2, 1)))
+        maps = np.concatenate([np.zeros((len(times), 6, 3)), -inverse_t @ mass_rows], axis=2)
+        if self.time is None:
+            self.terms = (momentum[0], coriolis[0], jacobian[0])
+            self.held.last = efforts[0].copy()
+            self._singular = bool(singular[0])
+            self._record(times[:1], np.zeros((1, 6)), np.zeros((1, 6)), np.zeros((1, 6, 6)))
+            self.state_maps = maps[:1]
+            times, efforts = times[1:], efforts[1:]
+            momentum, coriolis, jacobian, maps = momentum[1:], coriolis[1:], jacobian[1:], \
+                maps[1:]
+            singular = singular[1:]
+            if not len(times):
+                return
+        p0, c0, j0 = self.terms
+        dt = np.diff(np.concatenate([[self.time], times]))
+        was_singular = np.concatenate([[self._singular], singular[:-1]])
+        dt_break = np.where(singular | was_singular, np.inf, dt)  # a break, as a gap
+        self._singular = bool(singular[-1])
+        mean = 0.5 * (np.concatenate([j0[None], jacobian[:-1]]) + jacobian)
+        # the contact wrench impulse on the robot, world about c0, is
+        # X J^-T (dp - tau dt - C^T v dt): the target receives its opposite
+        mapped = shift @ np.linalg.inv(np.transpose(mean, (0, 2, 1)))
+        lost, periods, standin, roughness = self.held.steps(dt, efforts)
+        broken = self.gaps(dt_break, times)
+        kept = np.where(broken, 0.0, dt - lost * periods)
+        bridged = np.where(broken, 0.0, lost * periods)
+        torque = kept[:, None] * efforts + bridged[:, None] * standin
+        dp = momentum - np.concatenate([p0[None], momentum[:-1]])
+        ctv = 0.5 * dt[:, None] * (np.concatenate([c0[None], coriolis[:-1]]) + coriolis)
+        balance = np.where(broken[:, None], 0.0, dp - ctv)
+        variance = (kept**2)[:, None, None] * self.cov + \
+            (bridged * periods)[:, None, None] * (roughness[:, :, None] * np.eye(6))
+        self.terms = (momentum[-1], coriolis[-1], jacobian[-1])
+        self._record(times, self.k + np.cumsum(np.einsum('nab,nb->na', mapped, torque), 0),
+                     self.rest - np.cumsum(np.einsum('nab,nb->na', mapped, balance), 0),
+                     self.walk + np.cumsum(mapped @ variance @ np.transpose(mapped, (0, 2, 1)),
+                                           axis=0))
+        self.state_maps = maps
 
 
 class RowBuilder:
-    """Measurements in, Samples out: the reference point, the impulses of every source and
-    the target's regressor with its noise basis."""
+    """Sensor streams in, rows out: the reference point, the impulses of every source and
+    the target's regressor with its noise basis, at the navigation stamps."""
 
     def __init__(self, robot: RobotModel, sources: tuple[str, ...],
                  wrench_sigma: np.ndarray, effort_sigma: np.ndarray,
@@ -248,80 +335,204 @@ class RowBuilder:
             raise ValueError(f'sources: must be one or both of {", ".join(SOURCES)} '
                              f'(got {list(sources)!r})')
         self.robot = robot
+        self.model = robot.model
+        self.data = robot.model.createData()
         self.names = tuple(s for s in SOURCES if s in sources)  # a fixed order
-        makers = {'base_wrench': lambda: BaseWrenchSource(robot, wrench_sigma, max_gap),
-                  'joint_effort': lambda: JointEffortSource(robot, effort_sigma, max_gap)}
-        self.sources = [makers[name]() for name in self.names]
-        self.max_gap = max_gap
+        self._args = (wrench_sigma, effort_sigma, max_gap)
+        # the arm rows of M from pinocchio's upper triangle: M[i, j] = M[min, max]
+        rows, cols = np.meshgrid(robot.arm_v_index, np.arange(self.model.nv), indexing='ij')
+        self._mass_index = (np.minimum(rows, cols), np.maximum(rows, cols))
         self.reset()
 
     def reset(self) -> None:
-        for source in self.sources:
-            source.reset()
+        wrench_sigma, effort_sigma, max_gap = self._args
+        makers = {'base_wrench': lambda: BaseWrenchSource(self.robot, wrench_sigma, max_gap),
+                  'joint_effort': lambda: JointEffortSource(self.robot, effort_sigma,
+                                                            max_gap)}
+        self.sources = [makers[name]() for name in self.names]
         self.c0: np.ndarray | None = None
-        self.stamp: float | None = None
+        self.shift: np.ndarray | None = None
+        self.streams = {name: _Stream(name) for name in ('joints', 'base', 'wrench',
+                                                         'navigation')}
+        self.row_stamp: float | None = None  # the last row made
+        self._momentum: tuple | None = None  # (times, h_R, state maps) at joint samples
+        self._base_tail: tuple | None = None  # the last base sample integrated
+
+    # ------------------------------------------------------------------ streams
+    def _needs(self) -> tuple[str, ...]:
+        base = any(isinstance(s, BaseWrenchSource) for s in self.sources)
+        return ('joints', 'base') + (('wrench',) if base else ())
 
     @property
     def bridged(self) -> int:
         """Samples lost inside bridged gaps (the most any source bridged)."""
         return max(s.held.bridged for s in self.sources)
 
-    def _check_time(self, stamp: float) -> None:
-        if self.stamp is not None and not stamp > self.stamp:
-            raise ValueError(f'time step {stamp - self.stamp:.9g} s <= 0 at stamp '
-                             f'{stamp:.9f} s: sample refused')
+    def add_joints(self, stamp: float, position: np.ndarray, velocity: np.ndarray,
+                   effort: np.ndarray) -> None:
+        self.streams['joints'].push(stamp, np.concatenate([position, velocity, effort]))
 
-    def _set_reference(self, c0: np.ndarray) -> None:
-        self.c0 = np.array(c0, float)
-        for source in self.sources:
-            if isinstance(source, JointEffortSource):
-                source.set_reference(self.c0)
-            else:
-                source.c0 = self.c0
+    def add_base(self, stamp: float, position: np.ndarray, orientation: np.ndarray,
+                 twist: np.ndarray) -> None:
+        self.streams['base'].push(stamp, np.concatenate([position, orientation, twist]))
 
-    def _advance(self, stamp: float, m: Measurement | None, base: pin.SE3 | None,
-                 wrench: np.ndarray | None) -> None:
-        for source in self.sources:
-            if isinstance(source, BaseWrenchSource):
-                if wrench is not None:
-                    source.advance(stamp, base, wrench)
-            elif m is not None:
-                source.advance(stamp, m.robot_q, m.robot_v, m.joint_effort)
+    def add_wrench(self, stamp: float, wrench: np.ndarray) -> None:
+        self.streams['wrench'].push(stamp, np.asarray(wrench, float))
 
-    def add(self, m: Measurement, in_contact: bool = True) -> Sample:
-        """One full measurement: advance every impulse to its stamp, then its rows.
-        ValueError (nothing changed) if it does not advance time."""
-        self._check_time(m.stamp)
+    def add_navigation(self, stamp: float, position: np.ndarray, orientation: np.ndarray,
+                       twist: np.ndarray, sigma: np.ndarray, in_contact: bool = True) -> None:
+        self.streams['navigation'].push(stamp, np.concatenate(
+            [position, orientation, twist, sigma, [float(in_contact)]]))
         if self.c0 is None:
-            self._set_reference(m.target_position)
-        self._advance(m.stamp, m, m.base_pose, m.base_wrench)
-        self.stamp = m.stamp
-        pose = m.target_pose
-        target = pin.SE3(pose.rotation, pose.translation - self.c0)
+            self._set_reference(position, stamp)
+
+    def _set_reference(self, position: np.ndarray, stamp: float) -> None:
+        """c0, the first navigation position; the robot's data before it is not needed."""
+        self.c0 = np.array(position, float)
+        self.shift = np.eye(6)
+        self.shift[3:, :3] = -pin.skew(self.c0)  # about the origin -> about c0
+        for name in self._needs():
+            self.streams[name].drop_before(stamp)
+
+    def add(self, m: Measurement, in_contact: bool = True) -> None:
+        """One measurement of every sensor at one stamp; ValueError (nothing changed) if
+        it does not advance time."""
+        stamp = m.stamp
+        latest = self._latest()
+        if latest is not None and not stamp > latest:
+            raise ValueError(f'time step {stamp - latest:.9g} s <= 0 at stamp '
+                             f'{stamp:.9f} s: sample refused')
+        streams = self.streams
+        for name, value in (
+                ('joints', (m.joint_position, m.joint_velocity, m.joint_effort)),
+                ('base', (m.base_position, m.base_orientation, m.base_twist)),
+                ('wrench', m.base_wrench),
+                ('navigation', (m.target_position, m.target_orientation, m.target_twist,
+                                m.target_pose_sigma, m.target_twist_sigma,
+                                (1.0 if in_contact else 0.0,)))):
+            stream = streams[name]
+            stream.times.append(stamp)
+            stream.values.append(value)
+            stream.last = stamp
+        if self.c0 is None:
+            self._set_reference(m.target_position, stamp)
+
+    def _latest(self) -> float | None:
+        """The latest stamp of any stream."""
+        stamps = [s.last for s in self.streams.values() if s.last is not None]
+        return max(stamps) if stamps else None
+
+    def pending(self) -> list[float]:
+        """Navigation stamps waiting to become rows."""
+        return self.streams['navigation'].times
+
+    def ready(self, stamp: float) -> bool:
+        """Whether every stream has data at or past `stamp` (rows up to it can be made)."""
+        return all(self.streams[name].covers(stamp) for name in self._needs())
+
+    # ------------------------------------------------------------------ rows
+    def _robot_states(self, joints: tuple, base: tuple) -> tuple:
+        """(q, v) of the robot at the joint samples (the base interpolated to them)."""
+        times, values = joints
+        b = _base_at(base[0], base[1], times)
+        q = np.hstack([b[:, _POSITION], b[:, 3:7], values[:, :6]])
+        v = np.hstack([b[:, _TWIST], values[:, 6:12]])
+        return q, v
+
+    def _dynamics(self, q: np.ndarray, v: np.ndarray) -> dict:
+        """What the sources need of pinocchio at each robot state."""
+        model, data = self.model, self.data
+        arm, joint = self.robot.arm_v_index, self.robot.last_body_joint
+        effort = any(isinstance(s, JointEffortSource) for s in self.sources)
+        n = len(q)
+        ag, com = np.empty((n, 6, model.nv)), np.empty((n, 3))
+        out = {'ag': ag, 'com': com}
+        if not effort:
+            for i in range(n):
+                ag[i] = pin.computeCentroidalMap(model, data, q[i])
+                com[i] = data.com[0]
+            return out
+        mass, coriolis, jacobian = np.empty((n, 6, model.nv)), np.empty((n, model.nv, 6)), \
+            np.empty((n, 6, 6))
+        index, world = self._mass_index, pin.WORLD
+        for i in range(n):
+            coriolis[i] = pin.computeCoriolisMatrix(model, data, q[i], v[i])[:, arm]
+            ag[i] = pin.ccrba(model, data, q[i], v[i])
+            com[i] = data.com[0]
+            mass[i] = pin.crba(model, data, q[i])[index]  # the upper triangle, see index
+            # (crba leaves the joint Jacobians of q in data, test_rows.py checks it)
+            jacobian[i] = pin.getJointJacobian(model, data, joint, world)[:, arm]
+        out.update(mass=mass, jacobian=jacobian,
+                   coriolis=np.einsum('nja,nj->na', coriolis, v))  # (C^T v) arm rows
+        return out
+
+    def rows(self, until: float) -> RowBatch | None:
+        """The rows of every navigation sample up to `until` (every stream must cover it:
+        `ready`), integrating what the streams hold up to there."""
+        nav = self.streams['navigation']
+        count = sum(1 for t in nav.times if t <= until + 1e-12)
+        if not count or self.c0 is None:
+            return None
+        navigation = _stack(nav.values[:count])
+        stamps = np.array(nav.times[:count])
+        del nav.times[:count], nav.values[:count]
+        end = stamps[-1]
+        joints = self.streams['joints'].take_through(end)
+        wrench = self.streams['wrench'].take_through(end) if 'wrench' in self._needs() \
+            else None
+        latest = max(joints[0][-1], wrench[0][-1] if wrench is not None else -np.inf)
+        base = self.streams['base'].take_through(latest)
+        if self._base_tail is not None:  # the last base sample before: for interpolation
+            base = (np.concatenate([[self._base_tail[0]], base[0]]),
+                    np.vstack([self._base_tail[1], base[1]]))
+        self._base_tail = (base[0][-1], base[1][-1])
+        q, v = self._robot_states(joints, base)
+        dyn = self._dynamics(q, v)
+        # the robot's momentum about c0 at the joint samples, and how its noise enters
+        shift = np.tile(np.eye(6), (len(q), 1, 1))
+        shift[:, 3:, :3] = np.array([pin.skew(c - self.c0) for c in dyn['com']])
+        velocity_map = -shift @ dyn['ag']
+        rest = np.einsum('nab,nb->na', velocity_map, v)
+        position_map = np.zeros((len(q), 6, 3))
+        position_map[:, 3:] = np.array([pin.skew(-r[:3]) for r in rest])
+        base_map = np.concatenate([position_map, velocity_map], axis=2)
+        self._momentum = self._joined(self._momentum, (joints[0], rest, base_map))
         impulses, rests, walks, broken, maps = [], [], [], [], []
         for source in self.sources:
-            k, rest, state_map = source.rows(m)
-            walk, gap = source.take_walk()
+            if isinstance(source, BaseWrenchSource):
+                source.integrate(wrench[0], wrench[1],
+                                 _base_at(base[0], base[1], wrench[0]), self.shift)
+                k, _, walk = source.at(stamps)
+                times, rest_hist, map_hist = self._momentum
+                rests.append(_interpolate(times, rest_hist, stamps))
+                maps.append(_interpolate(times, map_hist, stamps))
+            else:
+                source.integrate(joints[0], joints[1][:, 12:18],
+                                 np.einsum('nab,nb->na', dyn['mass'], v), dyn['coriolis'],
+                                 dyn['jacobian'], dyn['mass'], self.shift)
+                k, rest_i, walk = source.at(stamps)
+                rests.append(rest_i)
+                maps.append(_interpolate(joints[0], source.state_maps, stamps)
+                            if len(source.state_maps) == len(joints[0]) else
+                            np.repeat(source.state_maps[-1:], len(stamps), axis=0))
             impulses.append(k)
-            rests.append(rest)
-            walks.append(walk)
-            broken.append(gap)
-            maps.append(state_map)
-        return Sample(m.stamp, momentum_regressor(target, m.target_twist),
-                      noise_basis(target, m.target_twist),
-                      np.concatenate([m.target_pose_sigma, m.target_twist_sigma]),
-                      np.array(impulses), np.array(rests), np.array(walks),
-                      np.array(broken), in_contact, np.array(maps))
+            start = np.zeros((6, 6)) if source.walk_at_row is None else source.walk_at_row
+            walks.append(np.diff(np.concatenate([start[None], walk]), axis=0))
+            source.walk_at_row = walk[-1]
+            broken.append(source.broken_between(self.row_stamp, stamps))
+        self.row_stamp = end
+        duals = dual_actions(navigation[:, :3] - self.c0, navigation[:, 3:7])
+        twists = navigation[:, 7:13]
+        return RowBatch(stamps, momentum_regressors(duals, twists), duals, twists,
+                        noise_bases(duals, twists),
+                        navigation[:, 13:25], np.stack(impulses, 1), np.stack(rests, 1),
+                        np.stack(walks, 1), np.stack(broken, 1),
+                        navigation[:, 25].astype(bool), np.stack(maps, 1))
 
-    def add_wrench(self, stamp: float, base_position: np.ndarray | None,
-                   base_orientation: np.ndarray | None, base_wrench: np.ndarray) -> None:
-        """A sample without the target's measurement (relative navigation lost for a
-        moment): the base-wrench impulse goes on, no row. Ignored before the first full
-        sample; ValueError if it does not advance time."""
-        if self.c0 is None:
-            return
-        self._check_time(stamp)
-        base = None if base_position is None else pin.XYZQUATToSE3(
-            np.concatenate([base_position, base_orientation]))
-        self._advance(stamp, None, base, np.asarray(base_wrench, float))
-        self.stamp = stamp
+    @staticmethod
+    def _joined(history: tuple | None, new: tuple) -> tuple:
+        """The last sample of the earlier batch and the new ones (for interpolation)."""
+        if history is None:
+            return new
+        return tuple(np.concatenate([old[-1:], fresh]) for old, fresh in zip(history, new,
+                                                                             strict=True))

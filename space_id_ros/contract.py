@@ -34,6 +34,9 @@ TOOL_FRAME = 'tool'
 TARGET_FRAME = 'target'
 
 MEASUREMENT_TOPICS = (JOINT_STATES, BASE_ODOM, BASE_WRENCH, TARGET_ODOM)
+# what each row source of the estimator reads
+SOURCE_TOPICS = {'base_wrench': (JOINT_STATES, BASE_ODOM, BASE_WRENCH, TARGET_ODOM),
+                 'joint_effort': (JOINT_STATES, BASE_ODOM, TARGET_ODOM)}
 
 
 @dataclass(frozen=True)

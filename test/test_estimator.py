@@ -12,14 +12,20 @@ from space_id_bringup.closed_loop import estimator_config, run_closed_loop
 from space_id_common.measurements import Measurement
 from space_id_common.noise import HARSH, NOMINAL
 from space_id_common.parameters import theta_of
-from space_id_common.robot import load_robot_model
+from space_id_common.robot import START_JOINTS, load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_estimator.consistency import is_physical, project
-from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator, is_converged
+from space_id_estimator.estimator import (
+    EstimatorConfig,
+    MomentumEstimator,
+    is_converged,
+    preset_config,
+)
 from space_id_estimator.regressor import momentum_regressor
 from space_id_sim.sensors import _perturb_attitude
 
 WRENCH = (NOMINAL.base_force, NOMINAL.base_torque)
+SOURCES = ('base_wrench', 'joint_effort')
 
 
 def test_regressor_gives_the_target_momentum_about_the_frame_origin():
@@ -180,7 +186,7 @@ def _synthetic(step: int) -> Measurement:
     """A plausible measurement (robot at rest, target drifting) for the memory check."""
     t = 0.005 * step
     return Measurement(
-        step=step, stamp=t, joint_position=np.zeros(6), joint_velocity=np.zeros(6),
+        step=step, stamp=t, joint_position=START_JOINTS, joint_velocity=np.zeros(6),
         joint_effort=np.zeros(6), base_position=np.zeros(3),
         base_orientation=np.array([0, 0, 0, 1.0]), base_twist=np.zeros(6),
         base_wrench=np.zeros(6), target_position=np.array([4.0 - 0.1 * t, 0, 0]),
@@ -200,16 +206,26 @@ def _state_bytes(estimator: MomentumEstimator) -> int:
 
 @pytest.mark.slow
 def test_an_hour_of_samples_takes_no_more_memory_than_a_minute():
+    """Both row sources on: what the estimator holds (its window of blocks, the samples
+    waiting for their block) never grows past what it held in the first minute, at every
+    phase of its blocks, and neither does the process."""
     robot = load_robot_model()
-    estimator = MomentumEstimator(robot, EstimatorConfig(wrench_sigma=WRENCH))
-    minute = 60 * 200
+    estimator = MomentumEstimator(robot, preset_config('nominal', SOURCES))
+    second, minute = 200, 60 * 200
+    first_minute = []
     for k in range(minute):
         estimator.ingest(_synthetic(k))
-    state_minute, rss_minute = _state_bytes(estimator), _rss_bytes()
+        # every second, and every sample of the last two seconds: every phase of the blocks
+        if k % second == second - 1 or k >= minute - 2 * second:
+            first_minute.append(_state_bytes(estimator))
+    rss_minute = _rss_bytes()
+    later = []
     for k in range(minute, 60 * minute):
         estimator.ingest(_synthetic(k))
-    assert estimator.rows == 60 * minute
-    assert _state_bytes(estimator) == state_minute  # the same arrays, the same ring
+        if k % minute == minute - 1:
+            later.append(_state_bytes(estimator))
+    assert estimator.rows + estimator.pending == 60 * minute  # every sample taken
+    assert max(later) <= max(first_minute)
     assert _rss_bytes() - rss_minute < 2 * 1024 * 1024  # the process did not grow either
 
 

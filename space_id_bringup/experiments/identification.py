@@ -1,9 +1,15 @@
-"""Paper Sec. 5.2 and the uncertainty check: identification runs of targets A, B and C.
+"""Paper Sec. 5.2 and the accuracy study: identification runs of targets A, B and C.
 
-`targets`: every target under every noise preset, with the table of true against estimated
-values and each parameter's estimate over time with its 3-sigma band. `calibration`: many
-seeds per target under `nominal` noise, counting how often the truth lies inside the
-reported 3 sigma. Cases are independent closed-loop runs, spread over worker processes.
+Every run feeds the same closed-loop measurements to one estimator per row-source set
+(base wrench, joint effort, both fused) and computes, from the noise-free measurements of
+the same run, the Cramér-Rao bound of each set at the truth (bound.py): every error is
+shown beside the floor the data allow, and its ratio to it, the *efficiency*.
+
+`targets`: every target under every noise preset, the table of true against estimated
+values, and each parameter's estimate over time with its 3-sigma band and the bound.
+`calibration`: many seeds per target under `nominal` noise: how often the truth lies inside
+the reported 3 sigma, and the RMS error over seeds against the RMS bound per group.
+Cases are independent closed-loop runs, spread over worker processes.
 """
 
 import os
@@ -14,44 +20,94 @@ from pathlib import Path
 import numpy as np
 
 from space_id_bringup.progress import Progress
+from space_id_bringup.reports import ERRORS, efficiency
 from space_id_common.parameters import KEYS, LABELS
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import load_scenario, with_overrides
 
 TARGETS = ('target_a', 'target_b', 'target_c')
 NOISES = ('none', 'nominal', 'harsh')
+SOURCE_SETS = {'base_wrench': ('base_wrench',), 'joint_effort': ('joint_effort',),
+               'fused': ('base_wrench', 'joint_effort')}
+
+
+class Fanout:
+    """Several estimators (or bounds) fed the same samples; `solve` answers with the first
+    one's estimate and keeps whether every estimate of each was physical."""
+
+    def __init__(self, members: dict) -> None:
+        self.members = members
+        self.all_physical = dict.fromkeys(members, True)
+
+    def ingest(self, m, in_contact: bool = True) -> None:
+        for member in self.members.values():
+            member.ingest(m, in_contact)
+
+    def solve(self):
+        first = None
+        for name, member in self.members.items():
+            estimate = member.solve()
+            if estimate is not None and not estimate.physical:
+                self.all_physical[name] = False
+            first = estimate if first is None and name == next(iter(self.members)) else first
+        return first
+
+
+def _summary(estimate, truth, bound: dict | None) -> dict:
+    """One estimator's outcome: errors, the bound, efficiency, z-scores and flags."""
+    from space_id_bringup.reports import estimate_report
+
+    report = estimate_report(estimate, truth)
+    if estimate is None:
+        return {'estimate': None}
+    true = truth.parameters
+    values, std = estimate.parameters, estimate.parameters_std
+    out = {'errors': report['errors'], 'bound': bound,
+           'true': true.tolist(), 'estimated': values.tolist(), 'std': std.tolist(),
+           'z': ((values - true) / std).tolist(), 'converged': estimate.converged,
+           'physical': estimate.physical, 'condition': estimate.condition,
+           'chi2_dof': estimate.chi2_dof, 'scale': estimate.scale.tolist()}
+    out['efficiency'] = efficiency(report['errors'], bound)
+    return out
 
 
 def run_case(target: str, noise: str, seed: int, duration: float | None,
-             rows: str | None = None) -> dict:
-    """One closed-loop identification run; the estimate, the truth and the z-scores."""
-    from space_id_bringup.closed_loop import estimator_config, run_closed_loop
+             rows: str | None = None, source_sets: tuple[str, ...] = tuple(SOURCE_SETS),
+             with_bound: bool = True) -> dict:
+    """One closed-loop identification run, estimated with each row-source set."""
+    from space_id_bringup.closed_loop import run_closed_loop
+    from space_id_common.measurements import TargetTruth
     from space_id_common.robot import load_robot_model
     from space_id_control.kinematics import ArmLimitError
-    from space_id_estimator.estimator import MomentumEstimator
+    from space_id_estimator.bound import InformationBound
+    from space_id_estimator.estimator import MomentumEstimator, estimator_config
 
     scenario = with_overrides(load_scenario(scenario_path(target)), noise=noise, seed=seed,
                               duration=duration)
     if rows is not None:
         scenario = replace(scenario, estimator=replace(scenario.estimator, rows=rows))
+    spec = scenario.target
+    truth = TargetTruth(spec.mass, spec.com, spec.inertia)
     robot = load_robot_model()
-    estimator = MomentumEstimator(robot, estimator_config(scenario))
+    configs = {name: estimator_config(replace(scenario, estimator=replace(
+        scenario.estimator, sources=SOURCE_SETS[name]))) for name in source_sets}
+    estimators = Fanout({name: MomentumEstimator(robot, c) for name, c in configs.items()})
+    bounds = (Fanout({name: InformationBound(robot, c, truth.theta)
+                      for name, c in configs.items()}) if with_bound else None)
     case = {'target': target, 'noise': noise, 'seed': seed, 'rows': scenario.estimator.rows}
     try:
-        result = run_closed_loop(scenario, robot, estimator=estimator, progress=False)
+        result = run_closed_loop(scenario, robot, estimator=estimators, bound=bounds,
+                                 progress=False)
     except ArmLimitError as exc:
         return {**case, 'failed': str(exc)}
-    estimate = estimator.solve()
-    true = result.truth.parameters
-    values, std = estimate.parameters, estimate.parameters_std
-    return {**case, 'failed': None, 'errors': result.estimate['errors'],
-            'true': true.tolist(), 'estimated': values.tolist(), 'std': std.tolist(),
-            'z': ((values - true) / std).tolist(), 'converged': estimate.converged,
-            'physical': estimate.physical, 'condition': estimate.condition,
-            'chi2_dof': estimate.chi2_dof,
-            'all_physical': bool(np.all(result.estimates['physical'])),
-            'history': result.estimates, 'truth': result.truth,
-            'wall_s': result.timing['wall_s']}
+    sources = {}
+    for name, estimator in estimators.members.items():
+        bound = bounds.members[name].bounds() if bounds is not None else None
+        sources[name] = {**_summary(estimator.solve(), truth, bound),
+                         'all_physical': estimators.all_physical[name]}
+    return {**case, 'failed': None, 'contact': result.contact, 'sources': sources,
+            'history': result.estimates, 'history_source': next(iter(source_sets)),
+            'truth': truth, 'wall_s': result.timing['wall_s']}
 
 
 def _run_all(cases: list[tuple], jobs: int | None, label: str) -> list[dict]:
@@ -84,77 +140,113 @@ def run_targets(out: Path | None, duration: float | None = None, jobs: int | Non
         for r in results:
             if r['failed'] is None:
                 name = f"{r['target']}_{r['noise']}"
+                bound = r['sources'][r['history_source']].get('bound')
                 plots.append(str(plot_estimates(out / f'estimate_{name}.png', r['history'],
-                                                r['truth'], name)))
+                                                r['truth'], name, bound=bound)))
     return {'rows': rows, 'cases': [_public(r) for r in results], 'plots': plots}
 
 
+def _group_statistics(runs: list[dict]) -> dict:
+    """RMS error, RMS bound and their ratio (efficiency) per parameter group."""
+    out = {}
+    for key in ERRORS:
+        errors = np.array([r['errors'][key] for r in runs])
+        bounds = np.array([r['bound'][key] for r in runs if r.get('bound')])
+        rms = float(np.sqrt(np.mean(errors**2)))
+        rms_bound = float(np.sqrt(np.mean(bounds**2))) if len(bounds) else None
+        out[key] = {'rms': rms, 'mean': float(errors.mean()), 'max': float(errors.max()),
+                    'rms_bound': rms_bound,
+                    'efficiency': rms / rms_bound if rms_bound else None}
+    return out
+
+
 def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = None,
-                    jobs: int | None = None, targets: tuple[str, ...] = TARGETS) -> dict:
-    """`seeds` runs per target under nominal noise: how often the truth lies within 3 sigma
-    of each parameter, and the error statistics."""
-    cases = [(t, 'nominal', s, duration) for t in targets for s in range(1, seeds + 1)]
+                    jobs: int | None = None, targets: tuple[str, ...] = TARGETS,
+                    noise: str = 'nominal') -> dict:
+    """`seeds` runs per target: how often the truth lies within 3 sigma of each parameter,
+    and the RMS error over seeds against the RMS bound, for every row-source set."""
+    cases = [(t, noise, s, duration) for t in targets for s in range(1, seeds + 1)]
     results = _run_all(cases, jobs, 'calibration')
     summary = {}
     for target in targets:
-        runs = [r for r in results if r['target'] == target and r['failed'] is None]
-        z = np.array([r['z'] for r in runs]).reshape(-1, len(KEYS))
-        errors = {key: np.array([r['errors'][key] for r in runs])
-                  for key in ('mass_rel', 'com_m', 'inertia_rel_fro')}
-        summary[target] = {
-            'runs': len(runs),
-            'failed': sum(1 for r in results if r['target'] == target and r['failed']),
-            'within_3sigma': dict(zip(KEYS, np.mean(np.abs(z) <= 3.0, axis=0).tolist(),
-                                      strict=True)) if len(runs) else {},
-            'errors': {key: {'mean': float(v.mean()), 'std': float(v.std()),
-                             'max': float(v.max())} for key, v in errors.items()}
-            if len(runs) else {},
-            'converged': sum(1 for r in runs if r['converged']),
-            'all_physical': all(r['all_physical'] for r in runs),
-        }
-    if out is not None:
+        done = [r for r in results if r['target'] == target and r['failed'] is None]
+        summary[target] = {'runs': len(done),
+                           'failed': sum(1 for r in results
+                                         if r['target'] == target and r['failed'])}
+        for name in SOURCE_SETS:
+            runs = [r['sources'][name] for r in done if name in r['sources']
+                    and r['sources'][name].get('errors')]
+            if not runs:
+                continue
+            z = np.array([r['z'] for r in runs])
+            summary[target][name] = {
+                'within_3sigma': dict(zip(KEYS, np.mean(np.abs(z) <= 3.0, axis=0).tolist(),
+                                          strict=True)),
+                'rms_z': dict(zip(KEYS, np.sqrt(np.mean(z**2, axis=0)).tolist(),
+                                  strict=True)),
+                'groups': _group_statistics(runs),
+                'converged': sum(1 for r in runs if r['converged']),
+                'all_physical': all(r['all_physical'] for r in runs),
+            }
+    plot = None
+    if out is not None and results:
         from space_id_bringup.plots import plot_zscores
 
-        summary_plot = plot_zscores(out / 'calibration_z.png', {
-            t: np.array([r['z'] for r in results if r['target'] == t and r['failed'] is None])
-            for t in targets}, LABELS)
-    else:
-        summary_plot = None
-    return {'seeds': seeds, 'summary': summary, 'cases': [_public(r) for r in results],
-            'plot': str(summary_plot) if summary_plot else None}
+        plot = str(plot_zscores(out / 'calibration_z.png', {
+            f'{t} {name}': np.array([r['sources'][name]['z'] for r in results
+                                     if r['target'] == t and r['failed'] is None])
+            for t in targets for name in ('fused',) if name in SOURCE_SETS}, LABELS))
+    return {'seeds': seeds, 'noise': noise, 'summary': summary,
+            'cases': [_public(r) for r in results], 'plot': plot}
 
 
 def format_targets(report: dict) -> str:
-    """The Sec. 5.2 table: per target and noise, true / estimated / error / 3 sigma."""
+    """The Sec. 5.2 table: per target, noise and source set, errors against the bound;
+    then true / estimated / error / 3 sigma for the fused estimate."""
     lines = [f"rows: {report['rows']}"]
     for r in report['cases']:
         head = f"\n{r['target']} noise={r['noise']} seed={r['seed']}"
         if r['failed']:
             lines.append(f'{head}: run stopped: {r["failed"]}')
             continue
-        e = r['errors']
-        lines.append(f"{head}: mass {100 * e['mass_rel']:.3f} %, CoM {1e3 * e['com_m']:.2f} mm,"
-                     f" inertia {100 * e['inertia_rel_fro']:.2f} % (Frobenius); converged "
-                     f"{r['converged']}, physical throughout {r['all_physical']}")
+        lines.append(head)
+        for name, s in r['sources'].items():
+            if not s.get('errors'):
+                lines.append(f'  {name:13s} no estimate')
+                continue
+            e, b = s['errors'], s.get('bound') or {}
+            lines.append(
+                f"  {name:13s} mass {100 * e['mass_rel']:.3f} % (bound "
+                f"{100 * b.get('mass_rel', np.nan):.3f}), CoM {1e3 * e['com_m']:.2f} mm "
+                f"({1e3 * b.get('com_m', np.nan):.2f}), inertia "
+                f"{100 * e['inertia_rel_fro']:.2f} % ({100 * b.get('inertia_rel_fro', np.nan):.2f}"
+                f"); converged {s['converged']}, physical throughout {s['all_physical']}")
+        s = r['sources'].get('fused') or next(iter(r['sources'].values()))
+        if not s.get('errors'):
+            continue
         lines.append(f"  {'parameter':10s} {'true':>11s} {'estimated':>11s} {'error':>11s} "
                      f"{'3 sigma':>11s} {'|z|':>6s}")
         for k, name in enumerate(LABELS):
-            lines.append(f"  {name:10s} {r['true'][k]:11.4f} {r['estimated'][k]:11.4f} "
-                         f"{r['estimated'][k] - r['true'][k]:11.4f} {3 * r['std'][k]:11.4f} "
-                         f"{abs(r['z'][k]):6.2f}")
+            lines.append(f"  {name:10s} {s['true'][k]:11.4f} {s['estimated'][k]:11.4f} "
+                         f"{s['estimated'][k] - s['true'][k]:11.4f} {3 * s['std'][k]:11.4f} "
+                         f"{abs(s['z'][k]):6.2f}")
     return '\n'.join(lines)
 
 
 def format_calibration(report: dict) -> str:
-    lines = [f"calibration: {report['seeds']} seeds per target, nominal noise"]
+    lines = [f"calibration: {report['seeds']} seeds per target, {report['noise']} noise"]
     for target, s in report['summary'].items():
-        lines.append(f"\n{target}: {s['runs']} runs ({s['failed']} stopped), converged "
-                     f"{s['converged']}, physical throughout: {s['all_physical']}")
-        if not s['runs']:
-            continue
-        lines.append('  truth within 3 sigma: ' + ', '.join(
-            f'{k} {100 * v:.0f} %' for k, v in s['within_3sigma'].items()))
-        for key, stat in s['errors'].items():
-            lines.append(f"  {key:16s} mean {stat['mean']:.4g}  std {stat['std']:.4g}  "
-                         f"max {stat['max']:.4g}")
+        lines.append(f"\n{target}: {s['runs']} runs ({s['failed']} stopped)")
+        for name in SOURCE_SETS:
+            if name not in s:
+                continue
+            c = s[name]
+            lines.append(f"  {name}: converged {c['converged']}, physical throughout "
+                         f"{c['all_physical']}; truth within 3 sigma: " + ', '.join(
+                             f'{k} {100 * v:.0f} %' for k, v in c['within_3sigma'].items()))
+            for key, g in c['groups'].items():
+                eff = '-' if g['efficiency'] is None else f"{g['efficiency']:.2f}"
+                bound = '-' if g['rms_bound'] is None else f"{g['rms_bound']:.4g}"
+                lines.append(f"    {key:16s} rms {g['rms']:.4g}  bound {bound}  "
+                             f"efficiency {eff}  max {g['max']:.4g}")
     return '\n'.join(lines)
