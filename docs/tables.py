@@ -33,6 +33,8 @@ MEASUREMENTS: dict[str, list[str]] = {
     'targets_contact_only': [*SPACE_ID, 'experiment', 'targets', '--rows', 'contact_only',
                              '--json'],
     'calibration': [*SPACE_ID, 'experiment', 'calibration', '--json'],
+    'calibration_harsh': [*SPACE_ID, 'experiment', 'calibration', '--noise', 'harsh',
+                          '--json'],
     'accuracy': [sys.executable, 'benchmarks/accuracy.py', '--json'],
     'bench': [sys.executable, 'benchmarks/run_all.py', '--json'],
 }
@@ -140,6 +142,12 @@ def stiffness_table() -> str | None:
                   command_of('stiffness'))
 
 
+def _with_bound(error: float, bound: float | None, unit: str) -> str:
+    """'error (bound)' in % or mm."""
+    fmt = (lambda x: f'{100 * x:.2f}') if unit == '%' else (lambda x: f'{1e3 * x:.1f}')
+    return fmt(error) if bound is None else f'{fmt(error)} ({fmt(bound)})'
+
+
 def _targets_table(name: str) -> str | None:
     r = load(name)
     if r is None:
@@ -147,38 +155,56 @@ def _targets_table(name: str) -> str | None:
     rows = []
     for c in r['cases']:
         if c['failed']:
-            rows.append([c['target'], c['noise'], 'stopped', '', '', ''])
+            rows.append([c['target'], c['noise'], 'stopped', '', '', '', ''])
             continue
-        e = c['errors']
-        rows.append([c['target'], c['noise'], _pct(e['mass_rel'], 3), _mm(e['com_m'], 1),
-                     _pct(e['inertia_rel_fro'], 1), 'yes' if c['converged'] else 'no'])
-    return _table(['target', 'noise', 'mass', 'CoM [mm]', 'inertia about the CoM (rel. '
-                   'Frobenius)', 'converged'], rows, command_of(name))
+        for source, s in c['sources'].items():
+            if not s.get('errors'):
+                rows.append([c['target'], c['noise'], source, 'no estimate', '', '', ''])
+                continue
+            e, b = s['errors'], s.get('bound') or {}
+            rows.append([c['target'], c['noise'], source,
+                         _with_bound(e['mass_rel'], b.get('mass_rel'), '%'),
+                         _with_bound(e['com_m'], b.get('com_m'), 'mm'),
+                         _with_bound(e['inertia_rel_fro'], b.get('inertia_rel_fro'), '%'),
+                         'yes' if s['converged'] else 'no'])
+    return _table(['target', 'noise', 'rows', 'mass [%] (bound)', 'CoM [mm] (bound)',
+                   'inertia about the CoM [%] (bound)', 'converged'], rows, command_of(name))
 
 
-def calibration_table() -> str | None:
-    r = load('calibration')
+def _calibration_table(name: str) -> str | None:
+    r = load(name)
     if r is None:
         return None
-    summary = r['summary']
-    keys = list(next(iter(summary.values()))['within_3sigma'])
-    rows = [[t] + [_pct(s['within_3sigma'][k], 0) for k in keys] for t, s in summary.items()]
-    return _table(['target', *keys], rows, command_of('calibration'))
+    rows, keys = [], None
+    for t, s in r['summary'].items():
+        for source, c in s.items():
+            if not isinstance(c, dict):
+                continue
+            keys = keys or list(c['within_3sigma'])
+            rows.append([t, source] + [_pct(c['within_3sigma'][k], 0) for k in keys])
+    return _table(['target', 'rows', *keys], rows, command_of(name))
 
 
-def calibration_errors_table() -> str | None:
-    r = load('calibration')
+def _calibration_errors_table(name: str) -> str | None:
+    r = load(name)
     if r is None:
         return None
     rows = []
     for t, s in r['summary'].items():
-        e = s['errors']
-        rows.append([t, s['runs'], f"{_pct(e['mass_rel']['mean'])} / {_pct(e['mass_rel']['max'])}",
-                     f"{_mm(e['com_m']['mean'], 1)} / {_mm(e['com_m']['max'], 1)}",
-                     f"{_pct(e['inertia_rel_fro']['mean'], 1)} / "
-                     f"{_pct(e['inertia_rel_fro']['max'], 1)}", s['converged']])
-    return _table(['target', 'runs', 'mass mean / max', 'CoM [mm] mean / max',
-                   'inertia mean / max', 'converged'], rows, command_of('calibration'))
+        for source, c in s.items():
+            if not isinstance(c, dict):
+                continue
+            cells = [t, source, s['runs']]
+            for key, unit in (('mass_rel', '%'), ('com_m', 'mm'), ('inertia_rel_fro', '%')):
+                g = c['groups'][key]
+                eff = '' if g['efficiency'] is None else f" → {g['efficiency']:.2f}"
+                cells.append(_with_bound(g['rms'], g['rms_bound'], unit) + eff)
+            cells.append(c['converged'])
+            rows.append(cells)
+    return _table(['target', 'rows', 'runs', 'mass RMS [%] (bound) → efficiency',
+                   'CoM RMS [mm] (bound) → efficiency',
+                   'inertia RMS [%] (bound) → efficiency', 'converged'], rows,
+                  command_of(name))
 
 
 def accuracy_table() -> str | None:
@@ -222,8 +248,10 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'stiffness': stiffness_table,
     'targets': lambda: _targets_table('targets'),
     'targets_contact_only': lambda: _targets_table('targets_contact_only'),
-    'calibration': calibration_table,
-    'calibration_errors': calibration_errors_table,
+    'calibration': lambda: _calibration_table('calibration'),
+    'calibration_errors': lambda: _calibration_errors_table('calibration'),
+    'calibration_harsh': lambda: _calibration_table('calibration_harsh'),
+    'calibration_harsh_errors': lambda: _calibration_errors_table('calibration_harsh'),
     'accuracy': accuracy_table,
     'bench': bench_table,
 }

@@ -123,13 +123,14 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     from space_id_bringup.offline import BagError, estimate_bag
 
     try:
-        result = estimate_bag(args.bag, noise=args.noise, sources=_sources(args.sources))
+        result = estimate_bag(args.bag, noise=args.noise, sources=_sources(args.sources),
+                              passes=args.passes)
     except BagError as exc:
         raise CliError(str(exc)) from None
     if result.note:
         print(f'space-id: bag {args.bag}: {result.note}', file=sys.stderr)
     report = {'bag': str(args.bag), 'samples': result.samples, 'noise': result.noise,
-              'recovered': result.note or None,
+              'passes': args.passes, 'recovered': result.note or None,
               'rejected': result.rejected,
               **estimate_report(result.estimate, result.truth)}
     if args.json:
@@ -209,6 +210,9 @@ def build_parser() -> argparse.ArgumentParser:
                           'one the sim recorded in its diagnostics)')
     estimate.add_argument('--sources', default='base_wrench',
                           help='row sources, comma-separated: base_wrench, joint_effort')
+    estimate.add_argument('--passes', type=int, choices=(1, 2), default=1,
+                          help="2: a second pass weighs every row at the first pass's "
+                          'estimate (keeps every sample in memory)')
     estimate.add_argument('--json', action='store_true', help='print one JSON object')
     estimate.set_defaults(func=_cmd_estimate)
 

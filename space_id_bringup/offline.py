@@ -16,6 +16,7 @@ from space_id_common.noise import PRESETS
 from space_id_common.robot import load_robot_model
 from space_id_common.timebase import to_ns
 from space_id_estimator.estimator import Estimate, MomentumEstimator, preset_config
+from space_id_estimator.passes import TwoPassEstimator
 from space_id_ros import contract
 from space_id_ros.assembly import MeasurementAssembler
 from space_id_ros.conversions import inertia_from_message
@@ -59,11 +60,12 @@ class _BagEstimator:
     before the sim's first diagnostics wait for it)."""
 
     def __init__(self, bag: Path, noise: str | None, sources: tuple[str, ...],
-                 control_dt: float, every: float | None) -> None:
+                 control_dt: float, every: float | None, passes: int = 1) -> None:
         self.robot = load_robot_model()
         self.bag, self.noise, self.control_dt, self.every = bag, noise, control_dt, every
         self.sources = sources
-        self.estimator: MomentumEstimator | None = None
+        self.passes = passes
+        self.estimator: MomentumEstimator | TwoPassEstimator | None = None
         self.assembler: MeasurementAssembler | None = None
         self.waiting: list[tuple[str, object]] = []
         self.history: list = []
@@ -76,7 +78,9 @@ class _BagEstimator:
         if noise not in PRESETS:
             raise BagError(f'noise preset {noise!r} unknown (one of {sorted(PRESETS)})')
         self.noise = noise
-        self.estimator = MomentumEstimator(self.robot, preset_config(noise, self.sources))
+        config = preset_config(noise, self.sources)
+        self.estimator = MomentumEstimator(self.robot, config) if self.passes == 1 else \
+            TwoPassEstimator(self.robot, config)
         self.assembler = MeasurementAssembler(self.robot.joint_names, to_ns(self.control_dt),
                                               self._ingest,
                                               on_wrench=self.estimator.ingest_wrench)
@@ -107,10 +111,13 @@ class _BagEstimator:
 
 def estimate_bag(path: str | Path, noise: str | None = None, control_dt: float = 0.005,
                  every: float | None = None,
-                 sources: tuple[str, ...] = ('base_wrench',)) -> BagEstimate:
+                 sources: tuple[str, ...] = ('base_wrench',), passes: int = 1) -> BagEstimate:
     """Run the estimator over the bag, reading it once (recovering what a cut one still
     holds); `noise` defaults to the preset the sim reported in its diagnostics; `sources`
-    are the estimator's row sources."""
+    are the estimator's row sources; `passes` 2: the second pass weighted at the first's
+    estimate (passes.py)."""
+    if passes not in (1, 2):
+        raise BagError(f'passes: must be 1 or 2 (got {passes!r})')
     path = Path(path)
     try:
         sources = preset_config('none', tuple(sources)).sources
@@ -134,7 +141,7 @@ def estimate_bag(path: str | Path, noise: str | None = None, control_dt: float =
             raise BagError(f'{path}: missing topics {missing}'
                            + (f' ({reader.note})' if reader.note else ''))
         truth_topic = contract.resolve(namespace, contract.TARGET_TRUTH)
-        run = _BagEstimator(path, noise, sources, control_dt, every)
+        run = _BagEstimator(path, noise, sources, control_dt, every, passes)
         if noise is not None:
             run.set_noise(noise)
         truth = sim_status = None
@@ -155,5 +162,6 @@ def estimate_bag(path: str | Path, noise: str | None = None, control_dt: float =
         assembler, estimator = run.assembler, run.estimator
         assembler.flush()
         rejected = {**assembler.rejected, **assembler.sync.rejected}
-        return BagEstimate(estimator.solve(), estimator.samples, rejected, truth, run.noise,
+        final = estimator.solve() if passes == 1 else estimator.final()
+        return BagEstimate(final, estimator.samples, rejected, truth, run.noise,
                            namespace, run.history, reader.note, sim_status)

@@ -90,7 +90,7 @@ class InformationBound:
         estimated, marginalised at their nominal value 1)."""
         self._flush()
         lay = self.layout
-        full = np.linalg.pinv(self.normal.yy, hermitian=True)[:lay.n_static, :lay.n_static]
+        full = np.linalg.pinv(self.normal.a, hermitian=True)[:lay.n_static, :lay.n_static]
         x = np.concatenate([self.theta, np.ones(lay.n_scales)])
         return lay.physical(x, full)[1]
 

@@ -8,18 +8,17 @@ form). Three kinds of noise, each treated where it enters (docs/estimator.md):
 - the relative-navigation noise of the target's pose and twist is in the regressor. Each
   block's mean row is weighted by the inverse of its noise covariance propagated through
   the regressor at the current estimate (linear and angular rows, both sources, and their
-  correlation: the regressor is common), and solved with an instrument (information.py's
-  Block): the regressor of the twist the target's momentum predicts, which does not
-  carry the block's navigation noise, so that noise is no errors-in-variables bias;
+  correlation: the regressor is common), and the errors-in-variables bias of that noise is
+  subtracted (bias-compensated least squares, information.py's `theta_bias`, with the
+  momenta's smoothed covariance over the window);
 - the noise integrated into each source's impulse makes its H walk;
 - the robot's own measurement noise is a floor on every row.
 
-No row keeps a weight or an instrument made from a wrong early estimate: the last
-`window` blocks are kept as mean rows and re-weighted and re-instrumented at the latest
-estimate every `relinearise` s; a block leaves the window (its equations then final) with
-those of the estimate of that time. The rows are linear in the unknowns whatever the
-point, so a block that left early costs efficiency, never a bias. Memory is the window whatever
-the run length. The result is projected onto physical rigid bodies; its covariance is the
+The last `window` blocks are kept as mean rows and re-weighted (their bias re-smoothed)
+at the latest estimate every `relinearise` s; a block leaves the window (its equations
+then final) with the weight of the estimate of that time, so memory is the window whatever
+the run length. Offline, `hold_weights` weighs every row at a first pass's estimate
+(passes.py). The result is projected onto physical rigid bodies; its covariance is the
 inverse of the information about theta.
 """
 
@@ -49,19 +48,23 @@ from space_id_estimator.information import (
     Layout,
     Normal,
     block_information,
-    chain_mean,
-    chain_see,
-    chain_start,
-    chain_walk,
+    h_see,
+    h_start,
+    h_walk,
     row_covariance,
+    smooth_biases,
+    theta_bias,
     walk,
 )
 from space_id_estimator.rows import SOURCES, RowBatch, RowBuilder
 
 ROW_SELECTIONS = ('all', 'contact_only')
-SNAPSHOT_VERSION = 2
+SNAPSHOT_VERSION = 3
 MIN_BLOCKS = 3  # closed blocks before a first estimate
 ROUGH_EVALUATIONS = 40  # of a projection for the weights (a published one: MAX_EVALUATIONS)
+# the largest share of the information about theta the bias correction may take in any
+# direction (near it the correction would amplify its own errors; docs/estimator.md)
+MAX_BIAS_SHARE = 0.75
 
 
 @dataclass(frozen=True)
@@ -72,9 +75,9 @@ class EstimatorConfig:
     # a block ends early once the target's momentum has changed by this many of one
     # sample's row noise (an impact: short blocks keep what the change tells)
     split: float = 10.0
-    # rows solved with the predicted regressor as the instrument (False: the plain least
-    # squares, biased by the navigation noise in the regressor)
-    instrument: bool = True
+    # the errors-in-variables bias of the navigation noise subtracted (False: the plain
+    # least squares, biased by it)
+    bias_compensation: bool = True
     # per-sample noise of the measured base wrench (N, N m) and joint efforts (N m; a
     # WrenchStamped and a JointState carry no covariance, so the user states them)
     wrench_sigma: tuple[float, float] = (0.0, 0.0)
@@ -273,12 +276,13 @@ class MomentumEstimator:
         self.total = self.prefix  # prefix and window, each block at its cached weight
         self._pending_walk = np.zeros((lay.s, 6, 6))
         self._pending_broken = np.zeros(lay.s, bool)
-        self._theta_weights: np.ndarray | None = None  # the point of weights, instruments
-        self._d = 1.0  # and the reference scale unknown there
-        # the information about the reference source's H (information.py's chain): after
-        # the folded blocks, and after every block (what predicts a new block's momentum)
-        self._chain_prefix = chain_start()
-        self._chain = chain_start()
+        self._theta_weights: np.ndarray | None = None  # the point of the weights
+        self._held = False  # True: that point is fixed (`hold_weights`)
+        # the H-only information (the bias smoother's forward pass) after the folded
+        # blocks and after every block, and the bias of the folded blocks
+        self._h_prefix = h_start(lay)
+        self._h = h_start(lay)
+        self._bias_prefix = np.zeros((N_THETA, N_THETA))
         self._next_relinearise = -np.inf
         self._interval = 0.0
         self._dof = -lay.n  # rows minus unknowns
@@ -422,7 +426,9 @@ class MomentumEstimator:
         rows.walk, rows.broken = walk, broken
 
     def _close_block(self, block: Block) -> None:
-        self._weigh(block, self._theta_weights, self._instrument_new)
+        self._weigh(block, self._theta_weights)
+        self._h = h_see(h_walk(self._h, block.walk, block.broken), block)
+        block.bias = theta_bias(block, np.linalg.inv(self._h), self.layout)  # n W > 0 in it
         self.total = self._step(self.total, block)
         self.window.append(block)
         self.blocks += 1
@@ -437,6 +443,17 @@ class MomentumEstimator:
                 self.window[0].end < block.end - self.config.window - 1e-9:
             self._fold_oldest()
 
+    def hold_weights(self, theta: np.ndarray) -> None:
+        """Weigh every row at theta from now on, never re-linearising: the second pass of an
+        offline estimate, weighted from its first row with the first pass's estimate (no
+        row keeps a weight made before an estimate existed)."""
+        if not is_physical(theta):
+            raise ValueError('hold_weights: theta is no physical rigid body')
+        self._theta_weights = np.array(theta, float)
+        self._held = True
+        self._reweigh(self._theta_weights)
+        self._cache = None
+
     # ------------------------------------------------------------------ weighting
     def _row_sigma(self, basis: np.ndarray, sigma: np.ndarray,
                    state_map: np.ndarray) -> np.ndarray:
@@ -446,92 +463,49 @@ class MomentumEstimator:
                              self.layout)
         return np.sqrt(np.diag(cov)[:6])
 
-    def _weigh(self, block: Block, theta: np.ndarray | None, instrument=None) -> None:
-        """The block's row weight at theta, its instrument (`instrument(block)`, which may
-        need the weight) and its equations with them."""
+    def _weigh(self, block: Block, theta: np.ndarray | None) -> None:
+        """The block's row weight at theta and its equations with it."""
         cov = row_covariance(block.basis, block.sigma, theta, block.state_map,
                              self._state_sigma, self._floor, block.per_sample_walk(),
                              self._prior, self.layout)
         weight = np.linalg.inv(cov)
         block.weight = 0.5 * (weight + weight.T)
-        if instrument is not None:
-            instrument(block)
         block.contribution = block_information(block, block.weight, self.layout)
-
-    def _offset_seen(self, info: tuple, block: Block) -> tuple:
-        """The chain information after the block's walk and its offset at the point."""
-        info = chain_walk(info, block.walk[0], bool(block.broken[0]))
-        covariance = np.linalg.inv(block.weight)[:6, :6] / block.n
-        return chain_see(info, block.momentum_offset(self._theta_weights, self._d), covariance)
 
     def _step(self, acc: Normal, block: Block) -> Normal:
         """`acc` walked to the block and the block's rows added (its cached weight)."""
         return walk(acc, block.walk, block.broken, self.layout) + block.contribution
 
     def _fold_oldest(self) -> None:
-        """The oldest window block becomes final with the weight and instrument it has
-        (those of the latest re-linearisation)."""
+        """The oldest window block becomes final with the weight and bias it has (those of
+        the latest re-linearisation)."""
         block = self.window.popleft()
         self.prefix = self._step(self.prefix, block)
-        if self._theta_weights is not None:
-            self._chain_prefix = self._offset_seen(self._chain_prefix, block)
+        self._h_prefix = h_see(h_walk(self._h_prefix, block.walk, block.broken), block)
+        self._bias_prefix = self._bias_prefix + block.bias
         self._cache = None
 
-    def _instrument_new(self, block: Block) -> None:
-        """A new block's instrument at the current point, its momentum predicted from the
-        blocks before it (none: the row itself)."""
-        if not self.config.instrument or self._theta_weights is None:
-            return
-        predicted = chain_mean(chain_walk(self._chain, block.walk[0], bool(block.broken[0])))
-        if predicted is not None:
-            block.instrument_at(self._theta_weights,
-                                block.reference_change(self._d) + predicted)
-        self._chain = self._offset_seen(self._chain, block)
-
-    def _instrument_window(self) -> None:
-        """Every window block's instrument at the current point, the target's momentum at
-        each predicted from the others (a Kalman smoother of the reference H, the block
-        itself left out: its own navigation noise stays out of its instrument)."""
-        window = self.window
-        before, info = [], self._chain_prefix
-        for block in window:  # forward: what the blocks before each say
-            before.append(chain_walk(info, block.walk[0], bool(block.broken[0])))
-            info = self._offset_seen(info, block)
-        self._chain = info
-        after = chain_start()
-        for k in range(len(window) - 1, -1, -1):  # backward: what the blocks after say
-            block = window[k]
-            both = (before[k][0] + after[0], before[k][1] + after[1])
-            predicted = chain_mean(both)
-            block.instrument_at(self._theta_weights, None if predicted is None else
-                                block.reference_change(self._d) + predicted)
-            after = chain_walk(chain_see(after, block.momentum_offset(self._theta_weights,
-                                                                      self._d),
-                                         np.linalg.inv(block.weight)[:6, :6] / block.n),
-                               block.walk[0], bool(block.broken[0]))
-
     def _reweigh(self, theta: np.ndarray | None) -> None:
-        """Every window block weighted (and instrumented) at theta; the total accumulated
-        again."""
+        """Every window block weighted at theta, its bias smoothed with those weights (the
+        H-only model forward and backward over the window); the total accumulated again."""
         total = self.prefix
         for block in self.window:
             self._weigh(block, theta)
-        if self.config.instrument and theta is not None:
-            self._instrument_window()
-        for block in self.window:
-            block.contribution = block_information(block, block.weight, self.layout)
             total = self._step(total, block)
         self.total = total
+        self._h = smooth_biases(list(self.window), self._h_prefix, self.layout)
 
     def _relinearise(self) -> None:
-        """Weights and instruments from the latest estimate: the window re-weighted and
-        re-instrumented (twice while the first estimates move fast)."""
+        """Weights from the latest estimate: the window re-weighted (twice while the first
+        estimates move fast)."""
+        if self._held:  # the weights stay; the bias is smoothed over the window again
+            self._h = smooth_biases(list(self.window), self._h_prefix, self.layout)
+            return
         for _ in range(2 if self._theta_weights is None else 1):
             estimate = self._solve(rough=True)
             if estimate is None:
                 return
             self._theta_weights = estimate.theta.copy()
-            self._d = 1.0 / estimate.scale[0] if self.layout.scaled else 1.0
             self._reweigh(self._theta_weights)
         self._cache = None
 
@@ -543,6 +517,21 @@ class MomentumEstimator:
             self._cache = (self._solve(),)
         return self._cache[0]
 
+    def _bounded_bias(self, a: np.ndarray) -> np.ndarray:
+        """The bias of every block so far, at most MAX_BIAS_SHARE of the information
+        about theta' in any direction (with the H and scales marginalised)."""
+        bias = self._bias_prefix + sum((b.bias for b in self.window),
+                                       np.zeros((N_THETA, N_THETA)))
+        info = _schur(a, N_THETA)
+        try:
+            lower = np.linalg.cholesky(info)
+        except np.linalg.LinAlgError:
+            return np.zeros_like(bias)  # nothing identifiable yet: no correction
+        inv = np.linalg.inv(lower)
+        values, vectors = np.linalg.eigh(inv @ bias @ inv.T)
+        clipped = (vectors * np.clip(values, 0.0, MAX_BIAS_SHARE)) @ vectors.T
+        return lower @ clipped @ lower.T
+
     def _solve(self, rough: bool = False) -> Estimate | None:
         """The estimate from every block so far (None when there is none yet); `rough`
         (for the weights) projects a linear solution that is no rigid body on a small
@@ -552,23 +541,23 @@ class MomentumEstimator:
         lay = self.layout
         ns = lay.n_static
         total = self.total
+        a = total.a.copy()
+        if self.config.bias_compensation:
+            a[:N_THETA, :N_THETA] -= self._bounded_bias(a)
         try:
-            x = np.linalg.solve(total.zy, total.gz)
+            x = np.linalg.solve(a, total.g)
         except np.linalg.LinAlgError:
-            x = np.linalg.lstsq(total.zy, total.gz, rcond=None)[0]
+            x = np.linalg.lstsq(a, total.g, rcond=None)[0]
         # the information about the static unknowns, the H marginalised
-        a = total.zz
-        a_sh, a_hh = a[:ns, ns:], a[ns:, ns:]
-        info = a[:ns, :ns] - a_sh @ np.linalg.lstsq(a_hh, a_sh.T, rcond=None)[0]
-        info = 0.5 * (info + info.T)
+        info = _schur(a, ns)
         if not (np.all(np.isfinite(x[:ns])) and np.all(np.isfinite(info))):
             return None  # nothing identifiable yet (e.g. no excitation at all)
         try:
             full = np.linalg.inv(info)
         except np.linalg.LinAlgError:
-            full = np.full_like(info, np.inf)
+            return None  # some direction not seen at all yet
         theta_lin, bare, scales, scales_std = lay.physical(x[:ns], full)
-        if not np.all(np.isfinite(theta_lin)):
+        if not (np.all(np.isfinite(theta_lin)) and np.all(np.isfinite(bare))):
             return None
         try:
             theta_info = np.linalg.inv(bare)
@@ -598,6 +587,13 @@ class MomentumEstimator:
         return Estimate(self.stamp, self.samples, theta, theta_lin, covariance, std,
                         condition, converged, is_physical(theta), chi2_dof, bare, scales,
                         np.sqrt(inflation) * scales_std)
+
+
+def _schur(a: np.ndarray, m: int) -> np.ndarray:
+    """The information about the first m unknowns of a, the others marginalised."""
+    cross, rest = a[:m, m:], a[m:, m:]
+    info = a[:m, :m] - cross @ np.linalg.lstsq(rest, cross.T, rcond=None)[0]
+    return 0.5 * (info + info.T)
 
 
 __all__ = ['Estimate', 'EstimatorConfig', 'MomentumEstimator', 'RowBatch', 'error_bounds',

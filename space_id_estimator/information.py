@@ -20,12 +20,8 @@ impulse's walk is the smaller one.
 """
 
 import numpy as np
-import pinocchio as pin
-
-from space_id_estimator.regressor import momentum_regressors
 
 N_THETA = 10
-MIXED = True
 _EYE6 = np.eye(6)
 
 
@@ -103,25 +99,18 @@ def features(rows) -> np.ndarray:
 
 class Block:
     """A block of rows held at one H per source (its value at the block's end): its mean
-    row, the instrument of that row, and what weighting needs.
+    row, the second moments of the navigation noise in that mean's regressor, and what
+    weighting needs."""
 
-    The instrument is the row with the measured regressor Y replaced by Z, the regressor of
-    the twist the target's momentum predicts (`instrument_at`): the robot's side measures
-    how that momentum changes, the navigation of the other blocks its constant, so the
-    navigation noise of this block is not in Z. Solved with Z on the left (instrumental
-    variables), the rows need no errors-in-variables correction, and they stay linear in the
-    unknowns whatever point Z was made at (that point only decides how efficient they are).
-    """
-
-    __slots__ = ('n', 'mean', 'instrument', 'dual', 'twist', 'basis', 'sigma', 'state_map', 'start',
-                 'end', 'walk', 'broken', 'in_contact', 'weight', 'contribution')
+    __slots__ = ('n', 'mean', 'noise', 'basis', 'sigma', 'state_map', 'start', 'end', 'walk',
+                 'broken', 'in_contact', 'weight', 'contribution', 'bias')
 
     def __init__(self, layout: Layout, rows) -> None:
-        self.n = len(rows)
+        self.n = n = len(rows)
         self.mean = features(rows).mean(axis=0)  # (6, P)
-        self.instrument = self.mean  # the row itself until a prediction exists
-        self.dual = rows.dual.mean(axis=0)  # the target's mean dual action matrix
-        self.twist = rows.twist.mean(axis=0)  # and measured body twist
+        # E[vec(dY) vec(dY)^T] of the mean regressor's noise dY: each row's own noise
+        scaled = (rows.basis * rows.sigma[:, :, None, None]).reshape(-1, 6 * N_THETA)
+        self.noise = scaled.T @ scaled / n**2
         self.basis = rows.basis[0]  # at the block's first row (for the weight)
         self.sigma = rows.sigma[0]
         self.state_map = rows.state_map[0]
@@ -130,37 +119,11 @@ class Block:
         self.walk = rows.walk.sum(axis=0)
         self.broken = rows.broken[0].copy()  # before this block
         self.in_contact = bool(rows.in_contact.all())
-        # set by the estimator: the row weight and the block's Normal with it
+        # set by the estimator: the row weight, the block's Normal with it, and the
+        # errors-in-variables bias that Normal carries (`theta_bias`)
         self.weight: np.ndarray | None = None
         self.contribution: Normal | None = None
-
-    def reference_change(self, d: float) -> np.ndarray:
-        """(6,) z = K_0 / d + L_0: the target's momentum up to a constant, as the reference
-        source (0) measures it (d = 1 / its scale; 1 when no scale is estimated)."""
-        s = (self.mean.shape[1] - N_THETA) // 2
-        return self.mean[:, N_THETA] / d + self.mean[:, N_THETA + s]
-
-    def momentum_offset(self, theta: np.ndarray, d: float) -> np.ndarray:
-        """(6,) Y theta - z: the constant the measured twist gives the momentum (noisy:
-        this block's navigation noise is in it)."""
-        return self.mean[:, :N_THETA] @ theta - self.reference_change(d)
-
-    def instrument_at(self, theta: np.ndarray, momentum: np.ndarray | None) -> None:
-        """Z from the twist theta's inertia gives the predicted momentum (6, world, about
-        c0); None: the row itself."""
-        if momentum is None:
-            self.instrument = self.mean
-            return
-        body = pin.Inertia.FromDynamicParameters(theta)
-        momentum = np.linalg.solve(self.dual, momentum)
-        if MIXED:
-            spin = self.twist[3:]
-            twist = np.concatenate([momentum[:3] / body.mass - np.cross(spin, body.lever), spin])
-        else:
-            twist = np.linalg.solve(body.matrix(), momentum)
-        out = self.mean.copy()
-        out[:, :N_THETA] = momentum_regressors(self.dual[None], twist[None])[0]
-        self.instrument = out
+        self.bias = np.zeros((N_THETA, N_THETA))
 
     def per_sample_walk(self) -> np.ndarray:
         """(S, 6, 6) mean covariance of a row's H about the block's H (its value at the
@@ -193,49 +156,24 @@ def row_covariance(basis: np.ndarray, sigma: np.ndarray, theta: np.ndarray | Non
 
 
 class Normal:
-    """Normal equations over x = [theta', scales, H] of rows with walking H: the
-    instrumental ones that give the solution (A_zy x = g_z, instrument on the left), the
-    instrument's own information A_zz (its inverse: the covariance, the bound at the point
-    the instrument was made at), and the plain least squares (A_yy, g_y, y'Wy: the residual
-    at any x)."""
+    """Normal equations A x = g over x = [theta', scales, H] of rows with walking H, and
+    y'Wy (the residual at any x)."""
 
-    __slots__ = ('zy', 'gz', 'zz', 'yy', 'gy', 'rr')
+    __slots__ = ('a', 'g', 'rr')
 
-    def __init__(self, zy, gz, zz, yy, gy, rr) -> None:
-        self.zy, self.gz, self.zz, self.yy, self.gy, self.rr = zy, gz, zz, yy, gy, rr
+    def __init__(self, a: np.ndarray, g: np.ndarray, rr: float) -> None:
+        self.a, self.g, self.rr = a, g, rr
 
     @classmethod
     def zero(cls, n: int) -> 'Normal':
-        return cls(np.zeros((n, n)), np.zeros(n), np.zeros((n, n)), np.zeros((n, n)),
-                   np.zeros(n), 0.0)
+        return cls(np.zeros((n, n)), np.zeros(n), 0.0)
 
     def __add__(self, other: 'Normal') -> 'Normal':
-        return Normal(self.zy + other.zy, self.gz + other.gz, self.zz + other.zz,
-                      self.yy + other.yy, self.gy + other.gy, self.rr + other.rr)
+        return Normal(self.a + other.a, self.g + other.g, self.rr + other.rr)
 
     def residual(self, x: np.ndarray) -> float:
         """The weighted residual of the rows (and walks) at x."""
-        return max(float(x @ self.yy @ x - 2 * x @ self.gy + self.rr), 0.0)
-
-
-def _normal(left: np.ndarray, right: np.ndarray, n: int, w4: np.ndarray,
-            layout: Layout) -> tuple[np.ndarray, np.ndarray]:
-    """(A, g) of n rows with mean features `right` (6, P), their equations taken with the
-    features `left` (the instrument, or the rows themselves)."""
-    ns = layout.n_static
-    design_l = np.einsum('ip,apu->aiu', left, layout.design)  # (S, 6, n_static)
-    design_r = np.einsum('ip,apu->aiu', right, layout.design)
-    rhs = right @ layout.rhs.T  # (6, S)
-    wl = np.einsum('aibj,aiu->bju', w4, design_l)  # W applied to the left design
-    a = np.zeros((layout.n, layout.n))
-    g = np.zeros(layout.n)
-    a[:ns, :ns] = n * np.einsum('bju,bjv->uv', wl, design_r)
-    g[:ns] = n * np.einsum('bju,jb->u', wl, rhs)
-    a[:ns, ns:] = -n * wl.reshape(-1, ns).T  # H_a enters row (a, i) with -1
-    a[ns:, :ns] = -n * np.einsum('aibj,bju->aiu', w4, design_r).reshape(-1, ns)
-    a[ns:, ns:] = n * w4.reshape(layout.rows, layout.rows)
-    g[ns:] = -n * np.einsum('aibj,jb->ai', w4, rhs).ravel()
-    return a, g
+        return max(float(x @ self.a @ x - 2 * x @ self.g + self.rr), 0.0)
 
 
 def block_information(block: Block, weight: np.ndarray, layout: Layout) -> Normal:
@@ -244,29 +182,31 @@ def block_information(block: Block, weight: np.ndarray, layout: Layout) -> Norma
     Row (a, i) of source a is f_i @ design_a on the static unknowns, -1 on H_a, and
     f_i @ rhs_a on the right.
     """
-    s = layout.s
+    s, ns, n, f = layout.s, layout.n_static, block.n, block.mean
     w4 = weight.reshape(s, 6, s, 6)
-    n, f, z = block.n, block.mean, block.instrument
-    yy, gy = _normal(f, f, n, w4, layout)
-    rhs = f @ layout.rhs.T
+    design = np.einsum('ip,apu->aiu', f, layout.design)  # (S, 6, n_static)
+    rhs = f @ layout.rhs.T  # (6, S)
+    wd = np.einsum('aibj,aiu->bju', w4, design)  # W applied to the design
+    a = np.zeros((layout.n, layout.n))
+    g = np.zeros(layout.n)
+    a[:ns, :ns] = n * np.einsum('bju,bjv->uv', wd, design)
+    g[:ns] = n * np.einsum('bju,jb->u', wd, rhs)
+    a[:ns, ns:] = -n * wd.reshape(-1, ns).T  # H_a enters row (a, i) with -1
+    a[ns:, :ns] = a[:ns, ns:].T
+    a[ns:, ns:] = n * weight
+    g[ns:] = -n * np.einsum('aibj,jb->ai', w4, rhs).ravel()
     rr = n * float(np.einsum('ia,aibj,jb->', rhs, w4, rhs))
-    if z is f:
-        return Normal(yy, gy, yy, yy, gy, rr)
-    zy, gz = _normal(z, f, n, w4, layout)
-    zz = _normal(z, z, n, w4, layout)[0]
-    return Normal(zy, gz, zz, yy, gy, rr)
+    return Normal(a, g, rr)
 
 
-def _eliminate(a: np.ndarray, g: np.ndarray | None, qi: np.ndarray,
-               m: int) -> tuple[np.ndarray, np.ndarray | None, float]:
+def _eliminate(a: np.ndarray, g: np.ndarray, qi: np.ndarray,
+               m: int) -> tuple[np.ndarray, np.ndarray, float]:
     """The old H (the last k unknowns of a) walked to new ones with information qi (k, k)
-    and eliminated: (A, g, what the eliminated part took from y'Wy). A need not be
-    symmetric (instrumental equations)."""
+    and eliminated: (A, g, what the eliminated part took from y'Wy)."""
     k = len(qi)
     col = np.vstack([a[:m, m:], -qi])  # (n, k): [kept; H_new] x H_old
-    row = np.hstack([a[m:, :m], -qi])  # (k, n): H_old x [kept; H_new]
     pivot = a[m:, m:] + qi
-    rhs = row if g is None else np.hstack([row, g[m:, None]])
+    rhs = np.hstack([col.T, g[m:, None]])
     try:
         solved = np.linalg.solve(pivot, rhs)
     except np.linalg.LinAlgError:
@@ -275,8 +215,6 @@ def _eliminate(a: np.ndarray, g: np.ndarray | None, qi: np.ndarray,
     a_new[:m, :m] = a[:m, :m]
     a_new[m:, m:] = qi
     a_new -= col @ solved[:, :len(a)]
-    if g is None:
-        return a_new, None, 0.0
     g_new = np.concatenate([g[:m], np.zeros(k)]) - col @ solved[:, -1]
     return a_new, g_new, float(g[m:] @ solved[:, -1])
 
@@ -317,52 +255,67 @@ def walk(normal: Normal, covariance: np.ndarray, broken: np.ndarray,
         inverse = np.argsort(order)
         return x[np.ix_(inverse, inverse)] if x.ndim == 2 else x[inverse]
 
-    def symmetric(x):
-        return 0.5 * (x + x.T)
-
-    yy, gy, taken = _eliminate(ordered(normal.yy), ordered(normal.gy), qi, m)
-    if normal.zy is normal.yy:  # no instrument yet: one system
-        yy, gy = symmetric(back(yy)), back(gy)
-        return Normal(yy, gy, yy, yy, gy, normal.rr - taken)
-    zy, gz, _ = _eliminate(ordered(normal.zy), ordered(normal.gz), qi, m)
-    zz = _eliminate(ordered(normal.zz), None, qi, m)[0]
-    return Normal(back(zy), back(gz), symmetric(back(zz)), symmetric(back(yy)), back(gy),
-                  normal.rr - taken)
+    a, g, taken = _eliminate(ordered(normal.a), ordered(normal.g), qi, m)
+    a = back(a)
+    return Normal(0.5 * (a + a.T), back(g), normal.rr - taken)
 
 
-# ---------------------------------------------------------------- the reference momentum
-# The constant H of the reference source, seen by each block through its offset
-# (Block.momentum_offset) with the noise of its mean row, walks between blocks: a Kalman
-# filter in information form (Lambda, eta) over the blocks predicts it at a block from the
-# others (forward and backward, the block itself left out), which makes the instruments.
+# ------------------------------------------------- the errors-in-variables bias
+# Noise dY in a block's mean regressor adds E[dY^T M dY] to the information about theta,
+# M = n W - n W P n W from eliminating the momenta H: P is the smoothed covariance of the
+# block's H in the H-only model (a random walk seen through the rows with weights n W),
+# which depends on the weights and the walks, not on the data. Subtracting it
+# (bias-compensated least squares) removes the bias; the plain sum of dY^T n W dY
+# over-corrects by the part the elimination of H has already taken.
 
-def chain_start() -> tuple[np.ndarray, np.ndarray]:
-    """No information about H."""
-    return np.zeros((6, 6)), np.zeros(6)
+def h_start(layout: Layout) -> np.ndarray:
+    """No information about the H."""
+    return np.zeros((layout.rows, layout.rows))
 
 
-def chain_walk(info: tuple, walk_covariance: np.ndarray, broken: bool) -> tuple:
-    """The information about H after a walk step (a break forgets it)."""
-    lam, eta = info
-    if broken:
-        return chain_start()
-    if not walk_covariance.any():
+def h_walk(info: np.ndarray, covariance: np.ndarray, broken: np.ndarray) -> np.ndarray:
+    """The information about the H (R, R) after each takes its walk step (S, 6, 6); a broken
+    source's H is forgotten."""
+    info = info.copy()
+    for source in np.flatnonzero(broken):
+        part = slice(6 * source, 6 * source + 6)
+        info[part, :] = 0.0
+        info[:, part] = 0.0
+    if not covariance.any():
         return info
-    gain = np.linalg.inv(_EYE6 + lam @ walk_covariance)
-    lam = gain @ lam
-    return 0.5 * (lam + lam.T), gain @ eta
+    q = np.zeros_like(info)
+    for source, cov in enumerate(covariance):
+        q[6 * source:6 * source + 6, 6 * source:6 * source + 6] = cov
+    out = info @ np.linalg.inv(np.eye(len(info)) + q @ info)
+    return 0.5 * (out + out.T)
 
 
-def chain_see(info: tuple, offset: np.ndarray, covariance: np.ndarray) -> tuple:
-    """The information about H after a block's offset, seen with noise `covariance`."""
-    lam, eta = info
-    seen = np.linalg.inv(covariance)
-    return lam + seen, eta + seen @ offset
+def h_see(info: np.ndarray, block: Block) -> np.ndarray:
+    """The information about the H after the block's rows."""
+    return info + block.n * block.weight
 
 
-def chain_mean(info: tuple) -> np.ndarray | None:
-    """The estimate of H, or None without information in every direction."""
-    lam, eta = info
-    if np.linalg.eigvalsh(lam)[0] <= 1e-12 * max(np.trace(lam), 1e-300):
-        return None
-    return np.linalg.solve(lam, eta)
+def theta_bias(block: Block, smoothed: np.ndarray, layout: Layout) -> np.ndarray:
+    """(10, 10) E[dY^T M dY] of the block, P = `smoothed`, M folded over the sources (they
+    share Y; their rows, the design's identity on theta')."""
+    w = block.n * block.weight
+    m = w - w @ smoothed @ w
+    s = layout.s
+    folded = m.reshape(s, 6, s, 6).sum(axis=(0, 2))
+    out = np.einsum('ij,ipjq->pq', folded, block.noise.reshape(6, N_THETA, 6, N_THETA))
+    return 0.5 * (out + out.T)
+
+
+def smooth_biases(blocks, prior: np.ndarray, layout: Layout) -> np.ndarray:
+    """Every block's `bias` from its smoothed H covariance (a two-filter smoother of the
+    H-only model over `blocks`, `prior` the information before the first); returns the
+    forward information after the last."""
+    forward, info = [], prior
+    for block in blocks:
+        info = h_see(h_walk(info, block.walk, block.broken), block)
+        forward.append(info)
+    after = h_start(layout)  # about H_k from the blocks after k
+    for block, before in zip(reversed(blocks), reversed(forward), strict=True):
+        block.bias = theta_bias(block, np.linalg.inv(before + after), layout)  # n W > 0 in it
+        after = h_walk(h_see(after, block), block.walk, block.broken)
+    return info

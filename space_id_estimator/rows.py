@@ -53,8 +53,6 @@ class RowBatch:
 
     stamp: np.ndarray  # (n,)
     regressor: np.ndarray  # (n, 6, 10) Y_n, about c0, world axes
-    dual: np.ndarray  # (n, 6, 6) the target's dual action matrix (placement about c0)
-    twist: np.ndarray  # (n, 6) the target's measured body twist
     basis: np.ndarray  # (n, 12, 6, 10): dY / d(navigation noise component)
     sigma: np.ndarray  # (n, 12) navigation noise: pose (position, attitude), twist
     impulse: np.ndarray  # (n, S, 6) K_a,n
@@ -280,7 +278,9 @@ class JointEffortSource(_Integrator):
         arm's generalised momentum, C^T v and the world Jacobian of the gripper at it. Where
         the arm is singular the contact wrench cannot be resolved: the chain breaks."""
         jacobian = jacobian.copy()
-        singular = np.linalg.svd(jacobian, compute_uv=False)[:, -1] < MIN_SINGULAR
+        # the smallest singular value, from the eigenvalues of J^T J (cheaper than an SVD)
+        gram = np.transpose(jacobian, (0, 2, 1)) @ jacobian
+        singular = np.linalg.eigvalsh(gram)[:, 0] < MIN_SINGULAR**2
         jacobian[singular] = np.eye(6)  # (a stand-in: those periods are breaks)
         inverse_t = shift @ np.linalg.inv(np.transpose(jacobian, (0, 2, 1)))
         maps = np.concatenate([np.zeros((len(times), 6, 3)), -inverse_t @ mass_rows], axis=2)
@@ -439,7 +439,7 @@ class RowBuilder:
         v = np.hstack([b[:, _TWIST], values[:, 6:12]])
         return q, v
 
-    def _dynamics(self, q: np.ndarray, v: np.ndarray) -> dict:
+    def dynamics(self, q: np.ndarray, v: np.ndarray) -> dict:
         """What the sources need of pinocchio at each robot state."""
         model, data = self.model, self.data
         arm, joint = self.robot.arm_v_index, self.robot.last_body_joint
@@ -487,7 +487,7 @@ class RowBuilder:
                     np.vstack([self._base_tail[1], base[1]]))
         self._base_tail = (base[0][-1], base[1][-1])
         q, v = self._robot_states(joints, base)
-        dyn = self._dynamics(q, v)
+        dyn = self.dynamics(q, v)
         # the robot's momentum about c0 at the joint samples, and how its noise enters
         shift = np.tile(np.eye(6), (len(q), 1, 1))
         shift[:, 3:, :3] = np.array([pin.skew(c - self.c0) for c in dyn['com']])
@@ -523,7 +523,7 @@ class RowBuilder:
         self.row_stamp = end
         duals = dual_actions(navigation[:, :3] - self.c0, navigation[:, 3:7])
         twists = navigation[:, 7:13]
-        return RowBatch(stamps, momentum_regressors(duals, twists), duals, twists,
+        return RowBatch(stamps, momentum_regressors(duals, twists),
                         noise_bases(duals, twists),
                         navigation[:, 13:25], np.stack(impulses, 1), np.stack(rests, 1),
                         np.stack(walks, 1), np.stack(broken, 1),

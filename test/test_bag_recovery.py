@@ -115,7 +115,7 @@ def test_a_bag_without_a_needed_topic_is_refused_naming_it(bags):
     bag = bags['tmp'] / 'no_target'
     _copy(bags['kept'], bag, drop={'/target/odom', '/sim/markers', '/estimator/markers',
                                    '/diagnostics', '/robot_description'})
-    with pytest.raises(BagError, match=r"missing topics \['/target/odom'\]"):
+    with pytest.raises(BagError, match=r"needs \['/target/odom'\], missing from the bag"):
         estimate_bag(bag)
     result = _estimate_cli(bag)
     assert result.returncode == 2 and '/target/odom' in result.stderr

@@ -9,6 +9,8 @@ import pytest
 from streams import record_measurements
 
 from space_id_bringup.closed_loop import estimator_config, run_closed_loop
+from space_id_bringup.experiments.identification import SOURCE_SETS, Fanout
+from space_id_bringup.reports import estimate_report
 from space_id_common.measurements import Measurement
 from space_id_common.noise import HARSH, NOMINAL
 from space_id_common.parameters import theta_of
@@ -21,6 +23,7 @@ from space_id_estimator.estimator import (
     is_converged,
     preset_config,
 )
+from space_id_estimator.passes import TwoPassEstimator
 from space_id_estimator.regressor import momentum_regressor
 from space_id_sim.sensors import _perturb_attitude
 
@@ -66,19 +69,25 @@ def test_projection_returns_a_physical_body_and_keeps_physical_ones():
 @pytest.mark.parametrize('name', ['paper_cube', 'target_b', 'target_c'])
 @pytest.mark.parametrize('rows', ['all', 'contact_only'])
 def test_noise_free_estimate_meets_the_bounds(repo_root, name, rows):
+    """Exact without noise: each row source alone and both fused, every estimate physical."""
     scenario = replace(load_scenario(repo_root / f'config/scenarios/{name}.yaml'),
                        noise='none')
     scenario = replace(scenario, estimator=replace(scenario.estimator, rows=rows))
     robot = load_robot_model()
-    result = run_closed_loop(scenario, robot,
-                             estimator=MomentumEstimator(robot, estimator_config(scenario)),
-                             progress=False)
-    errors, estimate = result.estimate['errors'], result.estimate['estimate']
-    assert errors['mass_rel'] <= 5e-4
-    assert errors['com_m'] <= 5e-4
-    assert errors['inertia_rel_fro'] <= 2e-3
-    assert estimate['physical'] and estimate['converged']
-    assert np.all(result.estimates['physical'])
+    members = {name: MomentumEstimator(robot, estimator_config(replace(
+        scenario, estimator=replace(scenario.estimator, sources=sources))))
+        for name, sources in SOURCE_SETS.items()}
+    fanout = Fanout(members)
+    result = run_closed_loop(scenario, robot, estimator=fanout, progress=False)
+    truth = result.truth
+    for source, estimator in members.items():
+        estimate = estimator.solve()
+        errors = estimate_report(estimate, truth)['errors']
+        assert errors['mass_rel'] <= 5e-4, source
+        assert errors['com_m'] <= 5e-4, source
+        assert errors['inertia_rel_fro'] <= 2e-3, source
+        assert estimate.physical and estimate.converged, source
+        assert fanout.all_physical[source], source
 
 
 # -------------------------------------------------------------- open-loop noise studies
@@ -264,3 +273,50 @@ def test_closed_loop_estimate_lies_within_its_reported_band(repo_root):
         assert np.all(result.estimates['physical'])
         assert result.estimate['errors']['mass_rel'] < 0.005
     assert np.mean(inside) >= 0.9
+
+
+def test_a_second_pass_is_exact_without_noise_and_refuses_a_non_physical_point(clean_stream):
+    """The two-pass estimate weighs every row at the first pass's estimate: without noise
+    it is the truth, as the first pass is; a point that is no rigid body is refused."""
+    robot, samples, theta, _ = clean_stream
+    two = TwoPassEstimator(robot, EstimatorConfig())
+    for m, in_contact in samples:
+        two.ingest(m, in_contact)
+    first, second = two.solve(), two.final()
+    for estimate in (first, second):
+        np.testing.assert_allclose(estimate.theta, theta, rtol=2e-3, atol=2e-3 * theta[0])
+    assert second.samples == first.samples == len(samples)
+    with pytest.raises(ValueError, match='hold_weights'):
+        MomentumEstimator(robot, EstimatorConfig()).hold_weights(-theta)
+
+
+@pytest.mark.slow
+def test_a_second_pass_weighted_at_the_first_beats_early_weights_under_harsh_noise(
+        clean_stream):
+    """Harsh relative-navigation noise (open loop, 6 seeds): the first seconds of rows are
+    weighted live with poor early estimates; weighted again at the first pass's estimate,
+    the inertia error over the seeds is clearly smaller."""
+    robot, samples, theta, truth = clean_stream
+    live, offline = [], []
+    for seed in range(6):
+        noisy = _noisy(samples, HARSH, 300 + seed)
+        two = TwoPassEstimator(robot, EstimatorConfig(wrench_sigma=(HARSH.base_force,
+                                                                    HARSH.base_torque)))
+        for m, in_contact in noisy:
+            two.ingest(m, in_contact)
+        for out, estimate in ((live, two.solve()), (offline, two.final())):
+            out.append(estimate_report(estimate, truth)['errors']['inertia_rel_fro'])
+    rms_live, rms_offline = (float(np.sqrt(np.mean(np.square(x)))) for x in (live, offline))
+    print(f'inertia RMS: live {rms_live:.4f}, two passes {rms_offline:.4f}')
+    assert rms_offline <= 0.8 * rms_live  # measured: 0.56 live, 0.26 in two passes
+
+
+@pytest.mark.parametrize(('overrides', 'key'), [
+    ({'sources': ('base_wrench', 'gyro')}, 'sources'),
+    ({'wrench_sigma': (-0.5, 0.5)}, 'wrench_sigma'),
+    ({'effort_sigma': (0.2,) * 5 + (-0.08,)}, 'effort_sigma'),
+    ({'state_sigma': (0.0,) * 14 + (float('nan'),)}, 'state_sigma'),
+])
+def test_a_bad_configuration_is_refused_naming_the_key(overrides, key):
+    with pytest.raises(ValueError, match=f'^{key}: '):
+        EstimatorConfig(**overrides).check()

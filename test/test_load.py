@@ -28,7 +28,7 @@ from space_id_bringup.graph import Graph, private_environment, random_domain
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_common.timebase import split
-from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator
+from space_id_estimator.estimator import MomentumEstimator, preset_config
 from space_id_ros import contract
 from space_id_ros.assembly import MeasurementAssembler
 from space_id_ros.conversions import measurement_messages
@@ -137,7 +137,7 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
     seen = [d for d in diagnostics if d]
     assert any(d['overloaded'] == 'True' for d in seen)
     # not corrupted: the core on the same samples gives the same estimate
-    core = MomentumEstimator(robot, EstimatorConfig(wrench_sigma=(0.5, 0.5)))
+    core = MomentumEstimator(robot, preset_config('nominal'))  # the node's configuration
     assembler = MeasurementAssembler(robot.joint_names, 5_000_000, core.ingest,
                                      on_wrench=core.ingest_wrench)
     msgs = {t: k() for t, k in kinds.items()}

@@ -200,9 +200,10 @@ def test_divergence_and_the_end_of_the_run_stop_the_stepper():
 
 def test_the_real_simulator_holds_and_brakes_through_the_stepper(repo_root):
     """The same policy on the simulator itself: a held command is the last one answered,
-    and the brake opposes the true joint rates within the URDF's torque limits."""
+    and the brake opposes the true joint rates within the URDF's torque limits (noise
+    `none`: no actuation error, what acts is what was commanded)."""
     scenario = replace(load_scenario(repo_root / 'config/scenarios/paper_cube.yaml'),
-                       duration=1.0)
+                       duration=1.0, noise='none')
     sim = Simulator(scenario, load_robot_model())
     clock = FakeClock()
     stepper = Lockstep(sim, StepPolicy(command_timeout=0.01, hold_timeout=0.02), clock)

@@ -267,6 +267,12 @@ BAD = [
     pytest.param(_with(noise=['nominal']), 'noise', "['nominal']", id='noise-list'),
     pytest.param(_with(noise=None), 'noise', 'None', id='noise-null'),
     pytest.param(_with(estimator__rows='some'), 'estimator.rows', "'some'", id='rows-unknown'),
+    pytest.param(_with(estimator__sources=['base_wrench', 'gyro']), 'estimator.sources',
+                 "['base_wrench', 'gyro']", id='source-unknown'),
+    pytest.param(_with(estimator__sources=[]), 'estimator.sources', '[]', id='sources-empty'),
+    pytest.param(_with(estimator__sources=['joint_effort', 'joint_effort']),
+                 'estimator.sources', "['joint_effort', 'joint_effort']",
+                 id='source-twice'),
     pytest.param(_with(estimator__rows={'all': 1}), 'estimator.rows', "{'all': 1}",
                  id='rows-mapping'),
     # contact / controller ranges
@@ -485,6 +491,14 @@ def test_cli_validate_refuses_real_process(text, key, tmp_path, repo_root):
     assert lines[0].startswith('space-id: error:')
     assert key in lines[0]
     assert result.stdout == ''
+
+
+def test_cli_run_refuses_an_unknown_source_in_one_line(repo_root):
+    result = _space_id('run', 'target_a', '--sources', 'base_wrench,gyro', '--duration', '1',
+                       cwd=repo_root)
+    assert result.returncode == 2 and 'Traceback' not in result.stderr
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and 'sources' in lines[0] and 'gyro' in lines[0], result.stderr
 
 
 def test_cli_validate_accepts_shipped_scenario(repo_root):

@@ -25,7 +25,8 @@ DISTINCT = NoisePreset(
     'distinct', joint_position=1e-5, joint_velocity=2e-4, base_position=3e-4,
     base_attitude=4e-5, base_linear_velocity=5e-5, base_angular_velocity=6e-5,
     base_force=0.7, base_torque=0.3, target_position=1.5e-3, target_attitude=2.5e-3,
-    target_linear_velocity=3.5e-3, target_angular_velocity=4.5e-3, wrench_scale_bias=0.5)
+    target_linear_velocity=3.5e-3, target_angular_velocity=4.5e-3, joint_effort=0.11,
+    wrist_effort=0.06, wrench_scale_bias=0.5, effort_scale_bias=0.3)
 PRESETS = {preset.name: preset for preset in (NOMINAL, HARSH, DISTINCT)}
 
 
@@ -126,6 +127,7 @@ def test_each_noisy_channel_has_its_preset_standard_deviation(state, draws, pres
     preset, draws = PRESETS[preset_name], draws[preset_name]
     q, v = state['q'], state['v']
     scale = 1.0 + preset.wrench_scale_bias
+    effort_scale = 1.0 + preset.effort_scale_bias
     channels = [
         ('joint_position', slice(None), q[state['arm_q_index']], preset.joint_position),
         ('joint_velocity', slice(None), v[state['arm_v_index']], preset.joint_velocity),
@@ -137,6 +139,10 @@ def test_each_noisy_channel_has_its_preset_standard_deviation(state, draws, pres
         ('target_position', slice(None), state['q_target'][:3], preset.target_position),
         ('target_twist', slice(0, 3), state['v_target'][:3], preset.target_linear_velocity),
         ('target_twist', slice(3, 6), state['v_target'][3:], preset.target_angular_velocity),
+        ('joint_effort', slice(0, 3), effort_scale * state['arm_torque'][:3],
+         preset.joint_effort),
+        ('joint_effort', slice(3, 6), effort_scale * state['arm_torque'][3:],
+         preset.wrist_effort),
     ]
     for name, part, truth, sigma in channels:
         error = _stack(draws, name)[:, part] - truth
@@ -149,9 +155,6 @@ def test_each_noisy_channel_has_its_preset_standard_deviation(state, draws, pres
         correlation = np.corrcoef(error.T)
         off = correlation[~np.eye(len(correlation), dtype=bool)]
         assert np.abs(off).max() < 0.08, name
-    # the effort is what was applied, not measured
-    np.testing.assert_array_equal(_stack(draws, 'joint_effort'),
-                                  np.tile(state['arm_torque'], (DRAWS, 1)))
 
 
 @pytest.mark.parametrize('preset_name', PRESETS)

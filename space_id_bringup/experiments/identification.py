@@ -29,6 +29,9 @@ TARGETS = ('target_a', 'target_b', 'target_c')
 NOISES = ('none', 'nominal', 'harsh')
 SOURCE_SETS = {'base_wrench': ('base_wrench',), 'joint_effort': ('joint_effort',),
                'fused': ('base_wrench', 'joint_effort')}
+# the fused rows estimated offline in two passes (passes.py): the set it shares rows with
+TWO_PASS = {'fused_two_pass': 'fused'}
+ESTIMATES = (*SOURCE_SETS, *TWO_PASS)
 
 
 class Fanout:
@@ -81,6 +84,7 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
     from space_id_control.kinematics import ArmLimitError
     from space_id_estimator.bound import InformationBound
     from space_id_estimator.estimator import MomentumEstimator, estimator_config
+    from space_id_estimator.passes import TwoPassEstimator
 
     scenario = with_overrides(load_scenario(scenario_path(target)), noise=noise, seed=seed,
                               duration=duration)
@@ -91,7 +95,11 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
     robot = load_robot_model()
     configs = {name: estimator_config(replace(scenario, estimator=replace(
         scenario.estimator, sources=SOURCE_SETS[name]))) for name in source_sets}
-    estimators = Fanout({name: MomentumEstimator(robot, c) for name, c in configs.items()})
+    members = {name: MomentumEstimator(robot, c) for name, c in configs.items()}
+    for name, rows_of in TWO_PASS.items():
+        if rows_of in configs:
+            members[name] = TwoPassEstimator(robot, configs[rows_of])
+    estimators = Fanout(members)
     bounds = (Fanout({name: InformationBound(robot, c, truth.theta)
                       for name, c in configs.items()}) if with_bound else None)
     case = {'target': target, 'noise': noise, 'seed': seed, 'rows': scenario.estimator.rows}
@@ -102,8 +110,10 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
         return {**case, 'failed': str(exc)}
     sources = {}
     for name, estimator in estimators.members.items():
-        bound = bounds.members[name].bounds() if bounds is not None else None
-        sources[name] = {**_summary(estimator.solve(), truth, bound),
+        rows_of = TWO_PASS.get(name, name)
+        bound = bounds.members[rows_of].bounds() if bounds is not None else None
+        estimate = estimator.final() if name in TWO_PASS else estimator.solve()
+        sources[name] = {**_summary(estimate, truth, bound),
                          'all_physical': estimators.all_physical[name]}
     return {**case, 'failed': None, 'contact': result.contact, 'sources': sources,
             'history': result.estimates, 'history_source': next(iter(source_sets)),
@@ -173,7 +183,7 @@ def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = 
         summary[target] = {'runs': len(done),
                            'failed': sum(1 for r in results
                                          if r['target'] == target and r['failed'])}
-        for name in SOURCE_SETS:
+        for name in ESTIMATES:
             runs = [r['sources'][name] for r in done if name in r['sources']
                     and r['sources'][name].get('errors')]
             if not runs:
@@ -237,7 +247,7 @@ def format_calibration(report: dict) -> str:
     lines = [f"calibration: {report['seeds']} seeds per target, {report['noise']} noise"]
     for target, s in report['summary'].items():
         lines.append(f"\n{target}: {s['runs']} runs ({s['failed']} stopped)")
-        for name in SOURCE_SETS:
+        for name in ESTIMATES:
             if name not in s:
                 continue
             c = s[name]

@@ -1,0 +1,55 @@
+"""Two passes over a recorded run: the offline estimate.
+
+Live, the rows of the first seconds are weighted with estimates that are still poor and
+leave the re-weighted window with those weights. Offline the whole run is at hand: the
+second pass weighs every row, from the first, at the first pass's final estimate
+(`MomentumEstimator.hold_weights`). Memory grows with the run (every sample is kept), so
+this is for bags and experiments, not for the node.
+"""
+
+import numpy as np
+
+from space_id_common.measurements import Measurement
+from space_id_common.robot import RobotModel
+from space_id_estimator.estimator import Estimate, EstimatorConfig, MomentumEstimator
+
+
+class TwoPassEstimator:
+    """The live estimator, and every sample kept for a second pass (`final`)."""
+
+    def __init__(self, robot: RobotModel, config: EstimatorConfig) -> None:
+        self.robot = robot
+        self.config = config
+        self.live = MomentumEstimator(robot, config)
+        self._calls: list[tuple] = []
+
+    @property
+    def samples(self) -> int:
+        return self.live.samples
+
+    def ingest(self, m: Measurement, in_contact: bool = True) -> None:
+        self.live.ingest(m, in_contact)  # raises (and keeps nothing) on a refused sample
+        self._calls.append((True, m, in_contact))
+
+    def ingest_wrench(self, stamp: float, base_position: np.ndarray | None,
+                      base_orientation: np.ndarray | None, base_wrench: np.ndarray) -> None:
+        self.live.ingest_wrench(stamp, base_position, base_orientation, base_wrench)
+        self._calls.append((False, stamp, base_position, base_orientation, base_wrench))
+
+    def solve(self) -> Estimate | None:
+        """The live (first-pass) estimate."""
+        return self.live.solve()
+
+    def final(self) -> Estimate | None:
+        """The second pass's estimate (the first's when it has none to weigh with)."""
+        first = self.live.solve()
+        if first is None or not first.physical:
+            return first
+        second = MomentumEstimator(self.robot, self.config)
+        second.hold_weights(first.theta)
+        for call in self._calls:
+            if call[0]:
+                second.ingest(call[1], call[2])
+            else:
+                second.ingest_wrench(*call[1:])
+        return second.solve()
