@@ -236,7 +236,8 @@ def bench_table() -> str | None:
          f"≥ {c['target']:g}"],
         ['lockstep graph (4 processes), real-time factor', f"{g['real_time_factor']:.2f}",
          f"≥ {g['target']:g}"],
-        ['estimator ingest', f"{e['samples_per_s']:,.0f} samples/s", '≥ 20,000'],
+        ['estimator ingest, both row sources', f"{e['samples_per_s']:,.0f} samples/s",
+         '≥ 20,000'],
         ['estimator solve', f"{e['solve_ms']:.1f} ms", '≤ 50 ms'],
     ]
     return _table(['benchmark', 'measured', 'target'], rows, command_of('bench'))

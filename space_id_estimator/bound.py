@@ -21,6 +21,7 @@ from space_id_estimator.information import (
     block_information,
     row_covariance,
     walk,
+    walk_step,
 )
 from space_id_estimator.rows import RowBuilder
 
@@ -77,7 +78,7 @@ class InformationBound:
                                  self._state_sigma, self._floor, np.zeros((lay.s, 6, 6)),
                                  self._floor, lay)
             weight = np.linalg.inv(cov)
-            self.normal = walk(self.normal, walk_cov, broken, lay) + \
+            self.normal = walk(self.normal, walk_step(walk_cov, broken, lay), lay) + \
                 block_information(block, 0.5 * (weight + weight.T), lay)
 
     def _flush(self) -> None:

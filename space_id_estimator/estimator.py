@@ -55,6 +55,7 @@ from space_id_estimator.information import (
     smooth_biases,
     theta_bias,
     walk,
+    walk_step,
 )
 from space_id_estimator.rows import SOURCES, RowBatch, RowBuilder
 
@@ -426,6 +427,7 @@ class MomentumEstimator:
         rows.walk, rows.broken = walk, broken
 
     def _close_block(self, block: Block) -> None:
+        block.step = walk_step(block.walk, block.broken, self.layout)
         self._weigh(block, self._theta_weights)
         self._h = h_see(h_walk(self._h, block.walk, block.broken), block)
         block.bias = theta_bias(block, np.linalg.inv(self._h), self.layout)  # n W > 0 in it
@@ -474,7 +476,7 @@ class MomentumEstimator:
 
     def _step(self, acc: Normal, block: Block) -> Normal:
         """`acc` walked to the block and the block's rows added (its cached weight)."""
-        return walk(acc, block.walk, block.broken, self.layout) + block.contribution
+        return walk(acc, block.step, self.layout) + block.contribution
 
     def _fold_oldest(self) -> None:
         """The oldest window block becomes final with the weight and bias it has (those of

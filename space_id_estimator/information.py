@@ -103,7 +103,7 @@ class Block:
     weighting needs."""
 
     __slots__ = ('n', 'mean', 'noise', 'basis', 'sigma', 'state_map', 'start', 'end', 'walk',
-                 'broken', 'in_contact', 'weight', 'contribution', 'bias')
+                 'broken', 'step', 'in_contact', 'weight', 'contribution', 'bias')
 
     def __init__(self, layout: Layout, rows) -> None:
         self.n = n = len(rows)
@@ -118,6 +118,7 @@ class Block:
         # the walks of its rows: from the end of the last block to the end of this one
         self.walk = rows.walk.sum(axis=0)
         self.broken = rows.broken[0].copy()  # before this block
+        self.step = None  # its `walk_step`, made by the estimator
         self.in_contact = bool(rows.in_contact.all())
         # set by the estimator: the row weight, the block's Normal with it, and the
         # errors-in-variables bias that Normal carries (`theta_bias`)
@@ -219,10 +220,10 @@ def _eliminate(a: np.ndarray, g: np.ndarray, qi: np.ndarray,
     return a_new, g_new, float(g[m:] @ solved[:, -1])
 
 
-def walk(normal: Normal, covariance: np.ndarray, broken: np.ndarray,
-         layout: Layout) -> Normal:
-    """Every H takes a random-walk step (S, 6, 6 covariance; a broken source's H starts
-    afresh, one with a zero covariance stays) and the old ones are marginalised."""
+def walk_step(covariance: np.ndarray, broken: np.ndarray, layout: Layout) -> tuple | None:
+    """What a walk step of every H takes (S, 6, 6 covariance; a broken source's H starts
+    afresh, one with a zero covariance stays): (the moving sources, the information of
+    their step), or None when no H moves. Made once per block, used at every re-weighting."""
     moving, q_inv = [], []
     for source in range(layout.s):
         if broken[source]:
@@ -232,15 +233,23 @@ def walk(normal: Normal, covariance: np.ndarray, broken: np.ndarray,
             moving.append(source)
             q_inv.append(np.linalg.inv(covariance[source] + 1e-18 * _EYE6))
     if not moving:
-        return normal
+        return None
     k = 6 * len(moving)
     qi = np.zeros((k, k))
     for i, inv in enumerate(q_inv):
         qi[6 * i:6 * i + 6, 6 * i:6 * i + 6] = inv
-    everything = len(moving) == layout.s
+    return tuple(moving), qi
+
+
+def walk(normal: Normal, step: tuple | None, layout: Layout) -> Normal:
+    """Every H takes its random-walk step (`walk_step`) and the old ones are marginalised."""
+    if step is None:
+        return normal
+    moving, qi = step
+    k = len(qi)
     order = None
-    if not everything:  # put the moving H last, as when all move
-        old, keep = layout.walk_index(tuple(moving))
+    if len(moving) < layout.s:  # put the moving H last, as when all move
+        old, keep = layout.walk_index(moving)
         order = np.concatenate([keep, old])
     m = layout.n - k  # what stays: the static unknowns and any H that does not move
 
