@@ -72,7 +72,12 @@ def test_ten_percent_of_the_messages_lost(stream):
     complete = int(np.sum(~lost.any(axis=1)))
     assert assembler.accepted == complete  # about 66 % of the stamps keep all four
     assert assembler.partial > 0  # stamps that lost only the target still give the impulse
-    _assert_nominal(estimate, truth)
+    # a third of the stamps incomplete costs information (every bridged wrench widens the
+    # walk: the mass sigma is about 0.9 % here, 0.2 % with every message); what is left is
+    # reported honestly: every parameter within its own 3 sigma, mass and CoM near
+    assert np.all(np.abs(_z(estimate, truth)) <= 3.0)
+    assert abs(estimate.mass - truth.mass) / truth.mass <= 0.01
+    assert np.linalg.norm(estimate.com - truth.com) <= 0.01
     _, _, full = _estimate(scenario, robot, groups, lambda k, topic: True)
     # the loss costs precision, not accuracy: within the combined deviations of the two
     diff = np.abs(estimate.parameters - full.parameters)
