@@ -5,7 +5,7 @@ import json
 import sys
 from pathlib import Path
 
-from space_id_bringup.reports import estimate_report, results_table
+from space_id_bringup.reports import efficiency, estimate_report, results_table
 from space_id_common.exit_codes import ExitCode, describe
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import Scenario, ScenarioError, load_scenario, with_overrides
@@ -15,6 +15,11 @@ from space_id_sim.simulator import DivergenceError
 
 class CliError(Exception):
     """A user-facing failure: one line on stderr and a non-zero exit, no traceback."""
+
+
+def _sources(text: str | None) -> list[str] | None:
+    """A comma-separated list of row sources (checked where it is used)."""
+    return None if text is None else [s.strip() for s in text.split(',') if s.strip()]
 
 
 def _load(path: str) -> Scenario:
@@ -57,23 +62,34 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from space_id_bringup.closed_loop import estimator_config, run_closed_loop
     from space_id_bringup.plots import plot_estimates, plot_runs
+    from space_id_common.measurements import TargetTruth
     from space_id_common.robot import load_robot_model
+    from space_id_estimator.bound import InformationBound
     from space_id_estimator.estimator import MomentumEstimator
 
     scenario = with_overrides(_load(args.scenario), noise=args.noise, seed=args.seed,
-                              duration=args.duration)
+                              duration=args.duration, sources=_sources(args.sources))
     robot = load_robot_model()
     _start(args.scenario, scenario, robot)
-    estimator = MomentumEstimator(robot, estimator_config(scenario))
-    result = run_closed_loop(scenario, robot, estimator=estimator, progress=not args.json)
-    report = {'scenario': scenario.name, **result.estimate, 'contact': result.contact,
-              'controller': result.controller, 'timing': result.timing}
+    config = estimator_config(scenario)
+    estimator = MomentumEstimator(robot, config)
+    spec = scenario.target
+    truth = TargetTruth(spec.mass, spec.com, spec.inertia)
+    bound = InformationBound(robot, config, truth.theta)
+    result = run_closed_loop(scenario, robot, estimator=estimator, progress=not args.json,
+                             bound=bound)
+    floor = bound.bounds()
+    report = {'scenario': scenario.name, 'sources': list(config.sources), **result.estimate,
+              'bound': floor, 'efficiency': efficiency(result.estimate['errors'], floor),
+              'contact': result.contact, 'controller': result.controller,
+              'timing': result.timing}
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         report['plots'] = plot_runs(out, {scenario.name: result.history})
         report['plots'].append(str(plot_estimates(out / 'estimate.png', result.estimates,
-                                                  result.truth, scenario.name)))
+                                                  result.truth, scenario.name,
+                                                  bound=floor)))
         (out / 'results.json').write_text(json.dumps(report, indent=2) + '\n')
     if args.json:
         print(json.dumps(report))
@@ -107,13 +123,14 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     from space_id_bringup.offline import BagError, estimate_bag
 
     try:
-        result = estimate_bag(args.bag, noise=args.noise)
+        result = estimate_bag(args.bag, noise=args.noise, sources=_sources(args.sources),
+                              passes=args.passes)
     except BagError as exc:
         raise CliError(str(exc)) from None
     if result.note:
         print(f'space-id: bag {args.bag}: {result.note}', file=sys.stderr)
     report = {'bag': str(args.bag), 'samples': result.samples, 'noise': result.noise,
-              'recovered': result.note or None,
+              'passes': args.passes, 'recovered': result.note or None,
               'rejected': result.rejected,
               **estimate_report(result.estimate, result.truth)}
     if args.json:
@@ -145,7 +162,8 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         return ExitCode.OK
     if args.seeds < 1:
         raise CliError(f'--seeds: must be >= 1 (got {args.seeds})')
-    report = identification.run_calibration(out, args.seeds, args.duration, args.jobs)
+    report = identification.run_calibration(out, args.seeds, args.duration, args.jobs,
+                                            noise=args.noise or 'nominal')
     print(json.dumps(report) if args.json else identification.format_calibration(report))
     return ExitCode.OK
 
@@ -170,6 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--noise', help="override the scenario's noise preset")
     run.add_argument('--seed', type=int, help="override the scenario's seed")
     run.add_argument('--duration', type=float, help="override the scenario's duration, s")
+    run.add_argument('--sources', help="override the estimator's row sources, "
+                     'comma-separated: base_wrench, joint_effort')
     run.set_defaults(func=_cmd_run)
 
     demo = sub.add_parser('demo', help='the node graph as separate processes over DDS, '
@@ -188,6 +208,11 @@ def build_parser() -> argparse.ArgumentParser:
     estimate.add_argument('bag', help='bag folder')
     estimate.add_argument('--noise', help='noise preset of the base wrench (default: the '
                           'one the sim recorded in its diagnostics)')
+    estimate.add_argument('--sources', default='base_wrench',
+                          help='row sources, comma-separated: base_wrench, joint_effort')
+    estimate.add_argument('--passes', type=int, choices=(1, 2), default=1,
+                          help="2: a second pass weighs every row at the first pass's "
+                          'estimate (keeps every sample in memory)')
     estimate.add_argument('--json', action='store_true', help='print one JSON object')
     estimate.set_defaults(func=_cmd_estimate)
 
@@ -200,6 +225,8 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument('--seeds', type=int, default=20,
                             help='calibration: seeds per target (default 20)')
     experiment.add_argument('--jobs', type=int, help='worker processes (default: CPU count)')
+    experiment.add_argument('--noise', choices=['none', 'nominal', 'harsh'],
+                            help='calibration: the noise preset (default nominal)')
     experiment.add_argument('--rows', choices=['all', 'contact_only'], default='all',
                             help='targets: row selection of the estimator')
     experiment.set_defaults(func=_cmd_experiment)

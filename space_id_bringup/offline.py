@@ -15,7 +15,8 @@ from space_id_common.measurements import TargetTruth
 from space_id_common.noise import PRESETS
 from space_id_common.robot import load_robot_model
 from space_id_common.timebase import to_ns
-from space_id_estimator.estimator import Estimate, EstimatorConfig, MomentumEstimator
+from space_id_estimator.estimator import Estimate, MomentumEstimator, preset_config
+from space_id_estimator.passes import TwoPassEstimator
 from space_id_ros import contract
 from space_id_ros.assembly import MeasurementAssembler
 from space_id_ros.conversions import inertia_from_message
@@ -58,11 +59,13 @@ class _BagEstimator:
     """The estimator, created once the noise preset is known (the measurements that come
     before the sim's first diagnostics wait for it)."""
 
-    def __init__(self, bag: Path, noise: str | None, control_dt: float,
-                 every: float | None) -> None:
+    def __init__(self, bag: Path, noise: str | None, sources: tuple[str, ...],
+                 control_dt: float, every: float | None, passes: int = 1) -> None:
         self.robot = load_robot_model()
         self.bag, self.noise, self.control_dt, self.every = bag, noise, control_dt, every
-        self.estimator: MomentumEstimator | None = None
+        self.sources = sources
+        self.passes = passes
+        self.estimator: MomentumEstimator | TwoPassEstimator | None = None
         self.assembler: MeasurementAssembler | None = None
         self.waiting: list[tuple[str, object]] = []
         self.history: list = []
@@ -75,9 +78,9 @@ class _BagEstimator:
         if noise not in PRESETS:
             raise BagError(f'noise preset {noise!r} unknown (one of {sorted(PRESETS)})')
         self.noise = noise
-        preset = PRESETS[noise]
-        self.estimator = MomentumEstimator(self.robot, EstimatorConfig(
-            wrench_sigma=(preset.base_force, preset.base_torque)))
+        config = preset_config(noise, self.sources)
+        self.estimator = MomentumEstimator(self.robot, config) if self.passes == 1 else \
+            TwoPassEstimator(self.robot, config)
         self.assembler = MeasurementAssembler(self.robot.joint_names, to_ns(self.control_dt),
                                               self._ingest,
                                               on_wrench=self.estimator.ingest_wrench)
@@ -107,10 +110,19 @@ class _BagEstimator:
 
 
 def estimate_bag(path: str | Path, noise: str | None = None, control_dt: float = 0.005,
-                 every: float | None = None) -> BagEstimate:
+                 every: float | None = None,
+                 sources: tuple[str, ...] = ('base_wrench',), passes: int = 1) -> BagEstimate:
     """Run the estimator over the bag, reading it once (recovering what a cut one still
-    holds); `noise` defaults to the preset the sim reported in its diagnostics."""
+    holds); `noise` defaults to the preset the sim reported in its diagnostics; `sources`
+    are the estimator's row sources; `passes` 2: the second pass weighted at the first's
+    estimate (passes.py)."""
+    if passes not in (1, 2):
+        raise BagError(f'passes: must be 1 or 2 (got {passes!r})')
     path = Path(path)
+    try:
+        sources = preset_config('none', tuple(sources)).sources
+    except ValueError as exc:
+        raise BagError(str(exc)) from None
     try:
         reader = BagReader(path)
     except BagReadError as exc:
@@ -118,12 +130,18 @@ def estimate_bag(path: str | Path, noise: str | None = None, control_dt: float =
     with reader:
         namespace = _namespace_of(reader.topics)
         names = {contract.resolve(namespace, t): t for t in contract.MEASUREMENT_TOPICS}
+        for source in sources:
+            needed = [contract.resolve(namespace, t) for t in contract.SOURCE_TOPICS[source]]
+            lacking = [t for t in needed if t not in reader.topics]
+            if lacking:
+                raise BagError(f'{path}: sources: {source} needs {lacking}, missing from the '
+                               'bag' + (f' ({reader.note})' if reader.note else ''))
         missing = [t for t in names if t not in reader.topics]
         if missing:
             raise BagError(f'{path}: missing topics {missing}'
                            + (f' ({reader.note})' if reader.note else ''))
         truth_topic = contract.resolve(namespace, contract.TARGET_TRUTH)
-        run = _BagEstimator(path, noise, control_dt, every)
+        run = _BagEstimator(path, noise, sources, control_dt, every, passes)
         if noise is not None:
             run.set_noise(noise)
         truth = sim_status = None
@@ -144,5 +162,6 @@ def estimate_bag(path: str | Path, noise: str | None = None, control_dt: float =
         assembler, estimator = run.assembler, run.estimator
         assembler.flush()
         rejected = {**assembler.rejected, **assembler.sync.rejected}
-        return BagEstimate(estimator.solve(), estimator.samples, rejected, truth, run.noise,
+        final = estimator.solve() if passes == 1 else estimator.final()
+        return BagEstimate(final, estimator.samples, rejected, truth, run.noise,
                            namespace, run.history, reader.note, sim_status)
