@@ -31,7 +31,10 @@ estimator:
   ros__parameters:
     use_sim_time: true
     rows: all
-    noise: nominal           # preset whose base-wrench sigma is assumed
+    sources: [base_wrench]   # base_wrench, joint_effort, or both (fused)
+    noise: nominal           # preset whose sensor sigmas are assumed
+    wrench_sigma: [-1.0]     # [force N, torque N m] per sample; [-1.0]: the preset's
+    effort_sigma: [-1.0]     # six joint-effort sigmas, N m; [-1.0]: the preset's
     control_dt: 0.005
     block: 0.5
     publish_period: 1.0

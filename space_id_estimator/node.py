@@ -65,7 +65,11 @@ def estimate_json(estimate: Estimate | None, samples: int, last_stamp_ns: int | 
                     'inertia': estimate.inertia_about_com.tolist(),
                     'theta': estimate.theta.tolist(), 'std': estimate.std.tolist(),
                     'condition': estimate.condition, 'converged': estimate.converged,
-                    'physical': estimate.physical, 'chi2_dof': estimate.chi2_dof})
+                    'physical': estimate.physical, 'chi2_dof': estimate.chi2_dof,
+                    # the floor of the rows' information at this estimate, and the sensor
+                    # scales (measured = acting / scale) when they are estimated
+                    'bound': {k: v for k, v in estimate.bound.items() if k != 'std'},
+                    'scale': estimate.scale.tolist(), 'scale_std': estimate.scale_std.tolist()})
     return json.dumps(out)
 
 
@@ -175,9 +179,14 @@ class EstimatorNode(Node):
                   'numerical_failures': self.numerical_failures,
                   **self.stream.counters()}
         if estimate is not None:
+            bound = estimate.bound
             values.update({'condition': estimate.condition, 'converged': estimate.converged,
                            'physical': estimate.physical, 'chi2_dof': estimate.chi2_dof,
-                           'mass': estimate.mass, 'mass_std': float(estimate.std[0])})
+                           'mass': estimate.mass, 'mass_std': float(estimate.std[0]),
+                           'bound_mass_rel': bound['mass_rel'], 'bound_com_m': bound['com_m'],
+                           'bound_inertia_rel': bound['inertia_rel_fro']})
+            for source, scale in zip(e.config.sources, estimate.scale, strict=False):
+                values[f'scale_{source}'] = float(scale)
         converged = estimate is not None and estimate.converged
         level = OK if converged and not self.stream.input.overloaded else WARN
         message = 'converged' if converged else 'not converged'

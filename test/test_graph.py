@@ -137,6 +137,12 @@ def test_player_feeds_a_live_estimator_the_same_estimate(recorded):
     assert answer['samples'] == report['live_samples']
     theta, live = np.asarray(answer['theta']), np.asarray(report['estimate']['theta'])
     assert np.max(np.abs(theta - live)) / np.max(np.abs(live)) <= 1e-9
+    # the answer carries the floor of its own information: finite, positive, and below the
+    # reported one-sigma of the mass (the bound is the information before any widening)
+    bound = answer['bound']
+    assert set(bound) == {'mass_rel', 'com_m', 'inertia_rel_fro'}
+    assert all(np.isfinite(v) and v > 0 for v in bound.values())
+    assert bound['mass_rel'] <= answer['std'][0] / answer['mass'] * (1 + 1e-9)
 
 
 def _sim_diagnostics(side: SideNode, store: list) -> None:

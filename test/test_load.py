@@ -136,6 +136,8 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
     assert max(rss) - rss[0] < 30 * 1024, rss
     seen = [d for d in diagnostics if d]
     assert any(d['overloaded'] == 'True' for d in seen)
+    # with an estimate, the diagnostics carry the floor of its information
+    assert any(float(d.get('bound_mass_rel', 'nan')) > 0 for d in seen)
     # not corrupted: the core on the same samples gives the same estimate
     core = MomentumEstimator(robot, preset_config('nominal'))  # the node's configuration
     assembler = MeasurementAssembler(robot.joint_names, 5_000_000, core.ingest,
