@@ -39,8 +39,6 @@ class Layout:
         self.rows = 6 * n_sources
         # per-row feature columns: [Y (10), K_a (S), L_a (S)]
         self.p = N_THETA + 2 * n_sources
-        self.theta = slice(0, N_THETA)
-        self.h = slice(self.n_static, self.n)
         # per source: feature columns -> static unknowns (the design), and -> the right
         # hand side
         self.design = np.zeros((n_sources, self.p, self.n_static))
@@ -102,8 +100,8 @@ class Block:
     row, the second moments of the navigation noise in that mean's regressor, and what
     weighting needs."""
 
-    __slots__ = ('n', 'mean', 'noise', 'basis', 'sigma', 'state_map', 'start', 'end', 'walk',
-                 'broken', 'step', 'in_contact', 'weight', 'contribution', 'bias')
+    __slots__ = ('n', 'mean', 'noise', 'basis', 'sigma', 'state_map', 'end', 'walk', 'broken',
+                 'step', 'weight', 'contribution', 'bias')
 
     def __init__(self, layout: Layout, rows) -> None:
         self.n = n = len(rows)
@@ -114,12 +112,11 @@ class Block:
         self.basis = rows.basis[0]  # at the block's first row (for the weight)
         self.sigma = rows.sigma[0]
         self.state_map = rows.state_map[0]
-        self.start, self.end = float(rows.stamp[0]), float(rows.stamp[-1])
+        self.end = float(rows.stamp[-1])
         # the walks of its rows: from the end of the last block to the end of this one
         self.walk = rows.walk.sum(axis=0)
         self.broken = rows.broken[0].copy()  # before this block
         self.step = None  # its `walk_step`, made by the estimator
-        self.in_contact = bool(rows.in_contact.all())
         # set by the estimator: the row weight, the block's Normal with it, and the
         # errors-in-variables bias that Normal carries (`theta_bias`)
         self.weight: np.ndarray | None = None

@@ -19,12 +19,6 @@ _SPIN = np.zeros((3, 6, 6))
 _SPIN[:, :3, :3] = _SPIN[:, 3:, 3:] = _SKEW
 
 
-def momentum_regressor(placement: pin.SE3, body_twist: np.ndarray) -> np.ndarray:
-    """(6, 10) regressor of the target momentum about the frame `placement` is given in."""
-    body = pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(body_twist))
-    return placement.toDualActionMatrix() @ body
-
-
 def dual_actions(positions: np.ndarray, quaternions: np.ndarray) -> np.ndarray:
     """(n, 6, 6) pinocchio's dual action matrices of n placements [p, x y z w]."""
     placements = np.hstack([positions, quaternions])
@@ -54,7 +48,3 @@ def noise_bases(duals: np.ndarray, body_twists: np.ndarray) -> np.ndarray:
     out[:, 6:] = duals @ _UNIT_TWISTS[None]
     return out
 
-
-def noise_basis(placement: pin.SE3, body_twist: np.ndarray) -> np.ndarray:
-    """(12, 6, 10) noise basis of one sample (see noise_bases)."""
-    return noise_bases(placement.toDualActionMatrix()[None], np.asarray(body_twist)[None])[0]

@@ -24,7 +24,7 @@ from space_id_estimator.estimator import (
     preset_config,
 )
 from space_id_estimator.passes import TwoPassEstimator
-from space_id_estimator.regressor import momentum_regressor
+from space_id_estimator.regressor import dual_actions, momentum_regressors
 from space_id_sim.sensors import _perturb_attitude
 
 WRENCH = (NOMINAL.base_force, NOMINAL.base_torque)
@@ -37,8 +37,11 @@ def test_regressor_gives_the_target_momentum_about_the_frame_origin():
     placement = pin.SE3(pin.exp3(np.array([0.3, -0.2, 0.1])), np.array([4.0, 0.5, -0.3]))
     twist = np.array([-0.08, 0.01, 0.02, 0.1, -0.05, 0.08])
     expected = placement.act(inertia * pin.Motion(twist)).vector
-    np.testing.assert_allclose(momentum_regressor(placement, twist)
-                               @ inertia.toDynamicParameters(), expected, rtol=1e-12)
+    quaternion = pin.Quaternion(placement.rotation).coeffs()  # x y z w
+    dual = dual_actions(placement.translation[None], quaternion[None])
+    regressor = momentum_regressors(dual, twist[None])[0]
+    np.testing.assert_allclose(regressor @ inertia.toDynamicParameters(), expected,
+                               rtol=1e-12)
 
 
 def test_converged_asks_for_the_mass_and_the_principal_inertias_about_the_com():
