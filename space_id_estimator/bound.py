@@ -23,7 +23,7 @@ from space_id_estimator.information import (
     walk,
     walk_step,
 )
-from space_id_estimator.rows import RowBuilder
+from space_id_estimator.rows import RowBuilder, carry_left_out
 
 BATCH = 0.5  # s of navigation samples turned into rows at a time
 
@@ -64,21 +64,19 @@ class InformationBound:
     def _add(self, rows) -> None:
         """Every row its own block, weighted exactly at theta, every H walking per row."""
         lay = self.layout
-        for i in range(len(rows)):
-            walk_cov = rows.walk[i] + self._pending_walk
-            broken = rows.broken[i] | self._pending_broken
-            if self.config.rows == 'contact_only' and not rows.in_contact[i]:
-                self._pending_walk, self._pending_broken = walk_cov, broken
-                continue
-            self._pending_walk = np.zeros_like(self._pending_walk)
-            self._pending_broken = np.zeros_like(self._pending_broken)
+        keep = np.ones(len(rows), bool)
+        if self.config.rows == 'contact_only':
+            keep = rows.in_contact
+            self._pending_walk, self._pending_broken = carry_left_out(
+                rows, keep, self._pending_walk, self._pending_broken)
+        for i in np.flatnonzero(keep):
             row = rows.part(slice(i, i + 1))
             block = Block(lay, row)
             cov = row_covariance(row.basis[0], row.sigma[0], self.theta, row.state_map[0],
                                  self._state_sigma, self._floor, np.zeros((lay.s, 6, 6)),
                                  self._floor, lay)
             weight = np.linalg.inv(cov)
-            self.normal = walk(self.normal, walk_step(walk_cov, broken, lay), lay) + \
+            self.normal = walk(self.normal, walk_step(row.walk[0], row.broken[0], lay), lay) + \
                 block_information(block, 0.5 * (weight + weight.T), lay)
 
     def _flush(self) -> None:

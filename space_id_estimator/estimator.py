@@ -48,16 +48,15 @@ from space_id_estimator.information import (
     Layout,
     Normal,
     block_information,
-    h_see,
     h_start,
-    h_walk,
+    h_step,
     row_covariance,
     smooth_biases,
     theta_bias,
     walk,
     walk_step,
 )
-from space_id_estimator.rows import SOURCES, RowBatch, RowBuilder
+from space_id_estimator.rows import SOURCES, RowBatch, RowBuilder, carry_left_out
 
 ROW_SELECTIONS = ('all', 'contact_only')
 SNAPSHOT_VERSION = 3
@@ -388,7 +387,8 @@ class MomentumEstimator:
         keep = np.ones(len(rows), bool)
         if self.config.rows == 'contact_only':
             keep = rows.in_contact
-            self._carry_left_out(rows, keep)
+            self._pending_walk, self._pending_broken = carry_left_out(
+                rows, keep, self._pending_walk, self._pending_broken)
         self.gaps += int(rows.broken[keep].any(axis=1).sum())
         index = np.flatnonzero(keep)
         momentum = (rows.impulse + rows.rest)[:, 0]  # of the first source: the target's
@@ -411,25 +411,10 @@ class MomentumEstimator:
             self.rows += stop - start
             start = stop
 
-    def _carry_left_out(self, rows: RowBatch, keep: np.ndarray) -> None:
-        """The walk (and a break) of a row left out go to the next row kept."""
-        walk, broken = rows.walk.copy(), rows.broken.copy()
-        carry_walk, carry_broken = self._pending_walk, self._pending_broken
-        for i in range(len(rows)):
-            walk[i] += carry_walk
-            broken[i] |= carry_broken
-            if keep[i]:
-                carry_walk = np.zeros_like(carry_walk)
-                carry_broken = np.zeros_like(carry_broken)
-            else:
-                carry_walk, carry_broken = walk[i].copy(), broken[i].copy()
-        self._pending_walk, self._pending_broken = carry_walk, carry_broken
-        rows.walk, rows.broken = walk, broken
-
     def _close_block(self, block: Block) -> None:
         block.step = walk_step(block.walk, block.broken, self.layout)
         self._weigh(block, self._theta_weights)
-        self._h = h_see(h_walk(self._h, block.walk, block.broken), block)
+        self._h = h_step(self._h, block)
         block.bias = theta_bias(block, np.linalg.inv(self._h), self.layout)  # n W > 0 in it
         self.total = self._step(self.total, block)
         self.window.append(block)
@@ -483,7 +468,7 @@ class MomentumEstimator:
         the latest re-linearisation)."""
         block = self.window.popleft()
         self.prefix = self._step(self.prefix, block)
-        self._h_prefix = h_see(h_walk(self._h_prefix, block.walk, block.broken), block)
+        self._h_prefix = h_step(self._h_prefix, block)
         self._bias_prefix = self._bias_prefix + block.bias
         self._cache = None
 

@@ -296,9 +296,9 @@ def h_walk(info: np.ndarray, covariance: np.ndarray, broken: np.ndarray) -> np.n
     return 0.5 * (out + out.T)
 
 
-def h_see(info: np.ndarray, block: Block) -> np.ndarray:
-    """The information about the H after the block's rows."""
-    return info + block.n * block.weight
+def h_step(info: np.ndarray, block: Block) -> np.ndarray:
+    """The information about the H after the block's walk and then its rows."""
+    return h_walk(info, block.walk, block.broken) + block.n * block.weight
 
 
 def theta_bias(block: Block, smoothed: np.ndarray, layout: Layout) -> np.ndarray:
@@ -318,10 +318,10 @@ def smooth_biases(blocks, prior: np.ndarray, layout: Layout) -> np.ndarray:
     forward information after the last."""
     forward, info = [], prior
     for block in blocks:
-        info = h_see(h_walk(info, block.walk, block.broken), block)
+        info = h_step(info, block)
         forward.append(info)
     after = h_start(layout)  # about H_k from the blocks after k
     for block, before in zip(reversed(blocks), reversed(forward), strict=True):
         block.bias = theta_bias(block, np.linalg.inv(before + after), layout)  # n W > 0 in it
-        after = h_walk(h_see(after, block), block.walk, block.broken)
+        after = h_walk(after + block.n * block.weight, block.walk, block.broken)
     return info

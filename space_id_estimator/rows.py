@@ -72,6 +72,23 @@ class RowBatch:
         return RowBatch(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
 
 
+def carry_left_out(rows: RowBatch, keep: np.ndarray, walk: np.ndarray,
+                   broken: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The walk (and a break) of each row left out go to the next row kept (rows.walk and
+    rows.broken are replaced); `walk`, `broken`: what earlier batches left pending. Returns
+    what is pending after this one."""
+    walks, breaks = rows.walk.copy(), rows.broken.copy()
+    for i in range(len(rows)):
+        walks[i] += walk
+        breaks[i] |= broken
+        if keep[i]:
+            walk, broken = np.zeros_like(walk), np.zeros_like(broken)
+        else:
+            walk, broken = walks[i].copy(), breaks[i].copy()
+    rows.walk, rows.broken = walks, breaks
+    return walk, broken
+
+
 class _Stream:
     """Time-ordered samples of one sensor, waiting to be integrated."""
 
