@@ -73,8 +73,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _start(args.scenario, scenario, robot)
     config = estimator_config(scenario)
     estimator = MomentumEstimator(robot, config)
-    spec = scenario.target
-    truth = TargetTruth(spec.mass, spec.com, spec.inertia)
+    truth = TargetTruth.of(scenario.target)
     bound = InformationBound(robot, config, truth.theta)
     result = run_closed_loop(scenario, robot, estimator=estimator, progress=not args.json,
                              bound=bound)

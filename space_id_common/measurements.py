@@ -72,6 +72,12 @@ class TargetTruth:
     com: np.ndarray  # target frame
     inertia: np.ndarray  # about the CoM, target axes
 
+    @classmethod
+    def of(cls, target) -> 'TargetTruth':
+        """The truth of a scenario's target (its `mass`, `com`, `inertia`), copied."""
+        return cls(float(target.mass), np.array(target.com, float),
+                   np.array(target.inertia, float))
+
     @property
     def parameters(self) -> np.ndarray:
         """The physical parameters [m, c, I_c] (parameters.py's order)."""

@@ -80,7 +80,7 @@ class Simulator:
         self.max_penetration = max_penetration
         self.robot = robot or load_robot_model()
         spec = scenario.target
-        self.truth = TargetTruth(spec.mass, spec.com.copy(), spec.inertia.copy())
+        self.truth = TargetTruth.of(spec)
         c = scenario.contact
         self.world = World(
             self.robot,

@@ -47,13 +47,11 @@ class Fanout:
             member.ingest(m, in_contact)
 
     def solve(self):
-        first = None
-        for name, member in self.members.items():
-            estimate = member.solve()
+        estimates = {name: member.solve() for name, member in self.members.items()}
+        for name, estimate in estimates.items():
             if estimate is not None and not estimate.physical:
                 self.all_physical[name] = False
-            first = estimate if first is None and name == next(iter(self.members)) else first
-        return first
+        return next(iter(estimates.values()))
 
 
 def _summary(estimate, truth, bound: dict | None) -> dict:
@@ -90,8 +88,7 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
                               duration=duration)
     if rows is not None:
         scenario = replace(scenario, estimator=replace(scenario.estimator, rows=rows))
-    spec = scenario.target
-    truth = TargetTruth(spec.mass, spec.com, spec.inertia)
+    truth = TargetTruth.of(scenario.target)
     robot = load_robot_model()
     configs = {name: estimator_config(replace(scenario, estimator=replace(
         scenario.estimator, sources=SOURCE_SETS[name]))) for name in source_sets}
