@@ -26,6 +26,9 @@ contact_controller:
     diagnostics_period: 1.0
     wait_for_command_readers: 1  # sim (2 with a recorder) before the first command
     start_timeout: 60.0
+    identification_period: 1.0   # simulated s between the estimator's reports (its
+                                 # publish_period); release_when_identified waits for each
+    identification_timeout: 5.0  # wall s a measurement waits for a report; 0: no wait
 
 estimator:
   ros__parameters:
@@ -36,6 +39,7 @@ estimator:
     wrench_sigma: [-1.0]     # [force N, torque N m] per sample; [-1.0]: the preset's
     effort_sigma: [-1.0]     # six joint-effort sigmas, N m; [-1.0]: the preset's
     control_dt: 0.005
+    accuracy: [0.0]          # 3 sigma asked for [mass rel, CoM m, inertia rel]; [0.0]: none
     block: 0.5
     publish_period: 1.0
 

@@ -35,6 +35,8 @@ MEASUREMENTS: dict[str, list[str]] = {
     'calibration': [*SPACE_ID, 'experiment', 'calibration', '--json'],
     'calibration_harsh': [*SPACE_ID, 'experiment', 'calibration', '--noise', 'harsh',
                           '--json'],
+    'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
+    'excitation': [*SPACE_ID, 'experiment', 'excitation', '--seeds', '10', '--json'],
     'accuracy': [sys.executable, 'benchmarks/accuracy.py', '--json'],
     'bench': [sys.executable, 'benchmarks/run_all.py', '--json'],
 }
@@ -88,15 +90,17 @@ def contact_table() -> str | None:
         if r is None:
             return None
         c, k = r['contact'], r['controller']
-        rows.append([s, n, c['impacts'], c['separations_after_last_impact'],
+        rows.append([s, n, r['ending']['ending'], c['impacts'],
+                     c['separations_after_last_impact'],
                      _mm(c['max_distance_after_contact'], 3),
                      f"{_mm(k['max_base_position_error'])} mm / "
                      f"{k['max_base_attitude_error_deg']:.3f}°",
+                     f"{k['max_base_displacement']:.2f} m",
                      f"{k['max_base_force']:.0f} N / {k['max_base_torque']:.0f} N m",
-                     k['saturations']])
-    header = ['scenario', 'noise', 'impacts', 'separations after the last impact',
-              'max distance after contact [mm]', 'base position / attitude error',
-              'peak base force / torque', 'saturations']
+                     f"{k['min_manipulability']:.2f}", k['saturations']])
+    header = ['scenario', 'noise', 'ending', 'impacts', 'separations after the last impact',
+              'max distance after contact [mm]', 'base tracking error (position / attitude)',
+              'base moved', 'peak base force / torque', 'min manipulability', 'saturations']
     sources = 'space-id run SCENARIO --noise NOISE --json'
     return _table(header, rows, sources)
 
@@ -207,6 +211,62 @@ def _calibration_errors_table(name: str) -> str | None:
                   command_of(name))
 
 
+def envelope_table() -> str | None:
+    r = load('envelope')
+    if r is None:
+        return None
+    rows = []
+    for c in r['cases']:
+        e, b, k = c['errors'] or {}, c['bound'] or {}, c['contact']
+        size = ' × '.join(f'{x:.2f}' for x in c['size'])
+        rows.append([c['name'], f"{c['mass']:.0f}", size, f"{c['speed']:.3f}",
+                     f"{c['spin']:.3f}", c['ending']['ending'], f"{c['sim_s']:.1f}",
+                     k['impacts'], k['separations_after_settle'], f"{c['time_in_contact']:.1f}",
+                     f"{c['controller']['min_manipulability']:.2f}",
+                     _with_bound(e['mass_rel'], b.get('mass_rel'), '%') if e else '–',
+                     _with_bound(e['com_m'], b.get('com_m'), 'mm') if e else '–',
+                     _with_bound(e['inertia_rel_fro'], b.get('inertia_rel_fro'), '%')
+                     if e else '–'])
+    s = r['summary']
+    endings = ', '.join(f'{v} {k}' for k, v in s['endings'].items())
+    return (f"{s['runs']} targets: {endings}; at most {s['max_impacts']} impacts; "
+            f"{s['separations_after_settle']} separations after settling.\n\n"
+            + _table(['target', 'kg', 'box [m]', 'drift [m/s]', 'spin [rad/s]', 'ending',
+                      'ended at [s]', 'impacts', 'separations after settling',
+                      'in contact [s]', 'min manipulability', 'mass [%] (bound)',
+                      'CoM [mm] (bound)', 'inertia [%] (bound)'], rows,
+                     command_of('envelope')))
+
+
+def excitation_table() -> str | None:
+    r = load('excitation')
+    if r is None:
+        return None
+    rows = []
+    for target, s in r['summary'].items():
+        for label in ('without', 'with'):
+            e = s[label]
+            for name in ('base_wrench', 'fused'):
+                g = e[name]
+                if g is None:
+                    continue
+                rows.append([target, label, name, e['max_impacts'],
+                             e['separations_after_settle'],
+                             _with_bound(g['errors_mass_rel'], g['bound_mass_rel'], '%'),
+                             _with_bound(g['errors_com_m'], g['bound_com_m'], 'mm'),
+                             _with_bound(g['errors_inertia_rel_fro'],
+                                         g['bound_inertia_rel_fro'], '%')])
+        for name in ('base_wrench', 'fused'):
+            ratio = s.get(f'{name}_bound_ratio')
+            if ratio:
+                rows.append([target, 'bound without / with', name, '', '',
+                             f"{ratio['mass_rel']:.2f}×", f"{ratio['com_m']:.2f}×",
+                             f"{ratio['inertia_rel_fro']:.2f}×"])
+    return _table(['target', 'manoeuvre', 'rows', 'most impacts',
+                   'separations after settling', 'mass [%] (bound)', 'CoM [mm] (bound)',
+                   'inertia [%] (bound)'], rows, command_of('excitation'))
+
+
 def accuracy_table() -> str | None:
     r = load('accuracy')
     if r is None:
@@ -253,6 +313,8 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'calibration_errors': lambda: _calibration_errors_table('calibration'),
     'calibration_harsh': lambda: _calibration_table('calibration_harsh'),
     'calibration_harsh_errors': lambda: _calibration_errors_table('calibration_harsh'),
+    'envelope': envelope_table,
+    'excitation': excitation_table,
     'accuracy': accuracy_table,
     'bench': bench_table,
 }

@@ -26,6 +26,10 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('noise', default_value='nominal',
                               description="the scenario's noise preset (estimator's wrench "
                               'sigma)'),
+        DeclareLaunchArgument('accuracy', default_value='[0.0]',
+                              description="the scenario's estimator.accuracy [mass rel, CoM "
+                              'm, inertia rel], reported on target/identification; [0.0]: '
+                              'none'),
         DeclareLaunchArgument('bag', default_value='', description='bag folder to create'),
         DeclareLaunchArgument('storage', default_value='mcap', description='mcap | sqlite3'),
         DeclareLaunchArgument('mode', default_value='lockstep',
@@ -39,7 +43,8 @@ def generate_launch_description() -> LaunchDescription:
                                             'wait_for_command_readers': 2}]),
         Node(package='space_id', executable='estimator_node', name='estimator',
              namespace=namespace,
-             parameters=[params, sim_time, {'noise': LaunchConfiguration('noise')}]),
+             parameters=[params, sim_time, {'noise': LaunchConfiguration('noise'),
+                                            'accuracy': LaunchConfiguration('accuracy')}]),
         Node(package='space_id', executable='bag_recorder_node', name='bag_recorder',
              namespace=namespace,
              parameters=[params, sim_time, {'output': LaunchConfiguration('bag'),

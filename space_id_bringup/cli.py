@@ -81,7 +81,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     report = {'scenario': scenario.name, 'sources': list(config.sources), **result.estimate,
               'bound': floor, 'efficiency': efficiency(result.estimate['errors'], floor),
               'contact': result.contact, 'controller': result.controller,
-              'timing': result.timing}
+              'timing': result.timing, 'ending': result.ending}
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -94,6 +94,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(json.dumps(report))
     else:
         print(results_table(report))
+    if result.ending['ending'] == 'stopped':  # the workspace guard: a failure
+        print(f"space-id: run stopped: {result.ending['reason']}", file=sys.stderr)
+        return ExitCode.WORKSPACE
     return ExitCode.OK
 
 
@@ -153,6 +156,14 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         report = stiffness.run_stiffness(out, duration=args.duration, progress=not args.json)
         print(json.dumps(report) if args.json else stiffness.format_table(report))
         return ExitCode.OK
+    if args.name == 'envelope':
+        from space_id_bringup.experiments import envelope
+
+        if args.n < 1:
+            raise CliError(f'--n: must be >= 1 (got {args.n})')
+        report = envelope.run_envelope(out, args.n, args.seed, args.jobs, args.duration)
+        print(json.dumps(report) if args.json else envelope.format_envelope(report))
+        return ExitCode.OK
     from space_id_bringup.experiments import identification
 
     if args.name == 'targets':
@@ -161,6 +172,10 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         return ExitCode.OK
     if args.seeds < 1:
         raise CliError(f'--seeds: must be >= 1 (got {args.seeds})')
+    if args.name == 'excitation':
+        report = identification.run_excitation(args.seeds, args.duration, args.jobs)
+        print(json.dumps(report) if args.json else identification.format_excitation(report))
+        return ExitCode.OK
     report = identification.run_calibration(out, args.seeds, args.duration, args.jobs,
                                             noise=args.noise or 'nominal')
     print(json.dumps(report) if args.json else identification.format_calibration(report))
@@ -217,12 +232,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     experiment = sub.add_parser('experiment', help='reproduce a paper experiment')
     experiment.add_argument('name', choices=['two-ball', 'stiffness', 'targets',
-                                             'calibration'])
+                                             'calibration', 'envelope', 'excitation'])
     experiment.add_argument('--out', help='folder for plots (PNG)')
     experiment.add_argument('--json', action='store_true', help='print one JSON object')
     experiment.add_argument('--duration', type=float, help='simulated seconds per case')
     experiment.add_argument('--seeds', type=int, default=20,
-                            help='calibration: seeds per target (default 20)')
+                            help='calibration, excitation: seeds per target (default 20)')
+    experiment.add_argument('--n', type=int, default=30,
+                            help='envelope: generated targets (default 30)')
+    experiment.add_argument('--seed', type=int, default=1,
+                            help='envelope: seed of the target generator (default 1)')
     experiment.add_argument('--jobs', type=int, help='worker processes (default: CPU count)')
     experiment.add_argument('--noise', choices=['none', 'nominal', 'harsh'],
                             help='calibration: the noise preset (default nominal)')

@@ -16,7 +16,8 @@ from space_id_common.measurements import TargetTruth
 from space_id_common.robot import RobotModel, load_robot_model
 from space_id_common.scenario import Scenario
 from space_id_control.controller import ContactController, ControllerConfig, controller_config
-from space_id_estimator.estimator import estimator_config
+from space_id_control.kinematics import ArmLimitError
+from space_id_estimator.estimator import estimator_config, identification
 from space_id_sim.lockstep import Lockstep
 from space_id_sim.simulator import DivergenceError, Simulator
 
@@ -39,6 +40,7 @@ class History:
     base_torque: list = field(default_factory=list)
     base_position_error: list = field(default_factory=list)
     base_attitude_error: list = field(default_factory=list)  # rad
+    base_displacement: list = field(default_factory=list)  # m from the start pose
     phase: list = field(default_factory=list)
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -57,6 +59,9 @@ class LoopResult:
     # parameters and parameters_std (n, 10: mass, CoM, inertia about the CoM)
     estimates: dict | None = None
     truth: TargetTruth | None = None
+    # how the run ended: released (the controller let go: margins low, or identified),
+    # duration (the clock), stopped (the workspace guard: a failure); with the reason
+    ending: dict = field(default_factory=lambda: {'ending': 'duration', 'reason': ''})
 
 
 def _estimate_history(samples: list) -> dict:
@@ -68,7 +73,8 @@ def _estimate_history(samples: list) -> dict:
     return {key: np.array([sample[i] for sample in samples]) for i, key in enumerate(keys)}
 
 
-def _record(history: History, sim: Simulator, command, status, hold: pin.SE3) -> None:
+def _record(history: History, sim: Simulator, command, status, reference: pin.SE3,
+            start: pin.SE3) -> None:
     w = sim.world
     placement = w.target_placement()
     rotation = placement.rotation
@@ -84,10 +90,13 @@ def _record(history: History, sim: Simulator, command, status, hold: pin.SE3) ->
     history.base_force.append(command.base_wrench[:3].copy())
     history.base_torque.append(command.base_wrench[3:].copy())
     base = pin.XYZQUATToSE3(w.q[:7])
+    # tracking error against the base reference (which moves when the base follows)
     history.base_position_error.append(float(np.linalg.norm(base.translation
-                                                            - hold.translation)))
-    history.base_attitude_error.append(float(np.linalg.norm(pin.log3(hold.rotation.T
+                                                            - reference.translation)))
+    history.base_attitude_error.append(float(np.linalg.norm(pin.log3(reference.rotation.T
                                                                      @ base.rotation))))
+    history.base_displacement.append(float(np.linalg.norm(base.translation
+                                                          - start.translation)))
     history.phase.append(status.phase)
 
 
@@ -102,32 +111,41 @@ def _max_after(history: dict, first_contact: float | None) -> float | None:
 def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
                     config: ControllerConfig | None = None, estimator=None,
                     progress: bool = True, bound=None) -> LoopResult:
-    """Run the scenario to its end through the lockstep stepper the sim node uses; raises
-    ArmLimitError if the arm cannot follow, DivergenceError if the physics diverges.
-    `estimator` takes every measurement; `bound` (an InformationBound) the noise-free
-    measurement of the same instant, for the Cramér-Rao floor at the truth."""
+    """Run the scenario to its ending through the lockstep stepper the sim node uses: the
+    clock, the controller's release, or its workspace guard (`ending` says which); raises
+    DivergenceError if the physics diverges. `estimator` takes every measurement, and its
+    progress goes back to the controller (the release when identified); `bound` (an
+    InformationBound) takes the noise-free measurement of the same instant, for the
+    Cramér-Rao floor at the truth."""
     robot = robot or load_robot_model()
     sim = Simulator(scenario, robot)
     controller = ContactController(robot, config or controller_config(scenario),
                                    scenario.control_dt)
     history = History()
-    hold = pin.XYZQUATToSE3(sim.world.q[:7])
+    start_pose = pin.XYZQUATToSE3(sim.world.q[:7])
     bar = Progress(scenario.duration, scenario.name) if progress else None
     estimates = []
     next_estimate = ESTIMATE_PERIOD
 
     def on_step(command, _measurement) -> None:
-        _record(history, sim, command, controller.status, hold)
+        reference = controller.follower.reference
+        _record(history, sim, command, controller.status,
+                start_pose if reference is None else reference, start_pose)
         if bar:
             bar.update(sim.time, controller.status.phase)
 
     stepper = Lockstep(sim, on_step=on_step)
     stepper.start()
     start = time.perf_counter()
+    accuracy = scenario.estimator.accuracy
+    ending = {'ending': 'duration', 'reason': f'ran the {scenario.duration} s of the scenario'}
     try:
         while stepper.running:
             measurement = stepper.measurement
-            command = controller.update(measurement)
+            try:
+                command = controller.update(measurement)
+            except ArmLimitError as exc:  # the last guard: a failure, not an ending
+                command, ending = None, {'ending': 'stopped', 'reason': str(exc)}
             in_contact = controller.status.phase == 'maintain'
             if bound is not None:
                 bound.ingest(sim.measure_truth(), in_contact)
@@ -136,9 +154,16 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
                 if measurement.stamp >= next_estimate - 1e-9:
                     next_estimate += ESTIMATE_PERIOD
                     est = estimator.solve()
+                    reached = identification(est, accuracy)['reached']
+                    controller.report_identification(measurement.stamp, reached)
                     if est is not None:
                         estimates.append((est.stamp, est.theta, est.std, est.physical,
                                           est.converged, est.parameters, est.parameters_std))
+            if controller.status.ending == 'released':
+                ending = {'ending': 'released', 'reason': controller.status.release_reason}
+            if command is None or controller.status.ending:
+                stepper.end_at(sim.time_ns)  # nothing is sent for this step
+                break
             stepper.offer_command(command)
     finally:
         if bar:
@@ -152,7 +177,8 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
     contact = {
         'impacts': monitor.impacts,
         'separations': monitor.separations,
-        'separations_after_settle': monitor.separations_after_settle(),
+        'separations_after_settle': monitor.separations_after_settle(
+            controller.status.release_time),
         'separations_after_last_impact': (monitor.separations_after(monitor.impact_times[-1])
                                           if monitor.impact_times else 0),
         'min_distance': float(monitor.min_distance),
@@ -162,12 +188,19 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
         'in_contact_at_end': monitor.in_contact,
         'settle_time': monitor.settle_time,
     }
+    workspace = controller.workspace
     ctrl = {
         'phase': status.phase,
         'first_contact_time': status.first_contact_time,
+        'release_time': status.release_time,
+        'identified_at': status.identified_at,
+        'min_manipulability': workspace.min_manipulability,
+        'min_joint_margin': workspace.min_joint_margin,
+        'min_travel_left': workspace.min_travel_left,
         'saturations': status.saturations,
         'max_base_position_error': float(arrays['base_position_error'].max()),
         'max_base_attitude_error_deg': float(np.degrees(arrays['base_attitude_error'].max())),
+        'max_base_displacement': float(arrays['base_displacement'].max()),
         'max_base_force': float(np.linalg.norm(arrays['base_force'], axis=1).max()),
         'max_base_torque': float(np.linalg.norm(arrays['base_torque'], axis=1).max()),
     }
@@ -176,4 +209,4 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
                 else None)
     return LoopResult(scenario, arrays, contact, ctrl, timing, estimate,
                       _estimate_history(estimates) if estimator is not None else None,
-                      sim.truth)
+                      sim.truth, ending)

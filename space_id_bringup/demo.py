@@ -60,8 +60,12 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
             common = {'use_sim_time': True}
             graph.start('contact_controller', {**common, 'scenario': str(path),
                                                'wait_for_command_readers': 2}, namespace)
+            accuracy = scenario.estimator.accuracy
             graph.start('estimator', {**common, 'noise': scenario.noise,
-                                      'control_dt': scenario.control_dt}, namespace)
+                                      'control_dt': scenario.control_dt,
+                                      **({'accuracy': [accuracy.mass, accuracy.com,
+                                                       accuracy.inertia]} if accuracy else {})},
+                        namespace)
             graph.start('bag_recorder', {**common, 'output': str(bag), 'storage': storage},
                         namespace)
             graph.start('sim', {'scenario': str(path), 'mode': mode,
@@ -77,7 +81,9 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
             if bar:
                 bar.close()
                 bar = None
-            live = wait_for_samples(node, client, scenario.steps, graph, timeout=60.0)
+            # every measurement the sim published: to its last step (an early ending too)
+            steps = min(scenario.steps, round(sim_time[0] / scenario.control_dt) + 1)
+            live = wait_for_samples(node, client, steps, graph, timeout=60.0)
             wall = time.perf_counter() - start
             graph.expected_exit.add('bag_recorder')
             if graph.interrupt('bag_recorder') != 0:
@@ -99,8 +105,12 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
                           'separations_after_settle': int(status.get(
                               'separations_after_settle', 0)),
                           'min_distance': float(status.get('min_distance', 'nan'))},
-              'timing': {'sim_s': scenario.duration, 'wall_s': wall,
-                         'real_time_factor': scenario.duration / wall,
+              'ending': {'ending': status.get('ending', 'duration'),
+                         'reason': status.get('ending_reason', '')},
+              'timing': {'sim_s': float(status.get('sim_time', scenario.duration)),
+                         'wall_s': wall,
+                         'real_time_factor': float(status.get('sim_time', scenario.duration))
+                         / wall,
                          'deadline_misses': int(status.get('deadline_misses', 0))},
               'bag': str(bag), 'live_samples': live['samples'],
               'offline_samples': offline.samples,

@@ -4,7 +4,8 @@ estimator above all, consume it as they would the simulator.
 Messages go out as recorded (serialized bytes, no re-encoding) in log-time order, paced at
 `rate` times simulated time (0: as fast as the readers take them; measurements are
 reliable keep-all, so nothing is lost either way), under the names they were recorded
-with. /diagnostics and the commands are left out unless `topics` names them.
+with. /diagnostics, the commands, controller/ending and target/identification (what would
+steer a live graph) are left out unless `topics` names them.
 """
 
 import time
@@ -29,8 +30,8 @@ from space_id_ros.qos import profile
 PARAMS = (
     Param('bag', '', 'bag folder to play'),
     Param('rate', 1.0, 'times simulated time; 0: as fast as possible', low=0.0),
-    Param('topics', [''], 'topics to publish (as recorded); empty: all but diagnostics and '
-          'commands'),
+    Param('topics', [''], 'topics to publish (as recorded); empty: all but diagnostics, '
+          'commands, controller/ending and target/identification'),
     Param('wait_for_subscribers', 1, 'readers of every measurement topic to wait for',
           low=0),
     Param('start_delay', 0.5, 'wall seconds after discovery before the first message',
@@ -43,7 +44,10 @@ PARAMS = (
 FLOW_BATCH = 400  # messages between waits for acknowledgement at rate 0
 ACK_TIMEOUT = 120.0  # s a reader may take to acknowledge what was sent
 
-SKIPPED = (contract.DIAGNOSTICS, contract.JOINT_COMMAND, contract.WRENCH_COMMAND)
+# what would steer a live graph: the commands, the controller's ending and the estimator's
+# progress the controller releases on
+SKIPPED = (contract.DIAGNOSTICS, contract.JOINT_COMMAND, contract.WRENCH_COMMAND,
+           contract.CONTROLLER_ENDING, contract.IDENTIFICATION)
 
 
 def _skipped(name: str) -> bool:

@@ -64,6 +64,8 @@ def results_table(report: dict) -> str:
         rows += [(f'bound.{k}', v) for k, v in (report.get('bound') or {}).items()
                  if k != 'std']
         rows += [(f'efficiency.{k}', v) for k, v in (report.get('efficiency') or {}).items()]
+    if report.get('ending'):
+        rows.append(('ending', f"{report['ending']['ending']} ({report['ending']['reason']})"))
     for key in ('samples', 'noise', 'rejected', 'recovered'):
         if report.get(key) is not None:
             rows.append((key, report[key]))

@@ -21,7 +21,8 @@ def describe() -> list[tuple[int, str, str]]:
                          'differ)',
         ExitCode.BAD_INPUT: 'bad input (scenario, parameter, bag, command line), named in '
                             'one line',
-        ExitCode.WORKSPACE: 'the arm reached a joint limit or a singularity',
+        ExitCode.WORKSPACE: 'the arm reached a joint limit or a singularity (`ending: '
+                            'stopped`; a release is 0)',
         ExitCode.DIVERGED: 'the simulation diverged (non-finite state, deep penetration)',
         ExitCode.NO_PEER: 'a peer never came (no command from the controller, no reader)',
         ExitCode.INTERRUPTED: 'interrupted (Ctrl-C)',

@@ -55,19 +55,59 @@ class ContactSpec:
     slip_speed: float = 1.0e-3
 
 
+MANOEUVRES = ('sweep',)
+
+
+@dataclass(frozen=True)
+class ManoeuvreSpec:
+    """An identification manoeuvre during the maintained contact (docs/control.md): `sweep`
+    slides the tip over the touched face along a figure-eight, so the momentum the contact
+    takes out passes off the centre of mass (angular momentum for the inertia)."""
+
+    kind: str = 'sweep'
+    amplitude: float = 0.2  # m, half-width of the figure-eight on the face
+    period: float = 20.0  # s, of one figure-eight
+    start: float = 6.0  # s after the first contact (once its own exchange has settled)
+    cycles: float = 2.0  # figure-eights, then back at the touched point
+    ramp: float = 3.0  # s of smooth start and end
+
+
 @dataclass(frozen=True)
 class ControllerSpec:
     damping: float = 100.0
     stiffness: float = 0.0
     kp: float = 100.0
     kd: float = 20.0
-    preload: float = 1.0  # N, contact-keeping preload along the approach axis (0: the paper)
+    preload: float = 3.0  # N, contact-keeping preload along the approach axis (0: the paper)
+    follow_base: bool = True  # the base reference follows the pair (docs/control.md)
+    release_when_identified: bool = False  # release once estimator.accuracy is reached
+    release_manipulability: float = 0.3  # release below this share of the start's
+    release_joint_margin: float = 0.15  # rad: release when a joint comes this near its limit
+    release_travel: float = 0.3  # m: release when the wrist has this little travel left
+    backoff_speed: float = 0.03  # m/s of the tip away from the face while releasing
+    manoeuvre: ManoeuvreSpec | None = None  # off by default: the paper's experiment
+
+
+@dataclass(frozen=True)
+class AccuracySpec:
+    """The accuracy asked for (3 sigma): relative mass, CoM in m, relative inertia (Frobenius
+    norm about the CoM)."""
+
+    mass: float
+    com: float
+    inertia: float
+
+
+# below these no run of this robot gets (a tenth of the smallest Cramér-Rao bounds measured
+# on targets A, B, C with both row sources, docs/estimator.md): asking for less is refused
+ACCURACY_FLOOR = {'mass': 1e-4, 'com': 1e-4, 'inertia': 5e-4}
 
 
 @dataclass(frozen=True)
 class EstimatorSpec:
     rows: str = 'all'
     sources: tuple[str, ...] = ('base_wrench',)
+    accuracy: AccuracySpec | None = None  # None: no accuracy asked for
 
 
 @dataclass(frozen=True)
@@ -207,11 +247,63 @@ def _target(raw: dict) -> TargetSpec:
     )
 
 
+def _flag(value: Any, key: str) -> bool:
+    if not isinstance(value, bool | np.bool_):
+        raise _fail(key, value, 'must be true or false')
+    return bool(value)
+
+
 def _simple_section(raw: dict, cls: type, prefix: str, rules: dict[str, dict]) -> Any:
+    """A section of numbers and flags (a field whose default is a bool is a flag)."""
+    flags = {f.name for f in fields(cls) if isinstance(f.default, bool)}
     values = {}
     for key, value in raw.items():
-        values[key] = _number(value, f'{prefix}.{key}', **rules.get(key, {}))
+        if key in flags:
+            values[key] = _flag(value, f'{prefix}.{key}')
+        else:
+            values[key] = _number(value, f'{prefix}.{key}', **rules.get(key, {}))
     return cls(**values)
+
+
+def _manoeuvre(value: Any) -> ManoeuvreSpec | None:
+    """controller.manoeuvre: a known kind and positive sizes; null or absent: none."""
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise _fail('controller.manoeuvre', value, 'must be a mapping (kind, amplitude, '
+                    'period, start, cycles, ramp)')
+    _check_keys(value, {f.name for f in fields(ManoeuvreSpec)}, 'controller.manoeuvre.')
+    kind = value.get('kind', 'sweep')
+    if kind not in MANOEUVRES:
+        raise _fail('controller.manoeuvre.kind', kind, f'must be one of {", ".join(MANOEUVRES)}')
+    numbers = {key: _number(value[key], f'controller.manoeuvre.{key}', positive=key != 'start',
+                            nonneg=key == 'start')
+               for key in ('amplitude', 'period', 'start', 'cycles', 'ramp') if key in value}
+    spec = ManoeuvreSpec(kind=kind, **numbers)
+    if 2 * spec.ramp > spec.cycles * spec.period:
+        raise _fail('controller.manoeuvre.ramp', spec.ramp,
+                    f'must be at most half of cycles x period ({spec.cycles * spec.period} s)')
+    return spec
+
+
+def _accuracy(value: Any) -> AccuracySpec | None:
+    """estimator.accuracy: every group asked for, above what any run can reach."""
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise _fail('estimator.accuracy', value, 'must be a mapping {mass, com, inertia}')
+    _check_keys(value, set(ACCURACY_FLOOR), 'estimator.accuracy.')
+    out = {}
+    for key, floor in ACCURACY_FLOOR.items():
+        name = f'estimator.accuracy.{key}'
+        if key not in value:
+            raise ScenarioError(f'{name}: required key is missing')
+        number = _number(value[key], name, positive=True)
+        if number < floor:
+            raise _fail(name, value[key], f'is unreachable: below {floor}, a tenth of the '
+                        'smallest Cramér-Rao bound of the reference targets')
+        out[key] = number
+    return AccuracySpec(**out)
 
 
 def _duration(value: Any, control_dt: float) -> float:
@@ -290,9 +382,21 @@ def parse_scenario(data: Any, *, name: str = 'scenario') -> Scenario:
         'stiffness': {'positive': True}, 'damping': {'nonneg': True},
         'exponent': {'positive': True}, 'friction': {'nonneg': True},
         'slip_speed': {'positive': True}})
-    controller = _simple_section(data.get('controller', {}), ControllerSpec, 'controller', {
+    controller_raw = dict(data.get('controller', {}))
+    manoeuvre = _manoeuvre(controller_raw.pop('manoeuvre', None))
+    controller = _simple_section(controller_raw, ControllerSpec, 'controller', {
         'damping': {'positive': True}, 'stiffness': {'nonneg': True},
-        'kp': {'positive': True}, 'kd': {'positive': True}, 'preload': {'nonneg': True}})
+        'kp': {'positive': True}, 'kd': {'positive': True}, 'preload': {'nonneg': True},
+        'release_manipulability': {'nonneg': True}, 'release_joint_margin': {'nonneg': True},
+        'release_travel': {'positive': True}, 'backoff_speed': {'positive': True}})
+    controller = replace(controller, manoeuvre=manoeuvre)
+    if controller.release_manipulability >= 1.0:
+        raise _fail('controller.release_manipulability', controller.release_manipulability,
+                    "must be < 1 (a share of the start pose's manipulability)")
+    accuracy = _accuracy(data.get('estimator', {}).get('accuracy'))
+    if controller.release_when_identified and accuracy is None:
+        raise _fail('controller.release_when_identified', True,
+                    'needs estimator.accuracy, the accuracy to release at')
     rows = data.get('estimator', {}).get('rows', 'all')
     if not isinstance(rows, str) or rows not in ('all', 'contact_only'):
         raise _fail('estimator.rows', rows, "must be 'all' or 'contact_only'")
@@ -312,7 +416,8 @@ def parse_scenario(data: Any, *, name: str = 'scenario') -> Scenario:
     return Scenario(
         target=target, name=scenario_name, duration=duration, physics_dt=physics_dt,
         control_dt=control_dt, seed=seed, noise=noise, contact=contact,
-        controller=controller, estimator=EstimatorSpec(rows=rows, sources=sources),
+        controller=controller, estimator=EstimatorSpec(rows=rows, sources=sources,
+                                                       accuracy=accuracy),
     )
 
 

@@ -3,8 +3,9 @@
 Only kinematic feedback is used (joint and base measurements, and the target's pose and
 twist from relative navigation): no force sensor. Until the first contact is seen the robot
 holds its start pose; from then on the tip follows the mass-damper of the paper (Sec. 3.2),
-with the contact-keeping additions of docs/control.md, and the base is held at its initial
-pose, which is what produces the base control wrench.
+with the contact-keeping additions of docs/control.md; the base reference follows the pair
+slowly, and holding the base to it is what produces the base control wrench. The workspace
+margins or the estimator's progress end the contact with a release (workspace.py).
 """
 
 from dataclasses import dataclass, field
@@ -14,12 +15,21 @@ import pinocchio as pin
 
 from space_id_common.measurements import Command, Measurement
 from space_id_common.robot import RobotModel
-from space_id_common.scenario import Scenario
+from space_id_common.scenario import ManoeuvreSpec, Scenario
 from space_id_control.admittance import AdmittanceLaw
 from space_id_control.computed_torque import computed_torque
+from space_id_control.gap import FaceGap
 from space_id_control.kinematics import ArmLimitError, check_arm, damped_pseudo_inverse
+from space_id_control.manoeuvre import Sweep
+from space_id_control.workspace import (
+    BaseFollower,
+    FollowConfig,
+    ReleaseLimits,
+    WorkspaceMonitor,
+)
 
-PHASES = ('approach', 'contact', 'maintain')
+# release: preload off, the tip backs away from the face; released: the run is over
+PHASES = ('approach', 'contact', 'maintain', 'release', 'released')
 
 
 @dataclass(frozen=True)
@@ -31,11 +41,14 @@ class ControllerConfig:
     stiffness: float = 0.0  # K_e; > 0 only for the conventional-impedance comparison
     kp: float = 100.0  # computed-torque position gain, 1/s^2
     kd: float = 20.0  # computed-torque velocity gain, 1/s
-    preload: float = 1.0  # N along the approach axis once in contact (0: the paper's law)
+    preload: float = 3.0  # N along the approach axis once in contact (0: the paper's law)
     follow_tangential: bool = True  # damp tangential tip velocity relative to the target face
     follow_phases: tuple[str, ...] = ('contact', 'maintain')  # phases in which the tip follows
     follow_gain: float = 1.0  # fraction of the face's sliding speed the tip follows
     follow_filter: float = 1.5  # s, low-pass time constant of the tangential reference
+    gap_gain: float = 1.0  # 1/s: a measured gap to the touched face closes at this rate
+    gap_deadband: float = 0.5e-3  # m of measured gap left alone (navigation noise)
+    gap_filter: float = 0.5  # s, low-pass of the measured gap
     align_phases: tuple[str, ...] = ('approach', 'contact', 'maintain')
     align_rate: float = 0.3  # 1/s, turn of the approach axis toward the facing face normal
     soft_hold: bool = True  # hold the start pose with the admittance itself (yields at once)
@@ -47,13 +60,26 @@ class ControllerConfig:
     maintain_after: float = 1.0  # s without impacts before the phase is `maintain`
     joint_margin: float = 0.05  # rad before a joint limit that ends the run
     min_singular: float = 0.05  # smallest tool-Jacobian singular value that ends the run
+    follow_base: bool = True  # the base reference follows the pair (workspace.py)
+    follow: FollowConfig = FollowConfig()
+    release: ReleaseLimits = ReleaseLimits()  # margins that make the controller release
+    release_when_identified: bool = False  # release once the estimator reports its accuracy
+    backoff_speed: float = 0.03  # m/s of the tip away from the face while releasing
+    release_time: float = 2.0  # s of backing off before the run is over
+    manoeuvre: ManoeuvreSpec | None = None  # the identification manoeuvre (manoeuvre.py)
+    manoeuvre_gain: float = 1.0  # 1/s, of the tip's face-offset tracking
 
 
 def controller_config(scenario: Scenario) -> ControllerConfig:
     """The scenario's controller section as the controller core's configuration."""
     c = scenario.controller
     return ControllerConfig(damping=c.damping, stiffness=c.stiffness, kp=c.kp, kd=c.kd,
-                            preload=c.preload)
+                            preload=c.preload, follow_base=c.follow_base,
+                            release=ReleaseLimits(c.release_manipulability,
+                                                  ReleaseLimits.singular,
+                                                  c.release_joint_margin, c.release_travel),
+                            release_when_identified=c.release_when_identified,
+                            backoff_speed=c.backoff_speed, manoeuvre=c.manoeuvre)
 
 
 @dataclass
@@ -70,6 +96,10 @@ class ControllerStatus:
     tip_speed: float = 0.0
     stamp: float = 0.0
     saturated_channels: list[str] = field(default_factory=list)
+    release_reason: str | None = None  # why the controller released (None: it has not)
+    release_time: float | None = None  # stamp the release began
+    identified_at: float | None = None  # stamp of the estimate that reached the accuracy
+    ending: str | None = None  # released | stopped, once the controller is done
 
 
 class ContactController:
@@ -104,10 +134,42 @@ class ContactController:
         self._anchor: pin.SE3 | None = None
         self._predicted_twist = np.zeros(6)
         self._zero_v = np.zeros(self.model.nv)
+        self.follower = BaseFollower(config.follow, self.period)
+        self.gap = FaceGap(self.period, config.gap_filter)
+        self.manoeuvre = Sweep(config.manoeuvre) if config.manoeuvre else None
+        # the shoulder, elbow and wrist of the arm (joints 2, 3, 4): its reach
+        self._reach_joints = [self.model.getJointId(n) for n in robot.joint_names[1:4]]
+        zero = robot.start_configuration(np.zeros(len(robot.joint_names)))
+        pin.forwardKinematics(self.model, self.data, zero)
+        shoulder, elbow, wrist = (self.data.oMi[j].translation for j in self._reach_joints)
+        links = (float(np.linalg.norm(elbow - shoulder)), float(np.linalg.norm(wrist - elbow)))
+        self.workspace = WorkspaceMonitor(self.lower, self.upper, robot.joint_names,
+                                          config.release, links, elbow=2)
+
+    def report_identification(self, stamp: float, reached: bool) -> None:
+        """The estimator's progress (through the composition layer or the graph): whether the
+        estimate of `stamp` has reached the accuracy asked for."""
+        if reached and self.status.identified_at is None:
+            self.status.identified_at = float(stamp)
+
+    def _release_reason(self) -> str | None:
+        if self.status.phase not in ('contact', 'maintain'):
+            return None
+        if self.config.release_when_identified and self.status.identified_at is not None:
+            return f'identified (estimate of t = {self.status.identified_at:.3f} s)'
+        return self.workspace.low()
 
     # ---------------------------------------------------------------- helpers
     def _update_phase(self, twist: np.ndarray, stamp: float) -> None:
         status, cfg = self.status, self.config
+        if status.phase in ('release', 'released'):
+            if stamp - status.release_time >= cfg.release_time:
+                status.phase, status.ending = 'released', 'released'
+            return
+        reason = self._release_reason()
+        if reason is not None:
+            status.phase, status.release_reason, status.release_time = 'release', reason, stamp
+            return
         if status.phase == 'approach':
             if np.linalg.norm(twist[:3]) > cfg.contact_speed:
                 status.phase = 'contact'
@@ -164,6 +226,13 @@ class ContactController:
             # the alignment below
             at_tool[:3] *= cfg.follow_gain if phase in cfg.follow_phases else 0.0
             at_tool[3:] = 0.0
+        if self.manoeuvre is not None and phase in ('contact', 'maintain'):
+            # the manoeuvre: the tip slides over the face, relative to the face's motion
+            since = m.stamp - self.status.first_contact_time
+            if self.manoeuvre.active(since):
+                offset, rate = self.manoeuvre.reference(since)
+                along = rate + cfg.manoeuvre_gain * (offset - self.gap.offset(target, tool))
+                at_tool[:3] += tool.rotation.T @ target.rotation @ self.gap.axes @ along
         # outward normals of the box faces, in tool axes; the facing one points back at us
         normals = tool.rotation.T @ target.rotation
         normals = np.concatenate([normals, -normals], axis=1)
@@ -173,16 +242,24 @@ class ContactController:
             at_tool[3:] += cfg.align_rate * np.array([0.0, -facing[2], facing[1]])
         # along the approach axis: absolute damping, except that a face receding faster than
         # the preload's terminal speed f0/D_e is chased (else a drifting, tumbling target
-        # escapes); the spin about the axis is left to friction
-        # (rectified after the low-pass: rectifying the noisy measurement would turn its
-        # noise into a steady outward chase)
+        # escapes), and a gap opened by a face that recedes or tilts away is closed at
+        # gap_gain; the spin about the axis is left to friction (rectified after the
+        # low-pass: rectifying the noisy measurement would turn its noise into a steady
+        # outward chase). Releasing: the tip backs away from the face instead.
+        releasing = phase in ('release', 'released')
+        gap = self.gap.update(target, tool)
+        closing = 0.0 if releasing else cfg.gap_gain * max(0.0, gap - cfg.gap_deadband)
         receding = at_tool[0] - cfg.preload / cfg.damping
-        at_tool[0] = receding if phase in cfg.follow_phases else 0.0
+        at_tool[0] = receding if phase in cfg.follow_phases or releasing else 0.0
         at_tool[3] = 0.0
         gain = min(1.0, self.period / cfg.follow_filter)
         self._filtered += gain * (at_tool - self._filtered)
         self._reference = self._filtered.copy()
-        self._reference[0] = max(0.0, self._filtered[0])
+        if releasing:  # back away from the face (with no preload, the face's own speed)
+            self._reference[0] = (self._filtered[0] + cfg.preload / cfg.damping
+                                  - cfg.backoff_speed)
+        else:  # the gap is filtered already: its closing speed is added after the low-pass
+            self._reference[0] = max(0.0, self._filtered[0]) + closing
         return self._reference
 
     # ------------------------------------------------------------------ update
@@ -196,7 +273,8 @@ class ContactController:
         twist = pin.getFrameVelocity(model, data, robot.tool_frame, pin.LOCAL).vector
         jacobian = pin.computeFrameJacobian(model, data, q, robot.tool_frame, pin.LOCAL)
         arm_jacobian = jacobian[:, robot.arm_v_index]
-        inverse, smallest = damped_pseudo_inverse(arm_jacobian)
+        inverse, singular = damped_pseudo_inverse(arm_jacobian)
+        smallest = float(singular[-1])
         self.status.smallest_singular = smallest
         self.status.tip_speed = float(np.linalg.norm(twist[:3]))
         self.status.stamp = m.stamp
@@ -205,19 +283,32 @@ class ContactController:
         if self._hold is None:
             self._hold = q.copy()
             self._anchor = tool
+            self.follower.start(pin.XYZQUATToSE3(q[:7]), tool)
+        shoulder, _, wrist = (data.oMi[j].translation for j in self._reach_joints)
+        self.workspace.update(singular, m.joint_position, float(np.linalg.norm(wrist - shoulder)))
         self._update_phase(twist, m.stamp)
+        phase = self.status.phase
+        if phase == 'contact' and not self.gap.touched:
+            self.gap.touch(m.target_pose, tool)
 
         q_des = self._hold.copy()
         v_des = np.zeros(model.nv)
         a_des = np.zeros(model.nv)
-        if self.status.phase != 'approach' or cfg.soft_hold:
+        # the base reference: follows the pair in contact, held on release
+        reference, base_twist = self.follower.step(
+            tool, cfg.follow_base and phase in ('contact', 'maintain'))
+        q_des[:7] = pin.SE3ToXYZQUAT(reference)
+        v_des[:6] = base_twist
+        if phase != 'approach' or cfg.soft_hold:
             wrench = cfg.damping * self._tangential_reference(m, tool)
-            if self.status.phase != 'approach':
+            if phase in ('contact', 'maintain'):
                 wrench = wrench + self._preload
             tip = self.admittance.step(tool, twist, self._anchor, wrench)
-            step = pin.log6(tool.actInv(tip.pose)).vector
+            # the arm moves the tip as asked, less what the moving base reference carries
+            carried = jacobian[:, :6] @ base_twist
+            step = pin.log6(tool.actInv(tip.pose)).vector - carried * self.period
             q_des[robot.arm_q_index] = m.joint_position + inverse @ step
-            v_des[robot.arm_v_index] = inverse @ tip.twist
+            v_des[robot.arm_v_index] = inverse @ (tip.twist - carried)
             pin.forwardKinematics(model, self._drift_data, q, v_des, self._zero_v)
             drift = pin.getFrameAcceleration(model, self._drift_data, robot.tool_frame,
                                              pin.LOCAL).vector

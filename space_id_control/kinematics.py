@@ -8,14 +8,15 @@ class ArmLimitError(RuntimeError):
 
 
 def damped_pseudo_inverse(jacobian: np.ndarray, threshold: float = 0.05,
-                          damping: float = 0.05) -> tuple[np.ndarray, float]:
-    """Damped least-squares inverse J^T (J J^T + lambda^2 I)^-1 and the smallest singular
-    value; lambda grows from 0 as that value falls below `threshold` (Nakamura-Hanafusa)."""
+                          damping: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """Damped least-squares inverse J^T (J J^T + lambda^2 I)^-1 and the singular values
+    (largest first); lambda grows from 0 as the smallest falls below `threshold`
+    (Nakamura-Hanafusa)."""
     u, s, vt = np.linalg.svd(jacobian, full_matrices=False)
     smallest = float(s[-1])
     lam2 = damping**2 * (1.0 - (smallest / threshold) ** 2) if smallest < threshold else 0.0
     inverse = (vt.T * (s / (s**2 + lam2))) @ u.T
-    return inverse, smallest
+    return inverse, s
 
 
 def check_arm(joints: np.ndarray, lower: np.ndarray, upper: np.ndarray, margin: float,

@@ -3,10 +3,16 @@
 Every complete measurement (the four topics of one stamp) gives one command: arm joint
 torques on arm/joint_command and the base wrench on base/wrench_command, both stamped with
 the measurement time they answer. The gains come from the scenario's controller section,
-as in the in-process loop, so both give the same commands.
+as in the in-process loop, so both give the same commands. When the controller is done
+(released, or stopped by its workspace guard) it sends no command for that step and says so
+on controller/ending, stamped with it: the sim ends the run there. With
+`release_when_identified`, the estimator's progress comes on target/identification; a
+measurement later than the next expected report waits for it (up to
+`identification_timeout`), so the release falls on the same step as in-process.
 """
 
 import time
+from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -21,9 +27,10 @@ from space_id_control.controller import ContactController, controller_config
 from space_id_control.kinematics import ArmLimitError
 from space_id_ros import contract
 from space_id_ros.conversions import command_messages
-from space_id_ros.diagnostics import ERROR, OK, WARN, diagnostic_array
+from space_id_ros.diagnostics import ERROR, OK, WARN, diagnostic_array, values_of
 from space_id_ros.measurement_stream import MeasurementStream
 from space_id_ros.node_tools import (
+    STEADY,
     Param,
     declare,
     publish_reliably,
@@ -38,6 +45,11 @@ PARAMS = (
     Param('wait_for_command_readers', 1, 'readers of each command topic (sim, recorder) to '
           'wait for before the first command, so that none of them misses it', low=0),
     Param('start_timeout', 60.0, 'wall seconds to wait for them', low=0.0),
+    Param('identification_period', 1.0, "simulated seconds between the estimator's "
+          'reports (its publish_period)', low=1e-3),
+    Param('identification_timeout', 5.0, 'wall seconds a measurement waits for the '
+          "estimator's next report before the controller goes on without it; 0: no wait",
+          low=0.0),
 )
 
 
@@ -59,11 +71,25 @@ class ControllerNode(Node):
                                                 profile(contract.COMMAND_QOS))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               profile(contract.DIAGNOSTICS_QOS))
+        self.ending_pub = self.create_publisher(DiagnosticArray, contract.CONTROLLER_ENDING,
+                                                profile(contract.LATCHED_QOS))
         self.stream = MeasurementStream(self, self.robot.joint_names,
                                         to_ns(self.scenario.control_dt), self._on_measurement)
         self._joint_msg, self._wrench_msg = JointState(), WrenchStamped()
         self._next_diagnostics_ns = 0
         self._readers_matched = False
+        self.ended = False
+        # the estimator's progress: measurements wait for the report they must follow
+        self._waits = (self.scenario.controller.release_when_identified
+                       and self.params['identification_timeout'] > 0)
+        self._report_due_ns: int | None = None  # the next report's stamp
+        self._waiting: deque = deque()  # (measurement, stamp ns) held for that report
+        self._waiting_since = 0.0
+        self.identification_timeouts = 0
+        self.create_subscription(DiagnosticArray, contract.IDENTIFICATION,
+                                 self._on_identification, profile(contract.MEASUREMENT_QOS))
+        if self._waits:
+            self.create_timer(0.05, self._check_wait, clock=STEADY)
         self.get_logger().info(f'controller for {self.scenario.name} ready')
 
     def _wait_for_readers(self) -> None:
@@ -79,17 +105,74 @@ class ControllerNode(Node):
             time.sleep(0.01)  # discovery runs on the middleware's threads
         self._readers_matched = True
 
+    # ------------------------------------------------------------ identification
+    def _on_identification(self, msg: DiagnosticArray) -> None:
+        values = values_of(msg, '')
+        if values is None or 'reached' not in values:
+            return
+        ns = to_ns(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+        self.controller.report_identification(ns / 1e9, values['reached'] == 'True')
+        if values.get('next_ns', '').isdigit():
+            self._report_due_ns = int(values['next_ns'])
+        self._drain()
+
+    def _due(self, ns: int) -> bool:
+        """Whether the measurement stamped `ns` must wait for the estimator's next report
+        (in-process, the report of stamp s reaches the controller at the step after s)."""
+        return self._waits and self._report_due_ns is not None and ns > self._report_due_ns
+
+    def _drain(self) -> None:
+        while self._waiting and not self._due(self._waiting[0][1]):
+            self._command(*self._waiting.popleft())
+
+    def _check_wait(self) -> None:
+        if self._waiting and time.monotonic() - self._waiting_since > \
+                self.params['identification_timeout']:
+            self.identification_timeouts += 1
+            self.get_logger().warn('no report from the estimator: going on without it',
+                                   throttle_duration_sec=5.0)
+            self._report_due_ns = None
+            self._drain()
+
+    # ------------------------------------------------------------ commands
     def _on_measurement(self, m: Measurement) -> None:
-        if self.failure is not None:
-            return  # stopped commanding: the sim holds, then brakes
         ns = self.stream.last_stamp_ns
+        if self._report_due_ns is None and self._waits and not self.identification_timeouts:
+            self._report_due_ns = ns + to_ns(self.params['identification_period'])
+        if self._waiting or self._due(ns):
+            if not self._waiting:
+                self._waiting_since = time.monotonic()
+            self._waiting.append((m, ns))
+            return
+        self._command(m, ns)
+
+    def _end(self, ns: int, ending: str, reason: str) -> None:
+        """Done: no command for this step; the sim ends the run at its stamp."""
+        self.ended = True
+        status = self.controller.status
+        values = {'ending': ending, 'reason': reason,
+                  'release_time': status.release_time if status.release_time is not None
+                  else ''}
+        level = ERROR if ending == 'stopped' else OK
+        self.ending_pub.publish(diagnostic_array(ns, self.get_fully_qualified_name(),
+                                                 'space_id_control', level, reason, values))
+        self._publish_diagnostics(ns)
+
+    def _command(self, m: Measurement, ns: int) -> None:
+        if self.ended:
+            return  # done: the sim ends the run
         try:
             command = self.controller.update(m)
         except ArmLimitError as exc:
             self.failure = str(exc)
             self.exit_code = ExitCode.WORKSPACE
             self.get_logger().error(f'stopped commanding: {exc}')
-            self._publish_diagnostics(ns)
+            self._end(ns, 'stopped', str(exc))
+            return
+        if self.controller.status.ending == 'released':
+            reason = self.controller.status.release_reason
+            self.get_logger().info(f'released at t = {m.stamp:.3f} s: {reason}')
+            self._end(ns, 'released', reason)
             return
         if not self._readers_matched:
             self._wait_for_readers()
@@ -107,7 +190,10 @@ class ControllerNode(Node):
                   'saturated': status.saturated, 'impacts_seen': status.impacts_seen,
                   'first_contact_time': status.first_contact_time or '',
                   'smallest_singular': getattr(status, 'smallest_singular', ''),
-                  'measurements': self.stream.accepted, **self.stream.counters()}
+                  'measurements': self.stream.accepted, **self.stream.counters(),
+                  'release_reason': status.release_reason or '',
+                  'identified_at': status.identified_at if status.identified_at is not None
+                  else '', 'identification_timeouts': self.identification_timeouts}
         if self.failure:
             level, message = ERROR, self.failure
         elif status.saturated or self.stream.input.overloaded or any(

@@ -220,6 +220,22 @@ def error_bounds(theta: np.ndarray, covariance: np.ndarray) -> dict:
             'std': np.sqrt(np.maximum(np.diag(cov), 0.0)).tolist()}
 
 
+ACCURACY_KEYS = {'mass': 'mass_rel', 'com': 'com_m', 'inertia': 'inertia_rel_fro'}
+
+
+def identification(estimate: 'Estimate | None', accuracy) -> dict:
+    """The estimator's progress against the accuracy asked for (scenario estimator.accuracy):
+    the 3-sigma of each group from the estimate's own covariance, and whether every one is
+    within its target (a physical estimate only). This is what the controller releases on."""
+    if estimate is None:
+        return {'stamp': None, 'reached': False, 'three_sigma': None}
+    sigma = error_bounds(estimate.theta, estimate.covariance)
+    three = {group: 3.0 * sigma[key] for group, key in ACCURACY_KEYS.items()}
+    reached = bool(accuracy is not None and estimate.physical and all(
+        np.isfinite(three[g]) and three[g] <= getattr(accuracy, g) for g in ACCURACY_KEYS))
+    return {'stamp': estimate.stamp, 'reached': reached, 'three_sigma': three}
+
+
 def is_converged(theta: np.ndarray, covariance: np.ndarray, rel_std: float) -> bool:
     """Whether the mass and the three principal moments of inertia about the CoM are each
     known to better than `rel_std` (one sigma, relative): what docs/estimator.md

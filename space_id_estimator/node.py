@@ -22,11 +22,13 @@ from space_id_common.exit_codes import ExitCode
 from space_id_common.measurements import Measurement
 from space_id_common.noise import PRESETS
 from space_id_common.robot import load_robot_model
+from space_id_common.scenario import AccuracySpec
 from space_id_common.timebase import to_ns
 from space_id_estimator.estimator import (
     Estimate,
     EstimatorConfig,
     MomentumEstimator,
+    identification,
     preset_config,
 )
 from space_id_ros import contract
@@ -34,7 +36,7 @@ from space_id_ros.conversions import fill_covariance, fill_inertia
 from space_id_ros.diagnostics import OK, WARN, diagnostic_array
 from space_id_ros.markers import estimate_markers
 from space_id_ros.measurement_stream import MeasurementStream
-from space_id_ros.node_tools import Param, StartupError, declare, run
+from space_id_ros.node_tools import Param, StartupError, declare, publish_reliably, run
 from space_id_ros.qos import profile
 
 PARAMS = (
@@ -52,6 +54,8 @@ PARAMS = (
     Param('block', EstimatorConfig.block, 's of rows averaged into one block (held at one '
           'momentum; shorter where an impact changes it fast)', low=1e-6),
     Param('publish_period', 1.0, 'simulated seconds between published estimates', low=1e-3),
+    Param('accuracy', [0.0], '3-sigma accuracy asked for [mass relative, CoM m, inertia '
+          'relative], reported on target/identification with each estimate; [0.0]: none'),
     Param('state_file', '', 'snapshot of the estimator: loaded at start if it exists, written '
           'at shutdown (a restart continues where it stopped); empty: none'),
 )
@@ -99,6 +103,7 @@ class EstimatorNode(Node):
                 self.estimator = MomentumEstimator(self.robot, config)
         except (ValueError, OSError, EOFError) as exc:
             raise StartupError(str(exc)) from None
+        self.accuracy = _accuracy(self.params['accuracy'])
         self.stale = 0
         self.numerical_failures = 0
         self.exit_code = ExitCode.OK
@@ -115,6 +120,9 @@ class EstimatorNode(Node):
                                                 profile(contract.ESTIMATE_QOS))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               profile(contract.DIAGNOSTICS_QOS))
+        self.identification_pub = self.create_publisher(DiagnosticArray,
+                                                        contract.IDENTIFICATION,
+                                                        profile(contract.MEASUREMENT_QOS))
         self.stream = MeasurementStream(self, self.robot.joint_names, self.period_ns,
                                         self._on_measurement, self._on_wrench)
         self.create_service(Trigger, contract.SOLVE_SERVICE, self._on_solve)
@@ -149,17 +157,33 @@ class EstimatorNode(Node):
                                    f'({self.estimator.samples} samples)')
 
     def publish(self, ns: int) -> None:
-        """Solve and publish the estimate, its covariance, markers and diagnostics; a
-        numerical failure of one solve is counted, never fatal (the rows are kept)."""
+        """Solve and publish the estimate, its covariance, markers, the progress against the
+        accuracy asked for and diagnostics; a numerical failure of one solve is counted,
+        never fatal (the rows are kept), and reported as not identified."""
         try:
-            self._publish(ns)
+            estimate = self.estimator.solve()
         except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
             self.numerical_failures += 1
             self.get_logger().error(f'solve at {ns / 1e9:.3f} s failed: {exc}',
                                     throttle_duration_sec=5.0)
+            estimate = None
+        self._publish_identification(ns, estimate)
+        self._publish(ns, estimate)
 
-    def _publish(self, ns: int) -> None:
-        estimate = self.estimator.solve()
+    def _publish_identification(self, ns: int, estimate: Estimate | None) -> None:
+        progress = identification(estimate, self.accuracy)
+        values = {'reached': progress['reached'], 'samples': self.estimator.samples,
+                  'next_ns': self._next_publish_ns}
+        for group, value in (progress['three_sigma'] or {}).items():
+            values[f'three_sigma_{group}'] = value
+        if self.accuracy is not None:
+            values.update({f'asked_{k}': getattr(self.accuracy, k)
+                           for k in ('mass', 'com', 'inertia')})
+        message = 'identified' if progress['reached'] else 'identifying'
+        publish_reliably(self.identification_pub, diagnostic_array(
+            ns, self.get_fully_qualified_name(), 'space_id_estimator', OK, message, values))
+
+    def _publish(self, ns: int, estimate: Estimate | None) -> None:
         if estimate is not None:
             inertia = InertiaStamped()
             fill_inertia(inertia, ns, estimate.mass, estimate.com, estimate.inertia_about_com)
@@ -213,6 +237,17 @@ class EstimatorNode(Node):
         response.success = True
         response.message = 'estimator reset'
         return response
+
+
+def _accuracy(values: list[float]) -> AccuracySpec | None:
+    """The `accuracy` parameter: [0.0] for none, else three positive numbers."""
+    values = [float(v) for v in values]
+    if values == [0.0]:
+        return None
+    if len(values) != 3 or not all(np.isfinite(v) and v > 0 for v in values):
+        raise StartupError(f'accuracy: must be [0.0] or three numbers > 0 [mass relative, '
+                           f'CoM m, inertia relative] (got {values})')
+    return AccuracySpec(*values)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -22,6 +22,11 @@ JOINT_COMMAND = 'arm/joint_command'
 WRENCH_COMMAND = 'base/wrench_command'
 INERTIA = 'target/inertia'
 INERTIA_COVARIANCE = 'target/inertia/covariance'
+# the estimator's progress against the accuracy asked for, at each estimate (every one is
+# kept: the controller releases on it, in step with the estimates)
+IDENTIFICATION = 'target/identification'
+# the controller is done (released, or stopped by its guard): the run ends at its stamp
+CONTROLLER_ENDING = 'controller/ending'
 ROBOT_DESCRIPTION = 'robot_description'
 SIM_MARKERS = 'sim/markers'
 ESTIMATE_MARKERS = 'estimator/markers'
@@ -83,6 +88,8 @@ GRAPH_TOPICS = (
     Topic(WRENCH_COMMAND, 'geometry_msgs/msg/WrenchStamped', COMMAND_QOS),
     Topic(INERTIA, 'geometry_msgs/msg/InertiaStamped', ESTIMATE_QOS),
     Topic(INERTIA_COVARIANCE, 'std_msgs/msg/Float64MultiArray', ESTIMATE_QOS),
+    Topic(IDENTIFICATION, 'diagnostic_msgs/msg/DiagnosticArray', MEASUREMENT_QOS),
+    Topic(CONTROLLER_ENDING, 'diagnostic_msgs/msg/DiagnosticArray', LATCHED_QOS),
     Topic(ROBOT_DESCRIPTION, 'std_msgs/msg/String', LATCHED_QOS),
     Topic(SIM_MARKERS, 'visualization_msgs/msg/MarkerArray', MEASUREMENT_QOS),
     Topic(ESTIMATE_MARKERS, 'visualization_msgs/msg/MarkerArray', ESTIMATE_QOS),

@@ -83,6 +83,7 @@ class Lockstep:
         self._held_since_ns: int | None = None  # when a deadline was first missed
         self._published_at = 0.0
         self._started_at = 0.0
+        self._end_ns: int | None = None  # the controller is done from this step on
 
     # ------------------------------------------------------------------ state
     @property
@@ -106,6 +107,14 @@ class Lockstep:
         self._started_at = self._published_at = self.clock()
         self.measurement = self.sim.measure()
         return self.measurement
+
+    def end_at(self, stamp_ns: int) -> None:
+        """The controller is done (released, or stopped by its guard) and sends nothing for
+        the step stamped `stamp_ns`: the run ends there, with that step's measurements the
+        last. In lockstep that is the step the stepper is waiting on."""
+        self._end_ns = int(stamp_ns)
+        if self.running and self.sim.time_ns >= self._end_ns:
+            self.state = 'done'
 
     # ------------------------------------------------------------------ commands
     def offer(self, stamp_ns: int, part: str, value: np.ndarray) -> str | None:
@@ -217,7 +226,7 @@ class Lockstep:
             self.state, self.failure = 'diverged', str(exc)
             self._notify(command, None)
             return
-        if sim.done:
+        if sim.done or (self._end_ns is not None and sim.time_ns >= self._end_ns):
             self.state = 'done'
             self._notify(command, None)
             return

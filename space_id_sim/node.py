@@ -32,7 +32,7 @@ from space_id_ros.conversions import (
     measurement_messages,
     wrench_command_from_message,
 )
-from space_id_ros.diagnostics import ERROR, OK, WARN, diagnostic_array
+from space_id_ros.diagnostics import ERROR, OK, WARN, diagnostic_array, values_of
 from space_id_ros.markers import sim_markers
 from space_id_ros.node_tools import (
     STEADY,
@@ -126,6 +126,10 @@ class SimNode(Node):
                                      self._on_joint_command, commands),
             self.create_subscription(WrenchStamped, contract.WRENCH_COMMAND,
                                      self._on_wrench_command, commands))
+        self.ending: dict = {'ending': 'duration', 'reason': ''}
+        self._release_time: float | None = None
+        self.create_subscription(DiagnosticArray, contract.CONTROLLER_ENDING, self._on_ending,
+                                 profile(contract.LATCHED_QOS))
         self._publish_static()
         period = (self.scenario.control_dt if self.policy.mode == 'realtime'
                   else self.policy.poll_period)
@@ -201,6 +205,18 @@ class SimNode(Node):
             return
         self._offer(stamp, 'wrench', wrench)
 
+    def _on_ending(self, msg: DiagnosticArray) -> None:
+        """The controller is done at the stamp of the message: the run ends there."""
+        values = values_of(msg, '') or {}
+        if values.get('ending') not in ('released', 'stopped'):
+            self._reject('malformed', f'controller ending without a known ending: {values}')
+            return
+        self.ending = {'ending': values['ending'], 'reason': values.get('reason', '')}
+        if values.get('release_time'):
+            self._release_time = float(values['release_time'])
+        self.stepper.end_at(to_ns(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9))
+        self._check_end()
+
     # ------------------------------------------------------------------ publishing
     def _on_step(self, _command: Command, measurement: Measurement | None) -> None:
         """A period was integrated: its contact wrench, then the new step's measurements."""
@@ -247,9 +263,12 @@ class SimNode(Node):
             return
         self._publish_diagnostics()
         if stepper.state == 'done':
+            if self.ending['ending'] == 'duration':
+                self.ending['reason'] = f'ran the {self.scenario.duration} s of the scenario'
             self.get_logger().info(
-                f'scenario done at t = {self.sim.time:.3f} s: {stepper.deadline_misses} '
-                f'deadline misses, {self.sim.monitor.impacts} impacts')
+                f'scenario done at t = {self.sim.time:.3f} s ({self.ending["ending"]}): '
+                f'{stepper.deadline_misses} deadline misses, {self.sim.monitor.impacts} '
+                'impacts')
             self.finished = self.params['exit_when_done']
             return
         self.get_logger().error(f'simulation stopped: {stepper.failure}')
@@ -268,7 +287,9 @@ class SimNode(Node):
                 'backpressure_retries': self.backpressure,
                 'real_time_factor': sim.time / wall if wall > 0 else 0.0,
                 'impacts': sim.monitor.impacts, 'separations': sim.monitor.separations,
-                'separations_after_settle': sim.monitor.separations_after_settle(),
+                'separations_after_settle': sim.monitor.separations_after_settle(
+                    self._release_time),
+                'ending': self.ending['ending'], 'ending_reason': self.ending['reason'],
                 'min_distance': sim.monitor.min_distance,
                 'fingertip_distance': sim.period_min_distance,
                 'safe_since': stepper.safe_since if stepper.safe_since is not None else '',

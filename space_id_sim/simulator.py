@@ -65,10 +65,14 @@ class ContactMonitor:
         first = self.first_contact_time
         return None if first is None else first + SETTLE_WINDOW
 
-    def separations_after_settle(self) -> int:
-        """Separations once the first contact has had SETTLE_WINDOW to settle."""
+    def separations_after_settle(self, until: float | None = None) -> int:
+        """Separations once the first contact has had SETTLE_WINDOW to settle, and before
+        `until` (a release: the separation it makes is the point of it)."""
         settle = self.settle_time
-        return 0 if settle is None else self.separations_after(settle)
+        if settle is None:
+            return 0
+        return sum(1 for t in self.separation_times
+                   if t > settle and (until is None or t < until))
 
 
 class Simulator:

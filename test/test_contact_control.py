@@ -78,7 +78,11 @@ def test_target_beyond_the_workspace_ends_the_run_clearly(tmp_path):
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('space-id: run stopped:')
     assert 'workspace' in lines[0] and 'Traceback' not in run.stderr
-    assert run.stdout == ''
+    # the report is still written: a stop is an ending, the failing one
+    report = json.loads(run.stdout)
+    assert report['ending']['ending'] == 'stopped'
+    assert report['ending']['reason'] in lines[0]
+    assert report['timing']['sim_s'] < 10.0
 
 
 def test_run_json_follows_the_command_line_contract(repo_root, tmp_path):
@@ -94,6 +98,9 @@ def test_run_json_follows_the_command_line_contract(repo_root, tmp_path):
     assert {'sim_s', 'wall_s'} <= set(report['timing'])
     assert report['timing']['sim_s'] == pytest.approx(2.0)
     assert report['contact']['impacts'] >= 1
+    assert report['ending'] == {'ending': 'duration', 'reason': 'ran the 2.0 s of the scenario'}
+    assert {'min_manipulability', 'min_joint_margin', 'min_travel_left',
+            'release_time'} <= set(report['controller'])
     written = json.loads((tmp_path / 'out/results.json').read_text())
     assert written['contact'] == report['contact']
     for png in report['plots']:

@@ -49,13 +49,14 @@ def test_held_wrench_drives_a_damper_to_its_terminal_speed():
 def test_damped_inverse_is_the_pseudo_inverse_away_from_singularities():
     rng = np.random.default_rng(3)
     jacobian = rng.normal(size=(6, 6))
-    inverse, smallest = damped_pseudo_inverse(jacobian, threshold=1e-3)
-    assert smallest > 1e-3
+    inverse, singular = damped_pseudo_inverse(jacobian, threshold=1e-3)
+    np.testing.assert_allclose(singular, np.linalg.svd(jacobian, compute_uv=False))
+    assert singular[-1] > 1e-3
     np.testing.assert_allclose(inverse, np.linalg.pinv(jacobian), atol=1e-10)
     singular = jacobian.copy()
     singular[:, 0] = singular[:, 1]  # rank 5
-    damped, smallest = damped_pseudo_inverse(singular)
-    assert smallest < 1e-12
+    damped, values = damped_pseudo_inverse(singular)
+    assert values[-1] < 1e-12
     assert np.abs(damped).max() < 1e3  # bounded where the plain inverse is not
 
 

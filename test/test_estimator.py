@@ -96,9 +96,12 @@ def test_noise_free_estimate_meets_the_bounds(repo_root, name, rows):
 # -------------------------------------------------------------- open-loop noise studies
 @pytest.fixture(scope='module')
 def clean_stream(repo_root):
-    """20 s of noise-free paper-cube measurements with the controller's phase, and truth."""
-    scenario = replace(load_scenario(repo_root / 'config/scenarios/paper_cube.yaml'),
-                       noise='none', duration=20.0)
+    """20 s of noise-free paper-cube measurements with the controller's phase, and truth:
+    the stream of a fixed set-up (base held, 1 N preload), so that these estimator studies
+    do not move with the controller's defaults."""
+    scenario = load_scenario(repo_root / 'config/scenarios/paper_cube.yaml')
+    scenario = replace(scenario, noise='none', duration=20.0, controller=replace(
+        scenario.controller, follow_base=False, preload=1.0))
     robot = load_robot_model()
 
     samples, result = record_measurements(scenario, robot)

@@ -238,3 +238,26 @@ def test_demo_fails_naming_a_process_that_died(tmp_path):
     for pid in json.loads(pids.read_text()).values():
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
+
+
+def test_graph_releases_on_the_same_step_as_in_process(tmp_path):
+    """The estimator's progress crosses the graph on target/identification, the release
+    ends the run through controller/ending: same ending, same last step, same estimate."""
+    path = tmp_path / 'release.yaml'
+    path.write_text((short_scenario(tmp_path, 10.0, base='target_a')).read_text()
+                    + 'controller: {release_when_identified: true}\n'
+                    'estimator: {accuracy: {mass: 0.05, com: 0.05, inertia: 0.5}}\n')
+    scenario = load_scenario(path)
+    robot = load_robot_model()
+    estimator = MomentumEstimator(robot, estimator_config(scenario))
+    result = run_closed_loop(scenario, robot, estimator=estimator, progress=False)
+    assert result.ending['ending'] == 'released'
+    report = run_demo(str(path), tmp_path / 'run', progress=False)
+    assert report['ending'] == result.ending
+    assert report['timing']['sim_s'] == pytest.approx(result.timing['sim_s'])
+    assert report['live_samples'] == estimator.samples
+    theta = estimator.solve().theta
+    graph_theta = np.asarray(report['estimate']['theta'])
+    assert np.max(np.abs(graph_theta - theta)) / np.max(np.abs(theta)) <= 1e-6
+    assert report['contact']['separations_after_settle'] == 0
+    assert report['timing']['deadline_misses'] == 0

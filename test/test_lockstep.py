@@ -222,3 +222,25 @@ def test_the_real_simulator_holds_and_brakes_through_the_stepper(repo_root):
                                                            -sim.arm_torque_limit,
                                                            sim.arm_torque_limit))
     assert np.all(np.abs(brake.joint_torque) <= sim.arm_torque_limit)
+
+
+def test_the_controller_ending_ends_the_run_on_its_step():
+    stepper, sim, _, seen = _stepper()
+    for _ in range(3):
+        stepper.offer_command(_command(1.0))
+    assert sim.step_index == 3
+    stepper.end_at(sim.time_ns)  # released: nothing is sent for step 3
+    assert stepper.state == 'done' and not stepper.running
+    stepper.poll()
+    assert sim.step_index == 3 and len(sim.applied) == 3
+    assert stepper.offer(sim.time_ns, 'joint', np.ones(6)) is None  # kept, never applied
+    assert sim.step_index == 3
+
+
+def test_an_ending_for_a_later_step_ends_when_it_is_reached():
+    stepper, sim, clock, _ = _stepper(StepPolicy(mode='realtime'))
+    stepper.end_at(2 * PERIOD_NS)
+    assert stepper.state == 'running'
+    clock.now += 10 * PERIOD_NS / 1e9  # realtime: the held command runs to the ending
+    stepper.poll()
+    assert stepper.state == 'done' and sim.step_index == 2

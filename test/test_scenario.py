@@ -285,6 +285,35 @@ BAD = [
                  id='controller-damping-zero'),
     pytest.param(_with(controller__stiffness=-1e5), 'controller.stiffness', '-100000.0',
                  id='controller-stiffness-negative'),
+    # the release and the accuracy asked for
+    pytest.param(_with(controller__release_joint_margin=-0.1),
+                 'controller.release_joint_margin', '-0.1', id='release-margin-negative'),
+    pytest.param(_with(controller__release_manipulability=1.5),
+                 'controller.release_manipulability', '1.5', id='release-manipulability-one'),
+    pytest.param(_with(controller__follow_base='yes'), 'controller.follow_base', "'yes'",
+                 id='follow-base-not-a-flag'),
+    pytest.param(_with(controller__release_when_identified=True),
+                 'controller.release_when_identified', 'True',
+                 id='release-when-identified-without-accuracy'),
+    pytest.param(_with(estimator__accuracy={'mass': 1e-6, 'com': 0.01, 'inertia': 0.05}),
+                 'estimator.accuracy.mass', '1e-06', id='accuracy-unreachable'),
+    pytest.param(_with(estimator__accuracy={'mass': 0.01, 'com': 0.0, 'inertia': 0.05}),
+                 'estimator.accuracy.com', '0.0', id='accuracy-zero'),
+    pytest.param(_with(estimator__accuracy={'mass': 0.01, 'com': 0.01, 'inertia': 0.05,
+                                            'spin': 0.1}),
+                 'estimator.accuracy.spin', '0.1', id='accuracy-unknown-key'),
+    pytest.param(_with(estimator__accuracy={'mass': 0.01, 'com': 0.01}),
+                 'estimator.accuracy.inertia', 'missing', id='accuracy-missing-group'),
+    pytest.param(_with(estimator__accuracy=0.01), 'estimator.accuracy', '0.01',
+                 id='accuracy-not-a-mapping'),
+    pytest.param(_with(controller__manoeuvre={'kind': 'sweep', 'wobble': 1.0}),
+                 'controller.manoeuvre.wobble', '1.0', id='manoeuvre-unknown-key'),
+    pytest.param(_with(controller__manoeuvre={'kind': 'spin'}), 'controller.manoeuvre.kind',
+                 "'spin'", id='manoeuvre-unknown-kind'),
+    pytest.param(_with(controller__manoeuvre={'amplitude': -0.2}),
+                 'controller.manoeuvre.amplitude', '-0.2', id='manoeuvre-negative-amplitude'),
+    pytest.param(_with(controller__manoeuvre={'period': 4.0, 'cycles': 1.0, 'ramp': 3.0}),
+                 'controller.manoeuvre.ramp', '3.0', id='manoeuvre-ramp-too-long'),
     # orientation
     pytest.param(_with(target__orientation=[0, 0, 0, 2]), 'target.orientation', '[0, 0, 0, 2]',
                  id='quaternion-not-unit'),
@@ -599,3 +628,15 @@ def test_target_flush_against_the_base_accepted(robot):
     flush = parse_scenario(_with(target__position=[-2.0, -0.5, -0.5]))
     q_target, _ = _start(flush, robot)
     np.testing.assert_allclose(q_target[:3], [-2.0, -0.5, -0.5])
+
+
+def test_release_and_manoeuvre_keys_accepted():
+    data = _with(controller__release_when_identified=True, controller__follow_base=False,
+                 controller__manoeuvre={'kind': 'sweep', 'amplitude': 0.1},
+                 estimator__accuracy={'mass': 0.01, 'com': 0.005, 'inertia': 0.05})
+    scenario = parse_scenario(data)
+    assert scenario.controller.release_when_identified and not scenario.controller.follow_base
+    assert scenario.controller.manoeuvre.amplitude == 0.1
+    assert scenario.controller.manoeuvre.period == 20.0  # the default
+    assert scenario.estimator.accuracy.com == 0.005
+    assert parse_scenario(_base()).controller.manoeuvre is None  # off by default

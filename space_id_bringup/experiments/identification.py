@@ -14,7 +14,7 @@ Cases are independent closed-loop runs, spread over worker processes.
 
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +23,7 @@ from space_id_bringup.progress import Progress
 from space_id_bringup.reports import ERRORS, efficiency
 from space_id_common.parameters import KEYS, LABELS
 from space_id_common.paths import scenario_path
-from space_id_common.scenario import load_scenario, with_overrides
+from space_id_common.scenario import ManoeuvreSpec, load_scenario, with_overrides
 
 TARGETS = ('target_a', 'target_b', 'target_c')
 NOISES = ('none', 'nominal', 'harsh')
@@ -74,12 +74,12 @@ def _summary(estimate, truth, bound: dict | None) -> dict:
 
 def run_case(target: str, noise: str, seed: int, duration: float | None,
              rows: str | None = None, source_sets: tuple[str, ...] = tuple(SOURCE_SETS),
-             with_bound: bool = True) -> dict:
-    """One closed-loop identification run, estimated with each row-source set."""
+             with_bound: bool = True, manoeuvre: ManoeuvreSpec | None = None) -> dict:
+    """One closed-loop identification run, estimated with each row-source set; with
+    `manoeuvre`, the controller runs that identification manoeuvre."""
     from space_id_bringup.closed_loop import run_closed_loop
     from space_id_common.measurements import TargetTruth
     from space_id_common.robot import load_robot_model
-    from space_id_control.kinematics import ArmLimitError
     from space_id_estimator.bound import InformationBound
     from space_id_estimator.estimator import MomentumEstimator, estimator_config
     from space_id_estimator.passes import TwoPassEstimator
@@ -88,6 +88,9 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
                               duration=duration)
     if rows is not None:
         scenario = replace(scenario, estimator=replace(scenario.estimator, rows=rows))
+    if manoeuvre is not None:
+        scenario = replace(scenario, controller=replace(scenario.controller,
+                                                        manoeuvre=manoeuvre))
     truth = TargetTruth.of(scenario.target)
     robot = load_robot_model()
     configs = {name: estimator_config(replace(scenario, estimator=replace(
@@ -99,12 +102,12 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
     estimators = Fanout(members)
     bounds = (Fanout({name: InformationBound(robot, c, truth.theta)
                       for name, c in configs.items()}) if with_bound else None)
-    case = {'target': target, 'noise': noise, 'seed': seed, 'rows': scenario.estimator.rows}
-    try:
-        result = run_closed_loop(scenario, robot, estimator=estimators, bound=bounds,
-                                 progress=False)
-    except ArmLimitError as exc:
-        return {**case, 'failed': str(exc)}
+    case = {'target': target, 'noise': noise, 'seed': seed, 'rows': scenario.estimator.rows,
+            'manoeuvre': asdict(manoeuvre) if manoeuvre else None}
+    result = run_closed_loop(scenario, robot, estimator=estimators, bound=bounds,
+                             progress=False)
+    if result.ending['ending'] == 'stopped':
+        return {**case, 'failed': result.ending['reason']}
     sources = {}
     for name, estimator in estimators.members.items():
         rows_of = TWO_PASS.get(name, name)
@@ -112,22 +115,28 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
         estimate = estimator.final() if name in TWO_PASS else estimator.solve()
         sources[name] = {**_summary(estimate, truth, bound),
                          'all_physical': estimators.all_physical[name]}
-    return {**case, 'failed': None, 'contact': result.contact, 'sources': sources,
+    return {**case, 'failed': None, 'contact': result.contact, 'ending': result.ending,
+            'sources': sources,
             'history': result.estimates, 'history_source': next(iter(source_sets)),
             'truth': truth, 'wall_s': result.timing['wall_s']}
 
 
-def _run_all(cases: list[tuple], jobs: int | None, label: str) -> list[dict]:
-    """Run the cases in worker processes, with one progress line on a terminal."""
+def _run_all(cases: list[tuple], jobs: int | None, label: str,
+             options: dict | None = None) -> list[dict]:
+    """Run the cases in worker processes, with one progress line on a terminal; `options`
+    are run_case's keyword arguments, per case (a list) or for all."""
     jobs = jobs or os.cpu_count() or 1
+    per_case = options if isinstance(options, list) else [options or {}] * len(cases)
     results = []
     with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool, \
             Progress(len(cases), label, unit='runs') as bar:
-        futures = [pool.submit(run_case, *case) for case in cases]
+        futures = [pool.submit(run_case, *case, **extra)
+                   for case, extra in zip(cases, per_case, strict=True)]
         for done, future in enumerate(as_completed(futures), 1):
             results.append(future.result())
             bar.update(done, force=True)
-    return sorted(results, key=lambda r: (r['target'], NOISES.index(r['noise']), r['seed']))
+    return sorted(results, key=lambda r: (r['target'], NOISES.index(r['noise']), r['seed'],
+                                          r.get('manoeuvre') is not None))
 
 
 def _public(result: dict) -> dict:
@@ -205,6 +214,134 @@ def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = 
             for t in targets for name in ('fused',) if name in SOURCE_SETS}, LABELS))
     return {'seeds': seeds, 'noise': noise, 'summary': summary,
             'cases': [_public(r) for r in results], 'plot': plot}
+
+
+EXCITATION_SETS = ('base_wrench', 'fused')
+# what sets the base-wrench rows' bound: each noise channel made negligible in turn (same
+# run), the sensor sigmas of the estimator's config or the navigation's covariance
+QUIET = 1e-3
+
+
+class _QuietNavigation:
+    """A bound fed measurements whose navigation covariance is scaled (pose, twist)."""
+
+    def __init__(self, bound, pose: float, twist: float) -> None:
+        self.bound, self.pose, self.twist = bound, pose, twist
+
+    def ingest(self, m, in_contact: bool = True) -> None:
+        self.bound.ingest(replace(m, target_pose_sigma=m.target_pose_sigma * self.pose,
+                                  target_twist_sigma=m.target_twist_sigma * self.twist),
+                          in_contact)
+
+    def bounds(self) -> dict:
+        return self.bound.bounds()
+
+
+def bound_sensitivity(target: str, seed: int = 1, duration: float | None = None) -> dict:
+    """The base-wrench rows' bound at the truth with every noise channel, and with each
+    channel in turn made negligible (x 1e-3), on one closed-loop run of `target`."""
+    from space_id_bringup.closed_loop import run_closed_loop
+    from space_id_common.measurements import TargetTruth
+    from space_id_common.robot import load_robot_model
+    from space_id_estimator.bound import InformationBound
+    from space_id_estimator.estimator import estimator_config
+
+    scenario = with_overrides(load_scenario(scenario_path(target)), noise='nominal',
+                              seed=seed, duration=duration)
+    robot, truth = load_robot_model(), TargetTruth.of(scenario.target)
+    config = estimator_config(scenario)
+    configs = {'all': (config, 1.0, 1.0),
+               'base_wrench': (replace(config, wrench_sigma=tuple(
+                   QUIET * np.asarray(config.wrench_sigma))), 1.0, 1.0),
+               'robot_state': (replace(config, state_sigma=tuple(
+                   QUIET * np.asarray(config.state_sigma))), 1.0, 1.0),
+               'target_pose': (config, QUIET, 1.0), 'target_twist': (config, 1.0, QUIET)}
+    members = {name: _QuietNavigation(InformationBound(robot, c, truth.theta), pose, twist)
+               for name, (c, pose, twist) in configs.items()}
+    run_closed_loop(scenario, robot, bound=Fanout(members), progress=False)
+    return {'target': target, 'seed': seed,
+            'bounds': {name: {k: v for k, v in m.bounds().items() if k != 'std'}
+                       for name, m in members.items()}}
+
+
+def run_excitation(seeds: int = 10, duration: float | None = None, jobs: int | None = None,
+                   targets: tuple[str, ...] = TARGETS,
+                   manoeuvre: ManoeuvreSpec | None = None) -> dict:
+    """Targets A, B, C with and without the identification manoeuvre, `seeds` each under
+    `nominal` noise: the Cramér-Rao bound of the base-wrench and the fused rows and the
+    errors, as means over the seeds, and the contact figures."""
+    manoeuvre = manoeuvre or ManoeuvreSpec()
+    cases, options = [], []
+    for target in targets:
+        for seed in range(1, seeds + 1):
+            for with_it in (False, True):
+                cases.append((target, 'nominal', seed, duration))
+                options.append({'source_sets': EXCITATION_SETS,
+                                'manoeuvre': manoeuvre if with_it else None})
+    results = _run_all(cases, jobs, 'excitation', options)
+    summary = {}
+    for target in targets:
+        summary[target] = {}
+        for label, with_it in (('without', False), ('with', True)):
+            runs = [r for r in results if r['target'] == target
+                    and (r['manoeuvre'] is not None) == with_it and not r['failed']]
+            entry = {'runs': len(runs),
+                     'stopped': sum(1 for r in results if r['target'] == target and r['failed']
+                                    and (r['manoeuvre'] is not None) == with_it),
+                     'max_impacts': max((r['contact']['impacts'] for r in runs), default=0),
+                     'separations_after_settle': sum(r['contact']['separations_after_settle']
+                                                     for r in runs)}
+            for name in EXCITATION_SETS:
+                done = [r['sources'][name] for r in runs if r['sources'][name].get('errors')]
+                entry[name] = {
+                    f'{kind}_{key}': float(np.mean([d[kind][key] for d in done]))
+                    for kind in ('errors', 'bound') for key in ERRORS} if done else None
+            summary[target][label] = entry
+        for name in EXCITATION_SETS:
+            without, with_ = summary[target]['without'][name], summary[target]['with'][name]
+            if without and with_:
+                summary[target][f'{name}_bound_ratio'] = {
+                    key: without[f'bound_{key}'] / with_[f'bound_{key}'] for key in ERRORS}
+    with ProcessPoolExecutor(max_workers=min(jobs or os.cpu_count() or 1,
+                                             len(targets))) as pool:
+        sensitivity = list(pool.map(bound_sensitivity, targets, [1] * len(targets),
+                                    [duration] * len(targets)))
+    return {'seeds': seeds, 'manoeuvre': asdict(manoeuvre), 'summary': summary,
+            'sensitivity': sensitivity, 'cases': [_public(r) for r in results]}
+
+
+def format_excitation(report: dict) -> str:
+    """Per target and row-source set: mean error and bound without and with the manoeuvre."""
+    m = report['manoeuvre']
+    lines = [f"excitation: {report['seeds']} seeds per target, nominal noise; manoeuvre "
+             f"{m['kind']} (amplitude {m['amplitude']} m, period {m['period']} s, "
+             f"{m['cycles']} cycles)"]
+    for target, s in report['summary'].items():
+        lines.append(f'\n{target}')
+        for label in ('without', 'with'):
+            e = s[label]
+            lines.append(f"  {label:8s} runs {e['runs']}, stopped {e['stopped']}, most impacts "
+                         f"{e['max_impacts']}, separations after settling "
+                         f"{e['separations_after_settle']}")
+            for name in EXCITATION_SETS:
+                g = e[name]
+                if g is None:
+                    continue
+                lines.append(
+                    f"    {name:12s} inertia {100 * g['errors_inertia_rel_fro']:.2f} % (bound "
+                    f"{100 * g['bound_inertia_rel_fro']:.2f}), CoM "
+                    f"{1e3 * g['errors_com_m']:.2f} mm ({1e3 * g['bound_com_m']:.2f}), mass "
+                    f"{100 * g['errors_mass_rel']:.3f} % ({100 * g['bound_mass_rel']:.3f})")
+        for name in EXCITATION_SETS:
+            ratio = s.get(f'{name}_bound_ratio')
+            if ratio:
+                lines.append(f'  bound without / with, {name}: ' + ', '.join(
+                    f'{k} {v:.2f}x' for k, v in ratio.items()))
+    lines.append('\nbase-wrench inertia bound with one noise channel made negligible:')
+    for item in report.get('sensitivity', []):
+        lines.append(f"  {item['target']}: " + ', '.join(
+            f"{name} {100 * b['inertia_rel_fro']:.2f} %" for name, b in item['bounds'].items()))
+    return '\n'.join(lines)
 
 
 def format_targets(report: dict) -> str:

@@ -1,0 +1,191 @@
+"""A contact that lasts and ends well: the workspace monitor, the base that follows, the gap
+to the touched face, the estimator's progress and the release (in-process)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from space_id_bringup.closed_loop import run_closed_loop
+from space_id_bringup.experiments.envelope import (
+    COM_OFFSET,
+    DRIFT,
+    EDGE,
+    MASS,
+    SPIN,
+    generate_scenarios,
+)
+from space_id_common.paths import scenario_path
+from space_id_common.robot import load_robot_model
+from space_id_common.scenario import AccuracySpec, load_scenario
+from space_id_control.gap import FaceGap
+from space_id_control.workspace import (
+    BaseFollower,
+    FollowConfig,
+    ReleaseLimits,
+    WorkspaceMonitor,
+)
+from space_id_estimator.estimator import MomentumEstimator, estimator_config, identification
+
+NAMES = ('joint1', 'joint2', 'joint3', 'joint4', 'joint5', 'joint6')
+LOWER, UPPER = np.full(6, -2.8), np.full(6, 2.8)
+
+
+def _monitor(**limits) -> WorkspaceMonitor:
+    return WorkspaceMonitor(LOWER, UPPER, NAMES, ReleaseLimits(**limits), (1.8, 1.8), elbow=2)
+
+
+def test_workspace_monitor_names_the_margin_that_runs_low():
+    monitor = _monitor()
+    assert monitor.reach[1] == pytest.approx(3.6)
+    assert monitor.reach[0] == pytest.approx(3.6 * np.cos(1.4), rel=1e-6)  # elbow at 2.8
+    joints = np.zeros(6)
+    monitor.update(np.ones(6), joints, 2.4)
+    assert monitor.low() is None
+    monitor.update(np.full(6, 0.8), joints, 2.4)  # det 0.26 of the start's
+    assert monitor.low().startswith('manipulability 0.262')
+    monitor.update(np.ones(6), np.array([0, 0, 2.7, 0, 0, 0]), 2.4)
+    assert monitor.low() == 'joint3 margin 0.100 rad < 0.15 rad'
+    monitor.update(np.ones(6), joints, 3.45)  # nearly straight
+    assert monitor.low() == 'wrist travel left 0.150 m < 0.3 m'
+    assert monitor.min_manipulability == pytest.approx(0.8**6)
+    assert monitor.min_travel_left == pytest.approx(0.15)
+
+
+def test_base_follower_moves_slowly_toward_the_pose_that_restores_the_arm():
+    follower = BaseFollower(FollowConfig(time_constant=10.0, max_speed=0.05), 0.005)
+    base, tool = pin.SE3.Identity(), pin.SE3(np.eye(3), np.array([3.0, 0.0, 0.0]))
+    follower.start(base, tool)
+    moved = pin.SE3(np.eye(3), np.array([3.2, 0.0, 0.0]))  # the tip yielded 0.2 m outward
+    reference, twist = follower.step(moved, follow=True)
+    assert reference.translation == pytest.approx(np.zeros(3))
+    assert twist[:3] == pytest.approx([0.02, 0.0, 0.0])  # 0.2 m / 10 s
+    far = pin.SE3(np.eye(3), np.array([5.0, 0.0, 0.0]))
+    _, twist = follower.step(far, follow=True)
+    assert np.linalg.norm(twist[:3]) == pytest.approx(0.05)  # rate-limited
+    held, twist = follower.step(far, follow=False)
+    assert not twist.any()
+    assert follower.reference.translation == pytest.approx(held.translation)
+
+
+def test_face_gap_sees_a_face_that_recedes_and_not_one_that_slides():
+    gap = FaceGap(0.005, filter_time=0.005)  # unfiltered
+    tool = pin.SE3(np.eye(3), np.array([3.0, 0.0, 0.0]))  # approach axis +x
+    target = pin.SE3(np.eye(3), np.array([3.0, -0.5, -0.5]))  # its -x face at x = 3
+    assert gap.update(target, tool) == 0.0  # untouched
+    gap.touch(target, tool)
+    slid = pin.SE3(np.eye(3), np.array([3.0, -0.4, -0.6]))
+    assert gap.update(slid, tool) == pytest.approx(0.0)
+    receded = pin.SE3(np.eye(3), np.array([3.004, -0.5, -0.5]))
+    assert gap.update(receded, tool) == pytest.approx(0.004)
+    turned = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.1])), target.translation)
+    assert gap.update(turned, tool) == pytest.approx(-0.5 * np.sin(0.1), abs=1e-9)
+
+
+def test_generated_targets_are_seeded_valid_and_within_the_envelope():
+    first, again = generate_scenarios(12, 7), generate_scenarios(12, 7)
+    assert [s.target.mass for s in first] == [s.target.mass for s in again]
+    assert [s.target.mass for s in generate_scenarios(12, 8)] != [s.target.mass
+                                                                   for s in first]
+    for s in first:
+        t = s.target
+        assert MASS[0] <= t.mass <= MASS[1]
+        assert np.all((EDGE[0] <= t.size) & (t.size <= EDGE[1]))
+        assert np.linalg.norm(t.com - t.size / 2) <= COM_OFFSET + 1e-9
+        assert np.linalg.norm(t.angular_velocity) <= SPIN + 1e-9
+        assert np.linalg.norm(t.linear_velocity) <= DRIFT + 1e-9
+        assert t.linear_velocity[0] < 0  # toward the robot
+
+
+@pytest.fixture(scope='module')
+def identified_run():
+    """8 s of target A whose controller releases once the mass, CoM and inertia are known to
+    the (loose) accuracy asked for."""
+    scenario = load_scenario(scenario_path('target_a'))
+    accuracy = AccuracySpec(mass=0.05, com=0.05, inertia=0.5)
+    scenario = replace(scenario, duration=8.0,
+                       estimator=replace(scenario.estimator, accuracy=accuracy),
+                       controller=replace(scenario.controller, release_when_identified=True))
+    robot = load_robot_model()
+    estimator = MomentumEstimator(robot, estimator_config(scenario))
+    return scenario, estimator, run_closed_loop(scenario, robot, estimator=estimator,
+                                                progress=False)
+
+
+def test_controller_releases_when_identified_and_the_run_ends_well(identified_run):
+    scenario, estimator, result = identified_run
+    assert result.ending['ending'] == 'released'
+    assert result.ending['reason'].startswith('identified (estimate of t = ')
+    ctrl = result.controller
+    identified, released = ctrl['identified_at'], ctrl['release_time']
+    assert identified is not None and released == pytest.approx(identified + 0.005)
+    assert result.timing['sim_s'] == pytest.approx(released + 2.0)  # backed off 2 s
+    assert result.timing['sim_s'] < scenario.duration
+    # the release made the separation it is for; it is not counted as a lost contact
+    assert result.contact['impacts'] == 1
+    assert result.contact['separations_after_settle'] == 0
+    assert not result.contact['in_contact_at_end']
+    assert result.history['distance'][-1] > 0.01
+    # the estimate it ends with has the accuracy asked for
+    progress = identification(estimator.solve(), scenario.estimator.accuracy)
+    assert progress['reached']
+
+
+def test_identification_asks_every_group_to_reach_its_accuracy(identified_run):
+    _, estimator, _ = identified_run
+    estimate = estimator.solve()
+    three = identification(estimate, None)['three_sigma']
+    assert not identification(estimate, None)['reached']  # nothing asked for
+    assert identification(None, AccuracySpec(1, 1, 1)) == {'stamp': None, 'reached': False,
+                                                            'three_sigma': None}
+    loose = AccuracySpec(2 * three['mass'], 2 * three['com'], 2 * three['inertia'])
+    assert identification(estimate, loose)['reached']
+    for group in ('mass', 'com', 'inertia'):
+        tight = replace(loose, **{group: 0.5 * three[group]})
+        assert not identification(estimate, tight)['reached']
+
+
+def test_sweep_starts_and_ends_at_the_touched_point_smoothly():
+    from space_id_common.scenario import ManoeuvreSpec
+    from space_id_control.manoeuvre import Sweep
+
+    sweep = Sweep(ManoeuvreSpec(amplitude=0.2, period=20.0, start=1.0, cycles=2.0, ramp=3.0))
+    for t in (0.5, 1.0, 41.0, 45.0):
+        offset, rate = sweep.reference(t)
+        assert np.allclose(offset, 0.0, atol=1e-12) and np.allclose(rate, 0.0, atol=1e-12)
+    assert not sweep.active(0.5) and sweep.active(1.0) and not sweep.active(41.5)
+    times = np.arange(1.0, 41.0, 0.005)
+    offsets = np.array([sweep.reference(t)[0] for t in times])
+    rates = np.array([sweep.reference(t)[1] for t in times])
+    assert np.abs(offsets).max(axis=0) == pytest.approx([0.2, 0.1], rel=0.02)
+    # the rate is the offset's derivative (what the controller feeds forward)
+    np.testing.assert_allclose(np.gradient(offsets, times, axis=0)[1:-1], rates[1:-1],
+                               atol=2e-4)
+
+
+def test_the_sweep_moves_the_tip_over_the_face_and_keeps_contact():
+    from space_id_common.scenario import ManoeuvreSpec
+    from space_id_control.controller import ContactController
+
+    scenario = load_scenario(scenario_path('target_a'))
+    spec = ManoeuvreSpec(amplitude=0.15, period=10.0, start=1.0, cycles=1.0, ramp=2.0)
+    scenario = replace(scenario, duration=12.0,
+                       controller=replace(scenario.controller, manoeuvre=spec))
+    offsets = []
+    update = ContactController.update
+
+    def spy(self, m):
+        command = update(self, m)
+        offsets.append(self.gap.offset(m.target_pose, self.data.oMf[self.robot.tool_frame]))
+        return command
+
+    ContactController.update = spy
+    try:
+        result = run_closed_loop(scenario, progress=False)
+    finally:
+        ContactController.update = update
+    reach = np.abs(np.array(offsets)).max(axis=0)
+    assert reach[0] > 0.1 and reach[1] > 0.04  # it went where the figure-eight goes
+    assert result.contact['impacts'] == 1
+    assert result.contact['separations_after_settle'] == 0
