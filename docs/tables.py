@@ -267,6 +267,17 @@ def excitation_table() -> str | None:
                    'inertia [%] (bound)'], rows, command_of('excitation'))
 
 
+def sensitivity_table() -> str | None:
+    r = load('excitation')
+    if r is None or not r.get('sensitivity'):
+        return None
+    names = list(r['sensitivity'][0]['bounds'])
+    rows = [[item['target'], *(_pct(item['bounds'][n]['inertia_rel_fro']) for n in names)]
+            for item in r['sensitivity']]
+    header = ['target', *('every channel' if n == 'all' else f'{n} × 1e-3' for n in names)]
+    return _table(header, rows, command_of('excitation'))
+
+
 def accuracy_table() -> str | None:
     r = load('accuracy')
     if r is None:
@@ -315,6 +326,7 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'calibration_harsh_errors': lambda: _calibration_errors_table('calibration_harsh'),
     'envelope': envelope_table,
     'excitation': excitation_table,
+    'sensitivity': sensitivity_table,
     'accuracy': accuracy_table,
     'bench': bench_table,
 }
