@@ -1,8 +1,9 @@
 # Parameters of the space_id nodes (ros__parameters), loaded with
 #   --ros-args --params-file config/nodes.yaml
 # by `space-id demo` and launch/space_id.launch.py. Each value here is also the node's
-# declared default; `scenario` is usually overridden on the command line.
-sim:
+# declared default; `scenario` is usually overridden on the command line. Keys are
+# `/**/node_name`, so the file reaches the nodes under any namespace.
+/**/sim:
   ros__parameters:
     use_sim_time: false      # the sim owns time: it publishes /clock
     scenario: paper_cube     # path, or a name under config/scenarios
@@ -19,7 +20,7 @@ sim:
     exit_when_done: true
     max_penetration: 0.01    # m; a deeper contact stops the run as diverged
 
-contact_controller:
+/**/contact_controller:
   ros__parameters:
     use_sim_time: true
     scenario: paper_cube     # its controller section gives the gains
@@ -30,7 +31,7 @@ contact_controller:
                                  # publish_period); release_when_identified waits for each
     identification_timeout: 5.0  # wall s a measurement waits for a report; 0: no wait
 
-estimator:
+/**/estimator:
   ros__parameters:
     use_sim_time: true
     rows: all
@@ -43,14 +44,14 @@ estimator:
     block: 0.5
     publish_period: 1.0
 
-bag_recorder:
+/**/bag_recorder:
   ros__parameters:
     use_sim_time: true
     output: ''               # empty: bags/<timestamp>
     storage: mcap            # mcap | sqlite3
     diagnostics_period: 1.0
 
-bag_player:
+/**/bag_player:
   ros__parameters:
     use_sim_time: false
     bag: ''

@@ -105,9 +105,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from space_id_bringup.graph import GraphError
 
     _load(args.scenario)  # validated before any process starts
+    if args.domain is not None and not 0 <= args.domain <= 232:
+        raise CliError(f'--domain: must be a ROS domain id 0-232 (got {args.domain})')
     try:
         report = run_demo(args.scenario, Path(args.out) if args.out else None, args.storage,
-                          args.mode, args.namespace, progress=not args.json)
+                          args.mode, args.namespace, progress=not args.json,
+                          domain=args.domain)
     except GraphError as exc:
         raise CliError(str(exc)) from None
     if args.json:
@@ -215,6 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--storage', choices=['mcap', 'sqlite3'], default='mcap')
     demo.add_argument('--mode', choices=['lockstep', 'realtime'], default='lockstep')
     demo.add_argument('--namespace', default='', help='run the whole graph under it')
+    demo.add_argument('--domain', type=int, help='ROS domain of the graph (default: '
+                      '$ROS_DOMAIN_ID, else a random one); printed first')
     demo.add_argument('--json', action='store_true', help='print one JSON object')
     demo.set_defaults(func=_cmd_demo)
 

@@ -9,12 +9,19 @@ makes the demo fail with its name.
 
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from space_id_bringup.graph import Graph, GraphError, private_environment, wait_for_samples
+from space_id_bringup.graph import (
+    Graph,
+    GraphError,
+    graph_domain,
+    private_environment,
+    wait_for_samples,
+)
 from space_id_bringup.offline import estimate_bag
 from space_id_bringup.progress import Progress
 from space_id_bringup.reports import estimate_report
@@ -37,6 +44,10 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
     if bag.exists():
         raise GraphError(f'{bag} exists already: give another --out')
     out.mkdir(parents=True, exist_ok=True)
+    domain = graph_domain(domain)
+    # printed first, so that a user's own nodes (rviz, a servicing stack) can attach
+    print(f'space-id demo: ROS domain {domain} (ROS_DOMAIN_ID={domain}, '
+          'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)', file=sys.stderr, flush=True)
     env = private_environment(domain)
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -52,7 +63,8 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
                              lambda m: sim_time.__setitem__(0, m.clock.sec
                                                             + m.clock.nanosec * 1e-9),
                              profile(contract.CLOCK_READER_QOS))
-    client = node.create_client(Trigger, contract.SOLVE_SERVICE)
+    client = node.create_client(Trigger, contract.client_name(contract.ESTIMATOR_NODE,
+                                                              contract.SOLVE_SERVICE))
     bar = Progress(scenario.duration, f'{scenario.name} (graph)') if progress else None
     start = time.perf_counter()
     try:
@@ -112,7 +124,7 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
                          'real_time_factor': float(status.get('sim_time', scenario.duration))
                          / wall,
                          'deadline_misses': int(status.get('deadline_misses', 0))},
-              'bag': str(bag), 'live_samples': live['samples'],
+              'bag': str(bag), 'domain': domain, 'live_samples': live['samples'],
               'offline_samples': offline.samples,
               'live_offline_relative_difference': difference,
               'live_offline_agree': difference <= AGREEMENT}

@@ -33,6 +33,14 @@ def random_domain() -> int:
     return random.SystemRandom().randint(1, 101)
 
 
+def graph_domain(domain: int | None = None) -> int:
+    """The domain a graph runs in: the one given, else $ROS_DOMAIN_ID, else a random one."""
+    if domain is not None:
+        return domain
+    value = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    return int(value) if value.isdigit() else random_domain()
+
+
 def private_environment(domain: int | None = None) -> dict[str, str]:
     """The environment for a private graph: its own domain, discovery on this host only."""
     env = dict(os.environ)
@@ -66,10 +74,12 @@ class Graph:
     procs: dict = field(default_factory=dict)
     expected_exit: set = field(default_factory=set)
 
-    def start(self, name: str, params: dict | None = None, namespace: str = '') -> None:
+    def start(self, name: str, params: dict | None = None, namespace: str = '',
+              params_file: Path | None = None) -> None:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log = open(self.log_dir / f'{name}.log', 'wb')  # noqa: SIM115 - closed in stop()
-        proc = subprocess.Popen(node_command(name, params, namespace), env=self.env,
+        proc = subprocess.Popen(node_command(name, params, namespace, params_file),
+                                env=self.env,
                                 stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
         self.procs[name] = (proc, log)
@@ -130,7 +140,7 @@ class Graph:
 
 
 def solve_estimate(node, client, timeout: float = 5.0) -> dict | None:
-    """Call estimator/solve from `node` and return its JSON answer."""
+    """Call the estimator's ~/solve from `node` and return its JSON answer."""
     import rclpy
     from std_srvs.srv import Trigger
 

@@ -5,7 +5,8 @@ Messages go out as recorded (serialized bytes, no re-encoding) in log-time order
 `rate` times simulated time (0: as fast as the readers take them; measurements are
 reliable keep-all, so nothing is lost either way), under the names they were recorded
 with. /diagnostics, the commands, controller/ending and target/identification (what would
-steer a live graph) are left out unless `topics` names them.
+steer a live graph) are left out unless `topics` names them, and so are the recorded
+estimates unless `keep_estimates` (a live estimator publishes its own).
 """
 
 import time
@@ -31,7 +32,9 @@ PARAMS = (
     Param('bag', '', 'bag folder to play'),
     Param('rate', 1.0, 'times simulated time; 0: as fast as possible', low=0.0),
     Param('topics', [''], 'topics to publish (as recorded); empty: all but diagnostics, '
-          'commands, controller/ending and target/identification'),
+          'commands, controller/ending, target/identification and the estimates'),
+    Param('keep_estimates', False, "also publish the recorded estimator's outputs "
+          '(target/inertia, its covariance and markers): for a graph with no live estimator'),
     Param('wait_for_subscribers', 1, 'readers of every measurement topic to wait for',
           low=0),
     Param('start_delay', 0.5, 'wall seconds after discovery before the first message',
@@ -48,10 +51,13 @@ ACK_TIMEOUT = 120.0  # s a reader may take to acknowledge what was sent
 # progress the controller releases on
 SKIPPED = (contract.DIAGNOSTICS, contract.JOINT_COMMAND, contract.WRENCH_COMMAND,
            contract.CONTROLLER_ENDING, contract.IDENTIFICATION)
+# the recorded estimator's outputs: beside a live estimator they would be a second publisher
+ESTIMATES = (contract.INERTIA, contract.INERTIA_COVARIANCE, contract.ESTIMATE_MARKERS)
 
 
-def _skipped(name: str) -> bool:
-    return any(contract.is_topic(name, s) for s in SKIPPED)
+def _skipped(name: str, keep_estimates: bool) -> bool:
+    skipped = SKIPPED if keep_estimates else SKIPPED + ESTIMATES
+    return any(contract.is_topic(name, s) for s in skipped)
 
 
 class PlayerNode(Node):
@@ -73,7 +79,8 @@ class PlayerNode(Node):
             self.get_logger().warn(f"bag {self.params['bag']}: {self.reader.note}")
         wanted = [t for t in self.params['topics'] if t]
         played = [name for name in self.reader.topics
-                  if (name in wanted if wanted else not _skipped(name))]
+                  if (name in wanted if wanted else
+                      not _skipped(name, self.params['keep_estimates']))]
         self.pubs = {}
         for name in played:
             topic = contract.graph_topic(name)

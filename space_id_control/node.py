@@ -41,7 +41,8 @@ from space_id_ros.qos import profile
 
 PARAMS = (
     Param('scenario', 'paper_cube', 'scenario YAML whose controller section gives the gains'),
-    Param('diagnostics_period', 1.0, 'simulated seconds between diagnostics', low=0.01),
+    Param('diagnostics_period', 1.0, 'simulated seconds between diagnostics', low=0.01,
+          dynamic=True),
     Param('wait_for_command_readers', 1, 'readers of each command topic (sim, recorder) to '
           'wait for before the first command, so that none of them misses it', low=0),
     Param('start_timeout', 60.0, 'wall seconds to wait for them', low=0.0),
@@ -49,7 +50,7 @@ PARAMS = (
           'reports (its publish_period)', low=1e-3),
     Param('identification_timeout', 5.0, 'wall seconds a measurement waits for the '
           "estimator's next report before the controller goes on without it; 0: no wait",
-          low=0.0),
+          low=0.0, dynamic=True),
 )
 
 

@@ -2,9 +2,10 @@
 
 Ingests every complete measurement (the four topics of one stamp, keep-all reliable), and
 every `publish_period` s of simulated time publishes the estimate on target/inertia
-(mass, CoM in `target`, inertia about the CoM), its 10 x 10 covariance of the dynamic
-parameters, markers and diagnostics. estimator/solve answers with the current estimate as
-JSON in the Trigger message; estimator/reset forgets every row.
+(mass, CoM in `target`, inertia about the CoM), the 10 x 10 covariance of those same
+quantities (labelled rows and columns), markers and diagnostics. ~/solve answers with the
+current estimate as JSON in the Trigger message and publishes it too; ~/reset forgets
+every row.
 """
 
 import json
@@ -21,6 +22,7 @@ from visualization_msgs.msg import MarkerArray
 from space_id_common.exit_codes import ExitCode
 from space_id_common.measurements import Measurement
 from space_id_common.noise import PRESETS
+from space_id_common.parameters import PHYSICAL
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import AccuracySpec
 from space_id_common.timebase import to_ns
@@ -38,6 +40,9 @@ from space_id_ros.markers import estimate_markers
 from space_id_ros.measurement_stream import MeasurementStream
 from space_id_ros.node_tools import Param, StartupError, declare, publish_reliably, run
 from space_id_ros.qos import profile
+
+# the rows (and columns) of target/inertia/covariance, with their units (parameters.py)
+COVARIANCE_LABELS = tuple(f'{p.key} [{p.unit}]' for p in PHYSICAL)
 
 PARAMS = (
     Param('rows', 'all', 'row selection: all (free flight + contact); contact_only needs the '
@@ -62,7 +67,7 @@ PARAMS = (
 
 
 def estimate_json(estimate: Estimate | None, samples: int, last_stamp_ns: int | None) -> str:
-    """The estimate as the JSON answer of estimator/solve (and for tests and the demo)."""
+    """The estimate as the JSON answer of ~/solve (and for tests and the demo)."""
     out = {'samples': samples, 'last_stamp_ns': last_stamp_ns}
     if estimate is not None:
         out.update({'mass': estimate.mass, 'com': estimate.com.tolist(),
@@ -81,7 +86,7 @@ class EstimatorNode(Node):
     """Thin ROS wrapper around space_id_estimator.MomentumEstimator."""
 
     def __init__(self) -> None:
-        super().__init__('estimator')
+        super().__init__(contract.ESTIMATOR_NODE)
         self.params = declare(self, PARAMS)
         self.robot = load_robot_model()
         self.state_file = Path(self.params['state_file']) if self.params['state_file'] \
@@ -189,7 +194,9 @@ class EstimatorNode(Node):
             fill_inertia(inertia, ns, estimate.mass, estimate.com, estimate.inertia_about_com)
             self.inertia_pub.publish(inertia)
             covariance = Float64MultiArray()
-            fill_covariance(covariance, estimate.covariance, MultiArrayDimension)
+            # of what target/inertia publishes: mass, CoM, inertia about the CoM, labelled
+            fill_covariance(covariance, estimate.parameters_covariance, MultiArrayDimension,
+                            COVARIANCE_LABELS)
             self.covariance_pub.publish(covariance)
             self.marker_pub.publish(estimate_markers(ns, self._last.target_pose,
                                                      estimate.mass, estimate.com,
@@ -225,6 +232,8 @@ class EstimatorNode(Node):
         except (np.linalg.LinAlgError, ValueError) as exc:
             response.success, response.message = False, json.dumps({'error': str(exc)})
             return response
+        if estimate is not None and self._last is not None:  # what is asked for, published
+            self._publish(self.stream.last_stamp_ns, estimate)
         response.success = estimate is not None
         response.message = estimate_json(estimate, self.estimator.samples,
                                          self.stream.last_stamp_ns)

@@ -30,8 +30,15 @@ CONTROLLER_ENDING = 'controller/ending'
 ROBOT_DESCRIPTION = 'robot_description'
 SIM_MARKERS = 'sim/markers'
 ESTIMATE_MARKERS = 'estimator/markers'
-RESET_SERVICE = 'estimator/reset'
-SOLVE_SERVICE = 'estimator/solve'
+# the estimator's services are private (~/): under the node's own name, wherever it runs
+ESTIMATOR_NODE = 'estimator'
+RESET_SERVICE = '~/reset'
+SOLVE_SERVICE = '~/solve'
+
+
+def client_name(node: str, private: str) -> str:
+    """The relative name another node calls a private `~/name` service of `node` by."""
+    return f"{node}/{private.removeprefix('~/')}"
 
 WORLD_FRAME = 'world'
 BASE_FRAME = 'base_link'

@@ -233,13 +233,18 @@ def inertia_from_message(msg) -> TargetTruth:
     return TargetTruth(float(n.m), _vec(n.com), inertia)
 
 
-def fill_covariance(msg, covariance: np.ndarray, layout_dim_factory) -> None:
-    """std_msgs/Float64MultiArray holding a row-major square matrix, with its layout."""
+def fill_covariance(msg, covariance: np.ndarray, layout_dim_factory,
+                    labels: tuple[str, ...] | None = None) -> None:
+    """std_msgs/Float64MultiArray holding a row-major square matrix, with its layout; each
+    dimension's label lists what its rows (columns) are, comma-separated, when given."""
     covariance = np.asarray(covariance, float)
     n = covariance.shape[0]
+    if labels is not None and len(labels) != n:
+        raise ValueError(f'labels: {len(labels)} for a {n} x {n} covariance')
+    names = ','.join(labels) if labels is not None else ''
     rows, cols = layout_dim_factory(), layout_dim_factory()
-    rows.label, rows.size, rows.stride = 'row', n, n * n
-    cols.label, cols.size, cols.stride = 'column', n, n
+    rows.label, rows.size, rows.stride = names or 'row', n, n * n
+    cols.label, cols.size, cols.stride = names or 'column', n, n
     msg.layout.dim = [rows, cols]
     msg.layout.data_offset = 0
     msg.data = [x if math.isfinite(x) else float('inf') for x in covariance.ravel().tolist()]

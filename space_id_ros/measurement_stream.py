@@ -1,6 +1,7 @@
 """The measurement topics of a node, assembled into Measurements (controller, estimator).
 
-Subscribes to the four measurement topics with keep-all reliable QoS and feeds the
+Subscribes to the four measurement topics with keep-all reliable QoS (overridable with
+the standard `qos_overrides.` parameters) and feeds the
 assembler (assembly.py), which synchronises them by stamp and hands complete, checked
 Measurements to a callback; it also tracks the input rate and how busy the node is.
 """
@@ -11,6 +12,7 @@ from collections.abc import Callable
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 
 from space_id_common.measurements import Measurement
@@ -31,8 +33,11 @@ class MeasurementStream(MeasurementAssembler):
         super().__init__(joint_names, period_ns, on_measurement, node.get_logger(), on_wrench)
         self.input = InputRate(1e9 / period_ns)
         for topic, kind in TYPES.items():
-            node.create_subscription(kind, topic, self._callback(topic),
-                                     profile(contract.MEASUREMENT_QOS))
+            # reliable keep-all unless the user overrides it (a best-effort sensor, say):
+            # qos_overrides.<topic>.subscription.{reliability,history,depth,durability}
+            node.create_subscription(
+                kind, topic, self._callback(topic), profile(contract.MEASUREMENT_QOS),
+                qos_overriding_options=QoSOverridingOptions.with_default_policies())
 
     def _callback(self, topic: str):
         def receive(msg) -> None:

@@ -10,7 +10,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -36,14 +41,20 @@ class Param:
     choices: tuple | None = None
     low: float | None = None
     high: float | None = None
+    # the node reads it each time it is used, so `ros2 param set` applies at once; every
+    # other parameter is read-only (set at start-up only): nothing is silently ignored
+    dynamic: bool = False
 
 
 def declare(node: Node, params: tuple[Param, ...]) -> dict[str, Any]:
-    """Declare every parameter with a descriptor (type, range, meaning); return the values
-    (the defaults unless --params-file or -p override them), checked against the choices."""
+    """Declare every parameter with a descriptor (type, range, meaning, read-only unless
+    dynamic); return the values (the defaults unless --params-file or -p override them),
+    checked against the choices. A dynamic parameter set at runtime updates the returned
+    mapping, which is where the node reads it."""
     values = {}
+    dynamic = {p.name: p for p in params if p.dynamic}
     for p in params:
-        descriptor = ParameterDescriptor(description=p.description)
+        descriptor = ParameterDescriptor(description=p.description, read_only=not p.dynamic)
         if p.choices:
             descriptor.additional_constraints = f'one of {", ".join(map(str, p.choices))}'
         if p.low is not None and isinstance(p.default, float):
@@ -62,6 +73,19 @@ def declare(node: Node, params: tuple[Param, ...]) -> dict[str, Any]:
         if p.choices and value not in p.choices:
             raise StartupError(f'parameter {p.name}: {value!r} is not one of {p.choices}')
         values[p.name] = value
+
+    def on_set(changes) -> SetParametersResult:
+        for change in changes:  # read-only ones never get here: rclpy refuses them first
+            p = dynamic.get(change.name)
+            if p is not None and p.choices and change.value not in p.choices:
+                return SetParametersResult(successful=False,
+                                           reason=f'{p.name}: not one of {p.choices}')
+        for change in changes:
+            if change.name in dynamic:
+                values[change.name] = change.value
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
     return values
 
 

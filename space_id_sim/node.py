@@ -64,11 +64,14 @@ PARAMS = (
           'for the first command of the controller; 0: forever', low=0.0),
     Param('wait_for_all_readers', 0, 'readers of /clock, sim/contact and sim/markers too '
           '(a recorder) to wait for before step 0', low=0),
-    Param('marker_period', 0.1, 'simulated seconds between marker arrays; 0: none', low=0.0),
-    Param('diagnostics_period', 1.0, 'simulated seconds between diagnostics', low=0.01),
+    Param('marker_period', 0.1, 'simulated seconds between marker arrays; 0: none', low=0.0,
+          dynamic=True),
+    Param('diagnostics_period', 1.0, 'simulated seconds between diagnostics', low=0.01,
+          dynamic=True),
     Param('brake_damping', _POLICY.brake_damping, 'N m s/rad of the arm joint brakes in the '
           'safe state', low=0.0),
-    Param('exit_when_done', True, 'leave once the scenario has run to its end'),
+    Param('exit_when_done', True, 'leave once the scenario has run to its end',
+          dynamic=True),
     Param('max_penetration', 0.01, 'm: a deeper contact stops the simulation as diverged',
           low=1e-6),
 )

@@ -58,11 +58,11 @@ class SideNode:
             time.sleep(0.05)
         return False
 
-    def call(self, service_type, name: str, timeout: float = 10.0):
+    def call(self, service_type, name: str, timeout: float = 10.0, request=None):
         client = self.node.create_client(service_type, name)
         if not client.wait_for_service(timeout_sec=timeout):
             return None
-        future = client.call_async(service_type.Request())
+        future = client.call_async(request if request is not None else service_type.Request())
         deadline = time.monotonic() + timeout
         while not future.done() and time.monotonic() < deadline:
             time.sleep(0.02)

@@ -16,6 +16,7 @@ from geometry_msgs.msg import InertiaStamped
 from rclpy.qos import QoSProfile
 from rosgraph import SideNode, short_scenario
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from space_id_bringup.closed_loop import run_closed_loop
@@ -44,16 +45,25 @@ def recorded(tmp_path_factory):
         with side.lock:
             received.append(msg)
 
+    covariances = []
+
+    def on_covariance(msg):
+        with side.lock:
+            covariances.append(msg)
+
     # default QoS, as another servicing node would subscribe
     side.node.create_subscription(InertiaStamped, 'target/inertia', on_inertia, QoSProfile(
         depth=10))
+    side.node.create_subscription(Float64MultiArray, 'target/inertia/covariance',
+                                  on_covariance, QoSProfile(depth=10))
     try:
         report = run_demo(str(scenario), tmp / 'run', namespace=NAMESPACE, progress=False,
                           domain=domain)
         side.wait_for(lambda: len(received) >= 17, timeout=10.0)
     finally:
         side.close()
-    return {'scenario': scenario, 'report': report, 'received': received, 'tmp': tmp}
+    return {'scenario': scenario, 'report': report, 'received': received, 'tmp': tmp,
+            'covariances': covariances, 'domain': domain}
 
 
 def test_graph_gives_the_in_process_estimate(recorded):
@@ -65,7 +75,25 @@ def test_graph_gives_the_in_process_estimate(recorded):
     graph_theta = np.asarray(recorded['report']['estimate']['theta'])
     assert np.max(np.abs(graph_theta - theta)) / np.max(np.abs(theta)) <= 1e-6
     assert recorded['report']['live_samples'] == scenario.steps
+    assert recorded['report']['domain'] == recorded['domain']
     assert recorded['report']['timing']['deadline_misses'] == 0
+
+
+def test_the_covariance_is_of_the_published_quantities_and_says_so(recorded):
+    from space_id_common.parameters import KEYS
+
+    assert len(recorded['covariances']) >= 17
+    msg = recorded['covariances'][-1]
+    rows, cols = msg.layout.dim
+    names = [label.split(' [')[0] for label in rows.label.split(',')]
+    assert names == list(KEYS) and cols.label == rows.label
+    assert rows.label.startswith('mass [kg],com_x [m]')
+    matrix = np.asarray(msg.data).reshape(rows.size, cols.size)
+    np.testing.assert_allclose(matrix, matrix.T)
+    # its diagonal is the reported uncertainty of mass, CoM and inertia about the CoM, not
+    # that of the parameters about the frame origin (their inertia variances differ)
+    std = recorded['report']['estimate']['std_physical']
+    np.testing.assert_allclose(np.sqrt(np.diag(matrix)), [std[k] for k in KEYS], rtol=0.05)
 
 
 def test_bag_is_complete_for_both_readers(recorded):
@@ -126,7 +154,7 @@ def test_player_feeds_a_live_estimator_the_same_estimate(recorded):
             assert graph.wait('bag_player', timeout=180) == 0, graph.tail('bag_player')
             answer = None
             for _ in range(300):
-                result = side.call(Trigger, 'estimator/solve')
+                result = side.call(Trigger, 'estimator/solve')  # its ~/solve
                 answer = json.loads(result.message) if result else None
                 if answer and answer['samples'] >= report['live_samples']:
                     break
@@ -261,3 +289,98 @@ def test_graph_releases_on_the_same_step_as_in_process(tmp_path):
     assert np.max(np.abs(graph_theta - theta)) / np.max(np.abs(theta)) <= 1e-6
     assert report['contact']['separations_after_settle'] == 0
     assert report['timing']['deadline_misses'] == 0
+
+
+def test_player_leaves_out_what_would_steer_or_duplicate_a_live_graph():
+    from space_id_bringup.player_node import _skipped
+
+    for topic in ('target/inertia', 'target/inertia/covariance', 'estimator/markers'):
+        assert _skipped(f'{NAMESPACE}/{topic}', keep_estimates=False)
+        assert not _skipped(f'{NAMESPACE}/{topic}', keep_estimates=True)
+    for topic in ('arm/joint_command', 'controller/ending', 'target/identification'):
+        assert _skipped(f'{NAMESPACE}/{topic}', keep_estimates=True)
+    assert not _skipped(f'{NAMESPACE}/target/odom', keep_estimates=False)
+
+
+def test_nodes_yaml_reaches_a_node_under_a_namespace(tmp_path):
+    from rcl_interfaces.srv import GetParameters
+
+    from space_id_common.paths import config_dir
+
+    params = tmp_path / 'nodes.yaml'
+    text = (config_dir() / 'nodes.yaml').read_text()
+    assert '    block: 0.5\n' in text
+    params.write_text(text.replace('    block: 0.5\n', '    block: 0.7\n'))
+    domain = random_domain()
+    side = SideNode('parameter_client', domain, namespace=NAMESPACE)
+    try:
+        with Graph(private_environment(domain), tmp_path / 'logs') as graph:
+            graph.start('estimator', None, NAMESPACE, params_file=params)
+            request = GetParameters.Request(names=['block', 'use_sim_time'])
+            result = side.call(GetParameters, 'estimator/get_parameters', timeout=30.0,
+                               request=request)
+            graph.check()
+    finally:
+        side.close()
+    assert result is not None
+    block, sim_time = result.values
+    assert block.double_value == 0.7  # the file's value, not the declared default
+    assert sim_time.bool_value is True
+
+
+def test_a_parameter_set_at_runtime_applies_or_is_refused(tmp_path):
+    """What `ros2 param set` does: a parameter the node reads as it goes changes; one read
+    at start-up only is read-only, and the set is refused with the reason."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+
+    domain = random_domain()
+    side = SideNode('parameter_setter', domain, namespace=NAMESPACE)
+
+    def value(kind, **field):
+        return ParameterValue(type=kind, **field)
+
+    try:
+        with Graph(private_environment(domain), tmp_path / 'logs') as graph:
+            graph.start('contact_controller', {'start_timeout': 0.0}, NAMESPACE)
+            request = SetParameters.Request(parameters=[
+                Parameter(name='diagnostics_period',
+                          value=value(ParameterType.PARAMETER_DOUBLE, double_value=0.25)),
+                Parameter(name='scenario',
+                          value=value(ParameterType.PARAMETER_STRING, string_value='target_b'))])
+            result = side.call(SetParameters, 'contact_controller/set_parameters',
+                               timeout=30.0, request=request)
+            get = side.call(GetParameters, 'contact_controller/get_parameters', timeout=10.0,
+                            request=GetParameters.Request(names=['diagnostics_period',
+                                                                 'scenario']))
+            graph.check()
+    finally:
+        side.close()
+    dynamic, read_only = result.results
+    assert dynamic.successful
+    assert not read_only.successful and 'read-only' in read_only.reason
+    assert get.values[0].double_value == 0.25
+    assert get.values[1].string_value == 'paper_cube'
+
+
+def test_a_measurement_subscription_takes_a_qos_override(tmp_path):
+    from rclpy.qos import ReliabilityPolicy
+
+    domain = random_domain()
+    side = SideNode('qos_reader', domain, namespace=NAMESPACE)
+    topic = f'{NAMESPACE}/target/odom'
+    override = {f'qos_overrides.{topic}.subscription.reliability': 'best_effort'}
+    try:
+        with Graph(private_environment(domain), tmp_path / 'logs') as graph:
+            graph.start('estimator', override, NAMESPACE)
+            deadline = time.monotonic() + 30.0
+            infos = []
+            while not infos and time.monotonic() < deadline:
+                infos = side.node.get_subscriptions_info_by_topic(topic)
+                time.sleep(0.1)
+            others = side.node.get_subscriptions_info_by_topic(f'{NAMESPACE}/joint_states')
+            graph.check()
+    finally:
+        side.close()
+    assert [i.qos_profile.reliability for i in infos] == [ReliabilityPolicy.BEST_EFFORT]
+    assert [i.qos_profile.reliability for i in others] == [ReliabilityPolicy.RELIABLE]

@@ -23,8 +23,26 @@ def _package_xml() -> ET.Element:
     return ET.parse(REPO_ROOT / 'package.xml').getroot()
 
 
+# the rosdep key of every third-party module the package imports (a new import must be added
+# here and to package.xml); ROS packages are their own keys
+ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
+               'matplotlib': 'python3-matplotlib', 'pinocchio': 'pinocchio',
+               'rosbags': 'python3-rosbags-pip', 'pytest': 'python3-pytest',
+               'xdist': 'python3-pytest-xdist', 'hypothesis': 'python3-hypothesis',
+               'mcap': 'python3-mcap-pip', 'mcap_ros2': 'python3-mcap-ros2-support-pip'}
+ROS_PACKAGES = {'rclpy', 'rcl_interfaces', 'ament_index_python', 'launch', 'launch_ros',
+                'builtin_interfaces', 'std_msgs', 'std_srvs', 'sensor_msgs', 'geometry_msgs',
+                'nav_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'visualization_msgs'}
+# not in the PyPI stack this repository is tested with (present on a full ROS 2 install)
+NOT_ON_PYPI = {'launch_ros'}
+PIP_MODULES = {'python3-rosbags-pip': 'rosbags', 'python3-mcap-pip': 'mcap',
+               'python3-mcap-ros2-support-pip': 'mcap_ros2', 'python3-pytest-xdist': 'xdist'}
+
+
 def _module_for_dependency(key: str) -> str:
     """Map a package.xml dependency key to a Python module that proves it is installed."""
+    if key in PIP_MODULES:
+        return PIP_MODULES[key]
     if key.startswith('python3-'):
         name = key.removeprefix('python3-')
         return {'yaml': 'yaml'}.get(name, name)
@@ -36,6 +54,46 @@ def _module_for_dependency(key: str) -> str:
 
 
 EXEC_DEPENDS = [dep.text.strip() for dep in _package_xml().iter('exec_depend')]
+TEST_DEPENDS = [dep.text.strip() for dep in _package_xml().iter('test_depend')]
+
+
+def _third_party_imports(paths: list[Path]) -> set[str]:
+    """Top-level modules imported by the files under `paths` that are neither the standard
+    library nor this repository's own."""
+    import ast
+
+    own = {p.name for p in REPO_ROOT.iterdir() if p.is_dir()} | {  # packages, sibling scripts
+        p.stem for folder in ('test', 'benchmarks', 'docs') for p in (REPO_ROOT / folder).glob(
+            '*.py')}
+    found = set()
+    for root in paths:
+        for path in [root] if root.is_file() else root.rglob('*.py'):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Import):
+                    names = [alias.name for alias in node.names]
+                elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                    names = [node.module]
+                else:
+                    continue
+                found |= {n.split('.')[0] for n in names}
+    return {n for n in found if n not in sys.stdlib_module_names and n not in own}
+
+
+def _key(module: str) -> str:
+    if module in ROS_PACKAGES:
+        return module
+    assert module in ROSDEP_KEYS, f'{module}: imported, but has no rosdep key in this test'
+    return ROSDEP_KEYS[module]
+
+
+def test_every_third_party_import_has_a_package_xml_entry():
+    sources = [REPO_ROOT / name for name in ('launch', 'benchmarks', 'docs')] + sorted(
+        REPO_ROOT.glob('space_id_*'))
+    for module in sorted(_third_party_imports(sources)):
+        assert _key(module) in EXEC_DEPENDS, f'{module}: add <exec_depend>{_key(module)}'
+    for module in sorted(_third_party_imports([REPO_ROOT / 'test'])):
+        assert _key(module) in EXEC_DEPENDS + TEST_DEPENDS, \
+            f'{module} (tests): add <test_depend>{_key(module)}'
 
 
 def test_package_xml_manifest():
@@ -55,7 +113,8 @@ def test_resource_marker_exists():
     assert (REPO_ROOT / 'resource' / PACKAGE).is_file()
 
 
-@pytest.mark.parametrize('dependency', EXEC_DEPENDS)
+@pytest.mark.parametrize('dependency', [d for d in EXEC_DEPENDS + TEST_DEPENDS
+                                        if d not in NOT_ON_PYPI])
 def test_exec_depend_importable(dependency):
     module = importlib.import_module(_module_for_dependency(dependency))
     if dependency.endswith(('_msgs', '_srvs', '_interfaces')):

@@ -640,3 +640,12 @@ def test_release_and_manoeuvre_keys_accepted():
     assert scenario.controller.manoeuvre.period == 20.0  # the default
     assert scenario.estimator.accuracy.com == 0.005
     assert parse_scenario(_base()).controller.manoeuvre is None  # off by default
+
+
+def test_cli_demo_refuses_a_domain_out_of_range_in_one_line(repo_root):
+    run = subprocess.run([sys.executable, '-m', 'space_id_bringup.cli', 'demo', 'paper_cube',
+                          '--domain', '999'], capture_output=True, text=True, timeout=60,
+                         cwd=repo_root)
+    assert run.returncode == 2
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and '--domain' in lines[0] and '999' in lines[0]
