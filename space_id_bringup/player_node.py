@@ -85,11 +85,16 @@ class PlayerNode(Node):
         for name in played:
             topic = contract.graph_topic(name)
             qos = topic.qos if topic is not None else contract.MEASUREMENT_QOS
-            kind = contract.message_class(self.reader.topics[name])
+            try:
+                kind = contract.message_class(self.reader.topics[name])
+            except ImportError:  # e.g. /tf where tf2_msgs is not installed
+                self.get_logger().warn(f'{name} not played: no Python type for '
+                                       f'{self.reader.topics[name]} here')
+                continue
             self.pubs[name] = self.create_publisher(kind, name, profile(qos))
         start_ns = int(self.params['start'] * 1e9)
         stop_ns = int(self.params['end'] * 1e9) if self.params['end'] > 0 else None
-        self._messages = self.reader.messages(set(played), start_ns, stop_ns)
+        self._messages = self.reader.messages(set(self.pubs), start_ns, stop_ns)
         self._created = time.monotonic()
         self._discovered = None
         self._start_wall = None

@@ -9,6 +9,7 @@ is closed, so complete and readable, on SIGINT, SIGTERM and when the node is des
 signal it first takes what the middleware already holds (until 0.2 s pass without a message).
 """
 
+import importlib.util
 import time
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
 from space_id_bringup.bags.cdr import STAMPED_FIRST, leading_stamp_ns
+from space_id_bringup.bags.tf import TF_TYPE, tf_from_odometry
 from space_id_bringup.bags.writer import STORAGES, BagWriter, TopicSpec
 from space_id_common.exit_codes import ExitCode
 from space_id_ros import contract
@@ -45,23 +47,32 @@ class RecorderNode(Node):
         self.exit_code = ExitCode.OK
         self._closed = False
         self.received = 0  # messages taken (the drain on stop watches it)
+        self.tf_failures = 0  # odometry that gave no /tf (malformed)
         self.sim_time_ns: int | None = None
         namespace = self.get_namespace()
         self.topics = {}
-        for topic in contract.GRAPH_TOPICS:
+        # /tf: recorded as the sim publishes it where tf2_msgs imports, else made here from
+        # the odometry (bags/tf.py)
+        live_tf = importlib.util.find_spec('tf2_msgs') is not None
+        topics = contract.GRAPH_TOPICS + ((contract.TF_TOPIC,) if live_tf else ())
+        for topic in topics:
             name = contract.resolve(namespace, topic.name)
             self.writer.add_topic(TopicSpec(name, topic.msgtype, topic.qos.as_dict()))
             self.topics[name] = topic
             kind = contract.message_class(topic.msgtype)
             stamped = topic.msgtype in STAMPED_FIRST
-            self.create_subscription(kind, topic.name, self._writer_for(name, stamped),
+            tf = (not live_tf and topic.name in (contract.BASE_ODOM, contract.TARGET_ODOM))
+            self.create_subscription(kind, topic.name, self._writer_for(name, stamped, tf),
                                      profile(topic.qos), raw=True)
+        if not live_tf:
+            self.writer.add_topic(TopicSpec(contract.TF_TOPIC.name, TF_TYPE,
+                                            contract.TF_TOPIC.qos.as_dict()))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               profile(contract.DIAGNOSTICS_QOS))
         self.create_timer(self.params['diagnostics_period'], self._publish_diagnostics)
         self.get_logger().info(f'recording {len(self.topics)} topics to {self.path}')
 
-    def _writer_for(self, name: str, stamped: bool):
+    def _writer_for(self, name: str, stamped: bool, tf: bool = False):
         def write(data: bytes) -> None:
             if self._closed:
                 return
@@ -72,11 +83,19 @@ class RecorderNode(Node):
             else:
                 stamp = self.sim_time_ns or 0
             self.writer.write(name, stamp, data)
+            if tf:
+                try:
+                    self.writer.write(contract.TF_TOPIC.name, stamp, tf_from_odometry(data))
+                except (ValueError, IndexError, KeyError, AssertionError) as exc:
+                    self.tf_failures += 1
+                    self.get_logger().warn(f'no /tf from {name}: {exc}',
+                                           throttle_duration_sec=5.0)
         return write
 
     def _publish_diagnostics(self) -> None:
         counts = self.writer.counts
         values = {'bag': str(self.path), 'messages': sum(counts.values()),
+                  'tf_failures': self.tf_failures,
                   **{f'count{topic}': n for topic, n in sorted(counts.items())}}
         self.diag_pub.publish(diagnostic_array(self.sim_time_ns or 0,
                                                self.get_fully_qualified_name(),

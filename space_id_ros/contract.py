@@ -104,6 +104,11 @@ GRAPH_TOPICS = (
 )
 
 
+# world -> base_link and world -> target, from the same poses as the odometry (absolute,
+# where rviz and tf2 look); recorded to bags always, published live where tf2_msgs imports
+TF_TOPIC = Topic('/tf', 'tf2_msgs/msg/TFMessage', MEASUREMENT_QOS)
+
+
 def resolve(namespace: str, name: str) -> str:
     """Absolute topic name of a relative one under a namespace (for bags and tests)."""
     if name.startswith('/'):

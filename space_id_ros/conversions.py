@@ -85,6 +85,26 @@ def fill_joint_state(msg, ns: int, names, position, velocity, effort) -> None:
     msg.effort = [float(x) for x in effort]
 
 
+def tf_message(m: Measurement, ns: int, message_class):
+    """/tf of a step: world -> base_link and world -> target, the poses the odometry of the
+    same step carries (`message_class` is tf2_msgs' TFMessage, where it imports)."""
+    from geometry_msgs.msg import TransformStamped
+
+    transforms = []
+    for child, position, orientation in ((contract.BASE_FRAME, m.base_position,
+                                          m.base_orientation),
+                                         (contract.TARGET_FRAME, m.target_position,
+                                          m.target_orientation)):
+        t = TransformStamped()
+        set_stamp(t.header, ns, contract.WORLD_FRAME)
+        t.child_frame_id = child
+        _set_vec(t.transform.translation, position)
+        r = t.transform.rotation
+        r.x, r.y, r.z, r.w = (float(x) for x in orientation)
+        transforms.append(t)
+    return message_class(transforms=transforms)
+
+
 def fill_odometry(msg, ns: int, child: str, position, orientation, twist,
                   pose_sigma=None, twist_sigma=None) -> None:
     set_stamp(msg.header, ns, contract.WORLD_FRAME)

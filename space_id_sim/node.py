@@ -19,6 +19,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
+try:
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # the PyPI stack has no tf2_msgs: the recorder makes /tf for the bag
+    TFMessage = None
+
 from space_id_common.exit_codes import ExitCode
 from space_id_common.measurements import Command, Measurement
 from space_id_common.robot import load_robot_model, urdf_path
@@ -30,6 +35,7 @@ from space_id_ros.conversions import (
     fill_wrench,
     joint_command_from_message,
     measurement_messages,
+    tf_message,
     wrench_command_from_message,
 )
 from space_id_ros.diagnostics import ERROR, OK, WARN, diagnostic_array, values_of
@@ -119,6 +125,9 @@ class SimNode(Node):
         self.marker_pub = self.create_publisher(MarkerArray, contract.SIM_MARKERS, qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               profile(contract.DIAGNOSTICS_QOS))
+        self.tf_pub = (self.create_publisher(TFMessage, contract.TF_TOPIC.name,
+                                             profile(contract.TF_TOPIC.qos))
+                       if TFMessage is not None else None)
         latched = profile(contract.LATCHED_QOS)
         self.truth_pub = self.create_publisher(InertiaStamped, contract.TARGET_TRUTH, latched)
         self.description_pub = self.create_publisher(String, contract.ROBOT_DESCRIPTION,
@@ -239,6 +248,8 @@ class SimNode(Node):
         measurement_messages(m, ns, self.joint_names, self._msgs)
         for topic, msg in self._msgs.items():
             self.backpressure += publish_reliably(self.pubs[topic], msg)
+        if self.tf_pub is not None:
+            self.backpressure += publish_reliably(self.tf_pub, tf_message(m, ns, TFMessage))
         period = self.params['marker_period']
         if period > 0 and ns >= self._next_marker_ns:
             self._next_marker_ns = ns + to_ns(period)

@@ -195,3 +195,21 @@ def test_stamps_survive_the_round_trip_exactly():
     for step in (0, 1, 3, 1999, 12000, 7_200_000):
         msgs = _messages(step)
         assert stamp_ns(msgs[contract.JOINT_STATES].header) == step * 5_000_000
+
+
+def test_tf_of_a_step_carries_the_poses_of_its_odometry():
+    from space_id_ros.conversions import tf_message
+
+    class TFMessage:  # tf2_msgs is not in the PyPI stack; the sim uses it where it imports
+        def __init__(self, transforms):
+            self.transforms = transforms
+
+    m = _measurement(3)
+    msg = tf_message(m, 15_000_000, TFMessage)
+    base, target = msg.transforms
+    assert (base.header.frame_id, base.child_frame_id) == ('world', 'base_link')
+    assert (target.header.frame_id, target.child_frame_id) == ('world', 'target')
+    assert (target.header.stamp.sec, target.header.stamp.nanosec) == (0, 15_000_000)
+    t, r = target.transform.translation, target.transform.rotation
+    np.testing.assert_array_equal([t.x, t.y, t.z], m.target_position)
+    np.testing.assert_array_equal([r.x, r.y, r.z, r.w], m.target_orientation)

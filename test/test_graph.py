@@ -110,6 +110,27 @@ def test_bag_is_complete_for_both_readers(recorded):
     assert counts[f'{NAMESPACE}/sim/target_truth'] == 1
     assert counts[f'{NAMESPACE}/sim/markers'] >= 190
     assert counts[f'{NAMESPACE}/target/inertia'] >= 17  # every second once solvable
+    assert counts['/tf'] == 2 * steps  # world -> base_link, world -> target: every step
+
+
+def test_bag_tf_is_the_odometry_pose(recorded):
+    from bagtools import read_messages
+
+    poses, transforms = {}, []
+    for topic, msgtype, _, msg in read_messages(recorded['report']['bag']):
+        if msgtype == 'nav_msgs/msg/Odometry' and len(poses) < 400:
+            p = msg.pose.pose
+            stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            poses[(stamp, msg.child_frame_id)] = (p.position.x, p.position.y, p.position.z,
+                                                  p.orientation.x, p.orientation.w)
+        elif topic == '/tf' and len(transforms) < 200:
+            transforms += msg.transforms
+    assert {t.child_frame_id for t in transforms} == {'base_link', 'target'}
+    for t in transforms:
+        assert t.header.frame_id == 'world'
+        stamp = t.header.stamp.sec * 10**9 + t.header.stamp.nanosec
+        r, q = t.transform.translation, t.transform.rotation
+        assert poses[(stamp, t.child_frame_id)] == (r.x, r.y, r.z, q.x, q.w)
 
 
 def test_offline_estimate_reproduces_the_live_one(recorded):

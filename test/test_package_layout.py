@@ -32,9 +32,10 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'pyth
                'mcap': 'python3-mcap-pip', 'mcap_ros2': 'python3-mcap-ros2-support-pip'}
 ROS_PACKAGES = {'rclpy', 'rcl_interfaces', 'ament_index_python', 'launch', 'launch_ros',
                 'builtin_interfaces', 'std_msgs', 'std_srvs', 'sensor_msgs', 'geometry_msgs',
-                'nav_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'visualization_msgs'}
+                'nav_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'visualization_msgs',
+                'tf2_msgs'}
 # not in the PyPI stack this repository is tested with (present on a full ROS 2 install)
-NOT_ON_PYPI = {'launch_ros'}
+NOT_ON_PYPI = {'launch_ros', 'tf2_msgs'}
 PIP_MODULES = {'python3-rosbags-pip': 'rosbags', 'python3-mcap-pip': 'mcap',
                'python3-mcap-ros2-support-pip': 'mcap_ros2', 'python3-pytest-xdist': 'xdist'}
 
@@ -208,3 +209,19 @@ def test_colcon_build_installs_ament_layout(tmp_path):
 
 def _is_clutter(path: Path) -> bool:
     return any(part in CLUTTER or part.endswith('.egg-info') for part in path.parts)
+
+
+def test_rviz_config_shows_the_graph_topics():
+    import yaml
+
+    from space_id_ros import contract
+
+    config = yaml.safe_load((REPO_ROOT / 'config' / 'space_id.rviz').read_text())
+    manager = config['Visualization Manager']
+    assert manager['Global Options']['Fixed Frame'] == contract.WORLD_FRAME
+    displays = {d['Class'].split('/')[-1]: d for d in manager['Displays']}
+    assert {'TF', 'RobotModel', 'MarkerArray'} <= set(displays)
+    topics = {d['Topic']['Value'] for d in manager['Displays'] if 'Topic' in d}
+    assert topics == {'/' + contract.SIM_MARKERS, '/' + contract.ESTIMATE_MARKERS}
+    assert displays['RobotModel']['Description Topic']['Value'] == '/' + \
+        contract.ROBOT_DESCRIPTION
