@@ -30,8 +30,15 @@ CONTROLLER_ENDING = 'controller/ending'
 ROBOT_DESCRIPTION = 'robot_description'
 SIM_MARKERS = 'sim/markers'
 ESTIMATE_MARKERS = 'estimator/markers'
-RESET_SERVICE = 'estimator/reset'
-SOLVE_SERVICE = 'estimator/solve'
+# the estimator's services are private (~/): under the node's own name, wherever it runs
+ESTIMATOR_NODE = 'estimator'
+RESET_SERVICE = '~/reset'
+SOLVE_SERVICE = '~/solve'
+
+
+def client_name(node: str, private: str) -> str:
+    """The relative name another node calls a private `~/name` service of `node` by."""
+    return f"{node}/{private.removeprefix('~/')}"
 
 WORLD_FRAME = 'world'
 BASE_FRAME = 'base_link'
@@ -95,6 +102,11 @@ GRAPH_TOPICS = (
     Topic(ESTIMATE_MARKERS, 'visualization_msgs/msg/MarkerArray', ESTIMATE_QOS),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', MEASUREMENT_QOS),
 )
+
+
+# world -> base_link and world -> target, from the same poses as the odometry (absolute,
+# where rviz and tf2 look); recorded to bags always, published live where tf2_msgs imports
+TF_TOPIC = Topic('/tf', 'tf2_msgs/msg/TFMessage', MEASUREMENT_QOS)
 
 
 def resolve(namespace: str, name: str) -> str:

@@ -85,6 +85,26 @@ def fill_joint_state(msg, ns: int, names, position, velocity, effort) -> None:
     msg.effort = [float(x) for x in effort]
 
 
+def tf_message(m: Measurement, ns: int, message_class):
+    """/tf of a step: world -> base_link and world -> target, the poses the odometry of the
+    same step carries (`message_class` is tf2_msgs' TFMessage, where it imports)."""
+    from geometry_msgs.msg import TransformStamped
+
+    transforms = []
+    for child, position, orientation in ((contract.BASE_FRAME, m.base_position,
+                                          m.base_orientation),
+                                         (contract.TARGET_FRAME, m.target_position,
+                                          m.target_orientation)):
+        t = TransformStamped()
+        set_stamp(t.header, ns, contract.WORLD_FRAME)
+        t.child_frame_id = child
+        _set_vec(t.transform.translation, position)
+        r = t.transform.rotation
+        r.x, r.y, r.z, r.w = (float(x) for x in orientation)
+        transforms.append(t)
+    return message_class(transforms=transforms)
+
+
 def fill_odometry(msg, ns: int, child: str, position, orientation, twist,
                   pose_sigma=None, twist_sigma=None) -> None:
     set_stamp(msg.header, ns, contract.WORLD_FRAME)
@@ -233,13 +253,18 @@ def inertia_from_message(msg) -> TargetTruth:
     return TargetTruth(float(n.m), _vec(n.com), inertia)
 
 
-def fill_covariance(msg, covariance: np.ndarray, layout_dim_factory) -> None:
-    """std_msgs/Float64MultiArray holding a row-major square matrix, with its layout."""
+def fill_covariance(msg, covariance: np.ndarray, layout_dim_factory,
+                    labels: tuple[str, ...] | None = None) -> None:
+    """std_msgs/Float64MultiArray holding a row-major square matrix, with its layout; each
+    dimension's label lists what its rows (columns) are, comma-separated, when given."""
     covariance = np.asarray(covariance, float)
     n = covariance.shape[0]
+    if labels is not None and len(labels) != n:
+        raise ValueError(f'labels: {len(labels)} for a {n} x {n} covariance')
+    names = ','.join(labels) if labels is not None else ''
     rows, cols = layout_dim_factory(), layout_dim_factory()
-    rows.label, rows.size, rows.stride = 'row', n, n * n
-    cols.label, cols.size, cols.stride = 'column', n, n
+    rows.label, rows.size, rows.stride = names or 'row', n, n * n
+    cols.label, cols.size, cols.stride = names or 'column', n, n
     msg.layout.dim = [rows, cols]
     msg.layout.data_offset = 0
     msg.data = [x if math.isfinite(x) else float('inf') for x in covariance.ravel().tolist()]
