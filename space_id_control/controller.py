@@ -99,7 +99,7 @@ class ControllerStatus:
     release_reason: str | None = None  # why the controller released (None: it has not)
     release_time: float | None = None  # stamp the release began
     identified_at: float | None = None  # stamp of the estimate that reached the accuracy
-    ending: str | None = None  # released | stopped, once the controller is done
+    ending: str | None = None  # 'released' once done (a stop is ArmLimitError, raised)
 
 
 class ContactController:
