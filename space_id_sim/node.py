@@ -275,10 +275,10 @@ class SimNode(Node):
             self._publish_diagnostics()
         if not stepper.ended or self.finished:
             return
-        self._publish_diagnostics()
+        if stepper.state == 'done' and self.ending['ending'] == 'duration':
+            self.ending['reason'] = f'ran the {self.scenario.duration} s of the scenario'
+        self._publish_diagnostics()  # the final state, with the ending
         if stepper.state == 'done':
-            if self.ending['ending'] == 'duration':
-                self.ending['reason'] = f'ran the {self.scenario.duration} s of the scenario'
             self.get_logger().info(
                 f'scenario done at t = {self.sim.time:.3f} s ({self.ending["ending"]}): '
                 f'{stepper.deadline_misses} deadline misses, {self.sim.monitor.impacts} '

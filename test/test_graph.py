@@ -76,6 +76,8 @@ def test_graph_gives_the_in_process_estimate(recorded):
     assert np.max(np.abs(graph_theta - theta)) / np.max(np.abs(theta)) <= 1e-6
     assert recorded['report']['live_samples'] == scenario.steps
     assert recorded['report']['domain'] == recorded['domain']
+    assert recorded['report']['ending'] == {'ending': 'duration',
+                                            'reason': 'ran the 20.0 s of the scenario'}
     assert recorded['report']['timing']['deadline_misses'] == 0
 
 
