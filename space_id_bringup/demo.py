@@ -18,6 +18,7 @@ import numpy as np
 from space_id_bringup.graph import (
     Graph,
     GraphError,
+    activate,
     graph_domain,
     private_environment,
     wait_for_samples,
@@ -70,14 +71,17 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
     try:
         with Graph(env, out / 'logs') as graph:
             common = {'use_sim_time': True}
+            # the managed nodes wait for their transitions, driven below
             graph.start('contact_controller', {**common, 'scenario': str(path),
-                                               'wait_for_command_readers': 2}, namespace)
+                                               'wait_for_command_readers': 2,
+                                               'autostart': False}, namespace)
             accuracy = scenario.estimator.accuracy
             graph.start('estimator', {**common, 'noise': scenario.noise,
                                       'control_dt': scenario.control_dt,
                                       **({'accuracy': [accuracy.mass, accuracy.com,
-                                                       accuracy.inertia]} if accuracy else {})},
-                        namespace)
+                                                       accuracy.inertia]} if accuracy else {}),
+                                      'autostart': False}, namespace)
+            activate(node, graph)
             graph.start('bag_recorder', {**common, 'output': str(bag), 'storage': storage},
                         namespace)
             graph.start('sim', {'scenario': str(path), 'mode': mode,

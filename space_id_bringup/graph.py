@@ -153,6 +153,37 @@ def solve_estimate(node, client, timeout: float = 5.0) -> dict | None:
     return json.loads(future.result().message)
 
 
+# the managed nodes of the graph (lifecycle): started with autostart false, then driven
+MANAGED = ('contact_controller', 'estimator')
+
+
+def activate(node, graph: Graph, names: tuple[str, ...] = MANAGED,
+             timeout: float = 60.0) -> None:
+    """Drive each managed node of the graph through configure and activate (its
+    ~/change_state service); GraphError naming the node and the transition that failed."""
+    import rclpy
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    for name in names:
+        client = node.create_client(ChangeState, f'{name}/change_state')
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                graph.check()
+                raise GraphError(f'{name}: no lifecycle service within {timeout} s')
+            for label, transition in (('configure', Transition.TRANSITION_CONFIGURE),
+                                      ('activate', Transition.TRANSITION_ACTIVATE)):
+                future = client.call_async(ChangeState.Request(
+                    transition=Transition(id=transition)))
+                rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+                if not future.done() or future.result() is None or \
+                        not future.result().success:
+                    graph.check()
+                    raise GraphError(f'{name}: {label} failed: {graph.tail(name)}')
+        finally:
+            node.destroy_client(client)
+
+
 def wait_for_samples(node, client, samples: int, graph: Graph, timeout: float) -> dict:
     """Poll the estimator until it has ingested `samples` measurements."""
     deadline = time.monotonic() + timeout

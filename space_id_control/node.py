@@ -16,7 +16,6 @@ from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from space_id_common.exit_codes import ExitCode
@@ -31,8 +30,8 @@ from space_id_ros.diagnostics import ERROR, OK, WARN, diagnostic_array, values_o
 from space_id_ros.measurement_stream import MeasurementStream
 from space_id_ros.node_tools import (
     STEADY,
+    ManagedNode,
     Param,
-    declare,
     publish_reliably,
     run,
     scenario_from_parameter,
@@ -54,17 +53,24 @@ PARAMS = (
 )
 
 
-class ControllerNode(Node):
-    """Thin ROS wrapper around space_id_control.ContactController."""
+class ControllerNode(ManagedNode):
+    """Thin ROS wrapper around space_id_control.ContactController, a managed node:
+    configure builds it, activate lets it command, deactivate stops the commands."""
 
     def __init__(self) -> None:
-        super().__init__('contact_controller')
-        self.params = declare(self, PARAMS)
+        self.exit_code = ExitCode.OK
+        super().__init__('contact_controller', PARAMS)
+
+    def on_deactivate(self, state):
+        """No more commands: the sim holds the last one, then brakes (its safe state)."""
+        self.get_logger().info('inactive: no commands (the sim goes to its safe state)')
+        return super().on_deactivate(state)
+
+    def _configure(self) -> None:
         self.scenario = scenario_from_parameter(self.params['scenario'])
         self.robot = load_robot_model()
         self.controller = ContactController(self.robot, controller_config(self.scenario),
                                             self.scenario.control_dt)
-        self.exit_code = ExitCode.OK
         self.failure: str | None = None
         self.joint_pub = self.create_publisher(JointState, contract.JOINT_COMMAND,
                                                profile(contract.COMMAND_QOS))
@@ -162,6 +168,8 @@ class ControllerNode(Node):
     def _command(self, m: Measurement, ns: int) -> None:
         if self.ended:
             return  # done: the sim ends the run
+        if not self.take():
+            return
         try:
             command = self.controller.update(m)
         except ArmLimitError as exc:
@@ -194,7 +202,8 @@ class ControllerNode(Node):
                   'measurements': self.stream.accepted, **self.stream.counters(),
                   'release_reason': status.release_reason or '',
                   'identified_at': status.identified_at if status.identified_at is not None
-                  else '', 'identification_timeouts': self.identification_timeouts}
+                  else '', 'identification_timeouts': self.identification_timeouts,
+                  'active': self.active, 'inactive_measurements': self.inactive_inputs}
         if self.failure:
             level, message = ERROR, self.failure
         elif status.saturated or self.stream.input.overloaded or any(

@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import InertiaStamped
-from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -38,7 +37,7 @@ from space_id_ros.conversions import fill_covariance, fill_inertia
 from space_id_ros.diagnostics import OK, WARN, diagnostic_array
 from space_id_ros.markers import estimate_markers
 from space_id_ros.measurement_stream import MeasurementStream
-from space_id_ros.node_tools import Param, StartupError, declare, publish_reliably, run
+from space_id_ros.node_tools import ManagedNode, Param, StartupError, publish_reliably, run
 from space_id_ros.qos import profile
 
 # the rows (and columns) of target/inertia/covariance, with their units (parameters.py)
@@ -82,12 +81,16 @@ def estimate_json(estimate: Estimate | None, samples: int, last_stamp_ns: int | 
     return json.dumps(out)
 
 
-class EstimatorNode(Node):
-    """Thin ROS wrapper around space_id_estimator.MomentumEstimator."""
+class EstimatorNode(ManagedNode):
+    """Thin ROS wrapper around space_id_estimator.MomentumEstimator, a managed node:
+    configure builds (or resumes) the estimator, activate lets it take measurements."""
 
     def __init__(self) -> None:
-        super().__init__(contract.ESTIMATOR_NODE)
-        self.params = declare(self, PARAMS)
+        self.exit_code = ExitCode.OK
+        self.estimator = None
+        super().__init__(contract.ESTIMATOR_NODE, PARAMS)
+
+    def _configure(self) -> None:
         self.robot = load_robot_model()
         self.state_file = Path(self.params['state_file']) if self.params['state_file'] \
             else None
@@ -111,7 +114,6 @@ class EstimatorNode(Node):
         self.accuracy = _accuracy(self.params['accuracy'])
         self.stale = 0
         self.numerical_failures = 0
-        self.exit_code = ExitCode.OK
         self.period_ns = to_ns(self.params['control_dt'])
         self.publish_ns = to_ns(self.params['publish_period'])
         self._next_publish_ns: int | None = None
@@ -135,6 +137,8 @@ class EstimatorNode(Node):
         self.get_logger().info('estimator ready')
 
     def _on_measurement(self, m: Measurement) -> None:
+        if not self.take():
+            return
         try:
             self.estimator.ingest(m)
         except ValueError:  # not after the last sample (e.g. replayed after a resume)
@@ -149,6 +153,8 @@ class EstimatorNode(Node):
             self.publish(ns)
 
     def _on_wrench(self, *sample) -> None:
+        if not self.active:
+            return
         try:
             self.estimator.ingest_wrench(*sample)
         except ValueError:
@@ -156,7 +162,7 @@ class EstimatorNode(Node):
 
     def close(self) -> None:
         """Write the snapshot at shutdown (SIGINT, SIGTERM), if one is configured."""
-        if self.state_file is not None:
+        if self.estimator is not None and self.state_file is not None:
             self.estimator.save(self.state_file)
             self.get_logger().info(f'snapshot written to {self.state_file} '
                                    f'({self.estimator.samples} samples)')
@@ -208,6 +214,7 @@ class EstimatorNode(Node):
         values = {'samples': e.samples, 'rows': e.rows, 'blocks': e.blocks, 'gaps': e.gaps,
                   'impulse_only_samples': self.stream.partial, 'rejected_stale': self.stale,
                   'numerical_failures': self.numerical_failures,
+                  'active': self.active, 'inactive_measurements': self.inactive_inputs,
                   **self.stream.counters()}
         if estimate is not None:
             bound = estimate.bound

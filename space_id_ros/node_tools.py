@@ -19,6 +19,7 @@ from rcl_interfaces.msg import (
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -87,6 +88,55 @@ def declare(node: Node, params: tuple[Param, ...]) -> dict[str, Any]:
 
     node.add_on_set_parameters_callback(on_set)
     return values
+
+
+AUTOSTART = Param('autostart', True, 'configure and activate at start-up; false: wait for '
+                  'the lifecycle transitions (the demo and the launch file drive them)')
+
+
+class ManagedNode(LifecycleNode):
+    """A lifecycle node: `configure` builds the node's work (`_configure`, which raises
+    StartupError on bad parameters), `activate` lets it act on its inputs, `deactivate`
+    stops that (inputs are then counted and dropped). With the `autostart` parameter it
+    goes to active by itself, and a bad parameter ends it with exit status 2 as any node."""
+
+    def __init__(self, name: str, params: tuple[Param, ...]) -> None:
+        super().__init__(name)
+        self.params = declare(self, (*params, AUTOSTART))
+        self.active = False
+        self.inactive_inputs = 0
+        self.startup_error: str | None = None
+        if self.params['autostart']:
+            self.trigger_configure()
+            if self.startup_error:
+                raise StartupError(self.startup_error)
+            self.trigger_activate()
+
+    def _configure(self) -> None:
+        raise NotImplementedError
+
+    def on_configure(self, state: State) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except StartupError as exc:
+            self.startup_error = str(exc)
+            self.get_logger().error(str(exc))
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: State) -> TransitionCallbackReturn:
+        self.active = True
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: State) -> TransitionCallbackReturn:
+        self.active = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def take(self) -> bool:
+        """Whether an input is to be acted on (active); counts the ones dropped."""
+        if not self.active:
+            self.inactive_inputs += 1
+        return self.active
 
 
 def scenario_from_parameter(value: str) -> Scenario:

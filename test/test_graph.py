@@ -407,3 +407,38 @@ def test_a_measurement_subscription_takes_a_qos_override(tmp_path):
         side.close()
     assert [i.qos_profile.reliability for i in infos] == [ReliabilityPolicy.BEST_EFFORT]
     assert [i.qos_profile.reliability for i in others] == [ReliabilityPolicy.RELIABLE]
+
+
+def test_deactivating_the_controller_puts_the_sim_in_its_safe_state(tmp_path):
+    """The controller is a managed node: driven to active by hand, then deactivated, it
+    stops commanding and the sim holds, then brakes; the node itself keeps running."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    scenario = short_scenario(tmp_path, 30.0)
+    domain = random_domain()
+    side = SideNode('lifecycle_driver', domain)
+    diagnostics = []
+    _sim_diagnostics(side, diagnostics)
+
+    def change(transition):
+        request = ChangeState.Request(transition=Transition(id=transition))
+        return side.call(ChangeState, 'contact_controller/change_state', timeout=30.0,
+                         request=request)
+
+    try:
+        with Graph(private_environment(domain), tmp_path / 'logs') as graph:
+            graph.start('contact_controller', {'scenario': str(scenario), 'autostart': False})
+            graph.start('sim', {'scenario': str(scenario), 'diagnostics_period': 0.1})
+            assert change(Transition.TRANSITION_CONFIGURE).success
+            assert change(Transition.TRANSITION_ACTIVATE).success
+            assert side.wait_for(lambda: any(float(d[3]['sim_time']) >= 2.0
+                                             for d in diagnostics), 60)
+            assert change(Transition.TRANSITION_DEACTIVATE).success
+            assert side.wait_for(lambda: any(d[3]['state'] == 'safe' for d in diagnostics),
+                                 30)
+            assert graph.alive('sim') and graph.alive('contact_controller')
+    finally:
+        side.close()
+    safe = next(d for d in diagnostics if d[3]['state'] == 'safe')
+    assert float(safe[3]['safe_since']) >= 2.0

@@ -33,7 +33,7 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'pyth
 ROS_PACKAGES = {'rclpy', 'rcl_interfaces', 'ament_index_python', 'launch', 'launch_ros',
                 'builtin_interfaces', 'std_msgs', 'std_srvs', 'sensor_msgs', 'geometry_msgs',
                 'nav_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'visualization_msgs',
-                'tf2_msgs'}
+                'tf2_msgs', 'lifecycle_msgs'}
 # not in the PyPI stack this repository is tested with (present on a full ROS 2 install)
 NOT_ON_PYPI = {'launch_ros', 'tf2_msgs'}
 PIP_MODULES = {'python3-rosbags-pip': 'rosbags', 'python3-mcap-pip': 'mcap',
