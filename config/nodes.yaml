@@ -30,6 +30,7 @@
     identification_period: 1.0   # simulated s between the estimator's reports (its
                                  # publish_period); release_when_identified waits for each
     identification_timeout: 5.0  # wall s a measurement waits for a report; 0: no wait
+    autostart: true          # to active by itself; false: the lifecycle transitions are driven
 
 /**/estimator:
   ros__parameters:
@@ -43,6 +44,7 @@
     accuracy: [0.0]          # 3 sigma asked for [mass rel, CoM m, inertia rel]; [0.0]: none
     block: 0.5
     publish_period: 1.0
+    autostart: true          # to active by itself; false: the lifecycle transitions are driven
 
 /**/bag_recorder:
   ros__parameters:
