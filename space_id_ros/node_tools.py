@@ -120,7 +120,8 @@ class ManagedNode(LifecycleNode):
             self._configure()
         except StartupError as exc:
             self.startup_error = str(exc)
-            self.get_logger().error(str(exc))
+            if not self.params['autostart']:  # with autostart, run() reports it in one line
+                self.get_logger().error(str(exc))
             return TransitionCallbackReturn.FAILURE
         return TransitionCallbackReturn.SUCCESS
 
