@@ -34,6 +34,11 @@ from space_id_ros.qos import profile
 AGREEMENT = 1e-9  # relative difference allowed between the live and the offline estimate
 
 
+# wall s the controller holds a measurement for the estimator's report (its
+# identification_timeout, given below), and the sim a step for the controller's command
+IDENTIFICATION_WAIT = 5.0
+
+
 def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
              mode: str = 'lockstep', namespace: str = '', progress: bool = True,
              domain: int | None = None) -> dict:
@@ -74,6 +79,7 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
             # the managed nodes wait for their transitions, driven below
             graph.start('contact_controller', {**common, 'scenario': str(path),
                                                'wait_for_command_readers': 2,
+                                               'identification_timeout': IDENTIFICATION_WAIT,
                                                'autostart': False}, namespace)
             accuracy = scenario.estimator.accuracy
             graph.start('estimator', {**common, 'noise': scenario.noise,
@@ -84,9 +90,14 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
             activate(node, graph)
             graph.start('bag_recorder', {**common, 'output': str(bag), 'storage': storage},
                         namespace)
-            graph.start('sim', {'scenario': str(path), 'mode': mode,
-                                'wait_for_subscribers': 3, 'wait_for_all_readers': 1},
-                        namespace)
+            sim_params = {'scenario': str(path), 'mode': mode, 'wait_for_subscribers': 3,
+                          'wait_for_all_readers': 1}
+            if scenario.controller.release_when_identified:
+                # the controller holds a measurement until the estimator's report of the step
+                # before: the sim waits longer than that for the command before it counts a
+                # deadline miss, so lockstep stays exact
+                sim_params['command_timeout'] = IDENTIFICATION_WAIT + 1.0
+            graph.start('sim', sim_params, namespace)
             graph.expected_exit.add('sim')
             while graph.alive('sim'):
                 rclpy.spin_once(node, timeout_sec=0.1)

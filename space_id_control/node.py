@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 from space_id_common.exit_codes import ExitCode
 from space_id_common.measurements import Measurement
 from space_id_common.robot import load_robot_model
-from space_id_common.timebase import to_ns
+from space_id_common.timebase import join, to_ns
 from space_id_control.controller import ContactController, controller_config
 from space_id_control.kinematics import ArmLimitError
 from space_id_ros import contract
@@ -117,7 +117,7 @@ class ControllerNode(ManagedNode):
         values = values_of(msg, '')
         if values is None or 'reached' not in values:
             return
-        ns = to_ns(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+        ns = join(msg.header.stamp.sec, msg.header.stamp.nanosec)
         self.controller.report_identification(ns / 1e9, values['reached'] == 'True')
         if values.get('next_ns', '').isdigit():
             self._report_due_ns = int(values['next_ns'])

@@ -27,7 +27,7 @@ except ImportError:  # the PyPI stack has no tf2_msgs: the recorder makes /tf fo
 from space_id_common.exit_codes import ExitCode
 from space_id_common.measurements import Command, Measurement
 from space_id_common.robot import load_robot_model, urdf_path
-from space_id_common.timebase import split, to_ns
+from space_id_common.timebase import join, split, to_ns
 from space_id_ros import contract
 from space_id_ros.conversions import (
     MessageError,
@@ -226,7 +226,7 @@ class SimNode(Node):
         self.ending = {'ending': values['ending'], 'reason': values.get('reason', '')}
         if values.get('release_time'):
             self._release_time = float(values['release_time'])
-        self.stepper.end_at(to_ns(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9))
+        self.stepper.end_at(join(msg.header.stamp.sec, msg.header.stamp.nanosec))
         self._check_end()
 
     # ------------------------------------------------------------------ publishing
