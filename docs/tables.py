@@ -35,6 +35,8 @@ MEASUREMENTS: dict[str, list[str]] = {
     'calibration': [*SPACE_ID, 'experiment', 'calibration', '--json'],
     'calibration_harsh': [*SPACE_ID, 'experiment', 'calibration', '--noise', 'harsh',
                           '--json'],
+    'calibration_realistic': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
+                              'realistic', '--seeds', '10', '--json'],
     'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
     'excitation': [*SPACE_ID, 'experiment', 'excitation', '--seeds', '10', '--json'],
     'accuracy': [sys.executable, 'benchmarks/accuracy.py', '--json'],
@@ -211,6 +213,29 @@ def _calibration_errors_table(name: str) -> str | None:
                   command_of(name))
 
 
+def streams_table() -> str | None:
+    """A, B, C with the sensors at their own rates: contact, and each group's RMS error
+    against the RMS bound over the seeds (the efficiency; the target is <= 1.5)."""
+    r = load('calibration_realistic')
+    if r is None:
+        return None
+    rows = []
+    for t, s in r['summary'].items():
+        for source, c in s.items():
+            if not isinstance(c, dict):
+                continue
+            cells = [t, source, s['runs'], s['impacts_max'], s['separations']]
+            for key, unit in (('mass_rel', '%'), ('com_m', 'mm'), ('inertia_rel_fro', '%')):
+                g = c['groups'][key]
+                eff = '' if g['efficiency'] is None else f" → {g['efficiency']:.2f}"
+                cells.append(_with_bound(g['rms'], g['rms_bound'], unit) + eff)
+            rows.append(cells)
+    return _table(['target', 'rows', 'runs', 'impacts (max)', 'separations',
+                   'mass RMS [%] (bound) → efficiency', 'CoM RMS [mm] (bound) → efficiency',
+                   'inertia RMS [%] (bound) → efficiency'], rows,
+                  command_of('calibration_realistic'))
+
+
 def envelope_table() -> str | None:
     r = load('envelope')
     if r is None:
@@ -324,6 +349,7 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'calibration_errors': lambda: _calibration_errors_table('calibration'),
     'calibration_harsh': lambda: _calibration_table('calibration_harsh'),
     'calibration_harsh_errors': lambda: _calibration_errors_table('calibration_harsh'),
+    'streams': streams_table,
     'envelope': envelope_table,
     'excitation': excitation_table,
     'sensitivity': sensitivity_table,

@@ -8,7 +8,13 @@ from pathlib import Path
 from space_id_bringup.reports import efficiency, estimate_report, results_table
 from space_id_common.exit_codes import ExitCode, describe
 from space_id_common.paths import scenario_path
-from space_id_common.scenario import Scenario, ScenarioError, load_scenario, with_overrides
+from space_id_common.scenario import (
+    SENSOR_PRESETS,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    with_overrides,
+)
 from space_id_control.kinematics import ArmLimitError
 from space_id_sim.simulator import DivergenceError
 
@@ -68,7 +74,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from space_id_estimator.estimator import MomentumEstimator
 
     scenario = with_overrides(_load(args.scenario), noise=args.noise, seed=args.seed,
-                              duration=args.duration, sources=_sources(args.sources))
+                              duration=args.duration, sources=_sources(args.sources),
+                              sensors=args.sensors)
     robot = load_robot_model()
     _start(args.scenario, scenario, robot)
     config = estimator_config(scenario)
@@ -180,7 +187,8 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         print(json.dumps(report) if args.json else identification.format_excitation(report))
         return ExitCode.OK
     report = identification.run_calibration(out, args.seeds, args.duration, args.jobs,
-                                            noise=args.noise or 'nominal')
+                                            noise=args.noise or 'nominal',
+                                            sensors=args.sensors)
     print(json.dumps(report) if args.json else identification.format_calibration(report))
     return ExitCode.OK
 
@@ -207,6 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--duration', type=float, help="override the scenario's duration, s")
     run.add_argument('--sources', help="override the estimator's row sources, "
                      'comma-separated: base_wrench, joint_effort')
+    run.add_argument('--sensors', help="override the scenario's sensor streams with a set: "
+                     'ideal (every sensor at every control step), realistic (navigation '
+                     'at 10 Hz, 100 ms late; joints 500 Hz; base 100 Hz; wrench 200 Hz)')
     run.set_defaults(func=_cmd_run)
 
     demo = sub.add_parser('demo', help='the node graph as separate processes over DDS, '
@@ -250,6 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument('--jobs', type=int, help='worker processes (default: CPU count)')
     experiment.add_argument('--noise', choices=['none', 'nominal', 'harsh'],
                             help='calibration: the noise preset (default nominal)')
+    experiment.add_argument('--sensors', choices=sorted(SENSOR_PRESETS),
+                            help="calibration: a set of sensor streams instead of the "
+                            "scenarios' (realistic: navigation at 10 Hz, 100 ms late)")
     experiment.add_argument('--rows', choices=['all', 'contact_only'], default='all',
                             help='targets: row selection of the estimator')
     experiment.set_defaults(func=_cmd_experiment)

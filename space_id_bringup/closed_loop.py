@@ -13,9 +13,11 @@ import pinocchio as pin
 from space_id_bringup.progress import Progress
 from space_id_bringup.reports import estimate_report
 from space_id_common.measurements import TargetTruth
+from space_id_common.merge import ReadingMerger
 from space_id_common.robot import RobotModel, load_robot_model
 from space_id_common.scenario import Scenario
 from space_id_control.controller import ContactController, ControllerConfig, controller_config
+from space_id_control.inputs import ControllerInputs
 from space_id_control.kinematics import ArmLimitError
 from space_id_estimator.estimator import estimator_config, identification
 from space_id_sim.lockstep import Lockstep
@@ -113,21 +115,25 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
                     progress: bool = True, bound=None) -> LoopResult:
     """Run the scenario to its ending through the lockstep stepper the sim node uses: the
     clock, the controller's release, or its workspace guard (`ending` says which); raises
-    DivergenceError if the physics diverges. `estimator` takes every measurement, and its
+    DivergenceError if the physics diverges. The controller acts at every step on the latest
+    of each sensor stream; `estimator` takes every sensor message in merge order, and its
     progress goes back to the controller (the release when identified); `bound` (an
-    InformationBound) takes the noise-free measurement of the same instant, for the
+    InformationBound) takes the noise-free messages of the same instants, for the
     Cramér-Rao floor at the truth."""
     robot = robot or load_robot_model()
-    sim = Simulator(scenario, robot)
+    sim = Simulator(scenario, robot, keep_truth=bound is not None)
     controller = ContactController(robot, config or controller_config(scenario),
                                    scenario.control_dt)
+    inputs = ControllerInputs()
+    # the estimator and the bound take the streams in merge order, as the estimator node
+    merger, truth_merger = ReadingMerger(), ReadingMerger()
     history = History()
     start_pose = pin.XYZQUATToSE3(sim.world.q[:7])
     bar = Progress(scenario.duration, scenario.name) if progress else None
     estimates = []
     next_estimate = ESTIMATE_PERIOD
 
-    def on_step(command, _measurement) -> None:
+    def on_step(command, _readings) -> None:
         reference = controller.follower.reference
         _record(history, sim, command, controller.status,
                 start_pose if reference is None else reference, start_pose)
@@ -141,21 +147,30 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
     ending = {'ending': 'duration', 'reason': f'ran the {scenario.duration} s of the scenario'}
     try:
         while stepper.running:
-            measurement = stepper.measurement
+            items = stepper.readings
+            published = [item[0] for item in items] if bound is not None else items
+            for reading in published:
+                inputs.add(reading)
             try:
-                command = controller.update(measurement)
+                command = controller.command_at(inputs, sim.step_index, sim.time_ns)
             except ArmLimitError as exc:  # the last guard: a failure, not an ending
                 command, ending = None, {'ending': 'stopped', 'reason': str(exc)}
             in_contact = controller.status.phase == 'maintain'
             if bound is not None:
-                bound.ingest(sim.measure_truth(), in_contact)
+                for _, truth in items:
+                    for reading in truth_merger.add(truth):
+                        bound.ingest_reading(reading, in_contact)
             if estimator is not None:
-                estimator.ingest(measurement, in_contact)
-                if measurement.stamp >= next_estimate - 1e-9:
+                for reading in (r for p in published for r in merger.add(p)):
+                    estimator.ingest_reading(reading, in_contact)
+                    # estimates change at navigation samples (rows are made at them)
+                    if reading.sensor != 'target_odom' or \
+                            reading.stamp < next_estimate - 1e-9:
+                        continue
                     next_estimate += ESTIMATE_PERIOD
                     est = estimator.solve()
                     reached = identification(est, accuracy)['reached']
-                    controller.report_identification(measurement.stamp, reached)
+                    controller.report_identification(reading.stamp, reached)
                     if est is not None:
                         estimates.append((est.stamp, est.theta, est.std, est.physical,
                                           est.converged, est.parameters, est.parameters_std))

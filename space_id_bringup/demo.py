@@ -28,6 +28,8 @@ from space_id_bringup.progress import Progress
 from space_id_bringup.reports import estimate_report
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import load_scenario
+from space_id_common.schedule import SensorSchedule
+from space_id_common.timebase import to_ns
 from space_id_ros import contract
 from space_id_ros.qos import profile
 
@@ -108,9 +110,12 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
             if bar:
                 bar.close()
                 bar = None
-            # every measurement the sim published: to its last step (an early ending too)
-            steps = min(scenario.steps, round(sim_time[0] / scenario.control_dt) + 1)
-            live = wait_for_samples(node, client, steps, graph, timeout=60.0)
+            # every navigation sample the estimator's merge hands on by the sim's last step
+            # (an early ending too): one per step with the default sensor streams
+            last_ns = min(scenario.steps, round(sim_time[0] / scenario.control_dt)) \
+                * to_ns(scenario.control_dt)
+            samples = SensorSchedule(scenario).merged_by('target_odom', last_ns)
+            live = wait_for_samples(node, client, samples, graph, timeout=60.0)
             wall = time.perf_counter() - start
             graph.expected_exit.add('bag_recorder')
             if graph.interrupt('bag_recorder') != 0:

@@ -1,8 +1,11 @@
 """`space-id estimate BAG`: the estimator core run straight on a recorded bag.
 
-The bag is read once, in log-time order: the measurement topics are synchronised by stamp
-and checked exactly as the live estimator node does (MeasurementAssembler), so a bag of a
-run gives the estimate the live node gave, as fast as the CPU allows. The noise preset the
+The bag is read once, in log-time order: every measurement message is checked and the
+sensor streams merged in stamp order exactly as the live estimator node does
+(ReadingAssembler), so a bag of a run gives the estimate the live node gave (or would give,
+fed the bag by bag_player), as fast as the CPU allows. What the merge still holds at the
+end of the bag stays there, as in the live node: it could make no row (some stream has
+nothing past it). The noise preset the
 estimator assumes for the base wrench is the one the sim reported in its diagnostics (the
 first ones come with step 0), unless the caller names one. No rclpy is needed.
 """
@@ -14,11 +17,10 @@ from space_id_bringup.bags.reader import BagReader, BagReadError
 from space_id_common.measurements import TargetTruth
 from space_id_common.noise import PRESETS
 from space_id_common.robot import load_robot_model
-from space_id_common.timebase import to_ns
 from space_id_estimator.estimator import Estimate, MomentumEstimator, preset_config
 from space_id_estimator.passes import TwoPassEstimator
 from space_id_ros import contract
-from space_id_ros.assembly import MeasurementAssembler
+from space_id_ros.assembly import ReadingAssembler
 from space_id_ros.conversions import inertia_from_message
 from space_id_ros.diagnostics import values_of
 
@@ -66,11 +68,12 @@ class _BagEstimator:
         self.sources = sources
         self.passes = passes
         self.estimator: MomentumEstimator | TwoPassEstimator | None = None
-        self.assembler: MeasurementAssembler | None = None
+        self.assembler: ReadingAssembler | None = None
         self.waiting: list[tuple[str, object]] = []
         self.history: list = []
         self._joints_checked = False
         self._next_solve = every
+        self.stale = 0
 
     def set_noise(self, noise: str) -> None:
         if self.estimator is not None:
@@ -81,18 +84,21 @@ class _BagEstimator:
         config = preset_config(noise, self.sources)
         self.estimator = MomentumEstimator(self.robot, config) if self.passes == 1 else \
             TwoPassEstimator(self.robot, config)
-        self.assembler = MeasurementAssembler(self.robot.joint_names, to_ns(self.control_dt),
-                                              self._ingest,
-                                              on_wrench=self.estimator.ingest_wrench)
+        self.assembler = ReadingAssembler(self.robot.joint_names, self._ingest)
         waiting, self.waiting = self.waiting, []
         for topic, msg in waiting:
             self.assembler.add(topic, msg)
 
-    def _ingest(self, m) -> None:
-        self.estimator.ingest(m)
-        if self.every and m.stamp >= self._next_solve - 1e-9:
+    def _ingest(self, reading) -> None:
+        try:
+            self.estimator.ingest_reading(reading)
+        except ValueError:  # not after the last of its sensor: as the node, counted
+            self.stale += 1
+            return
+        if self.every and reading.sensor == 'target_odom' and \
+                reading.stamp >= self._next_solve - 1e-9:
             self._next_solve += self.every
-            self.history.append((m.stamp, self.estimator.solve()))
+            self.history.append((reading.stamp, self.estimator.solve()))
 
     def add(self, topic: str, msg, log_ns: int) -> None:
         if topic == contract.JOINT_STATES and not self._joints_checked:
@@ -160,8 +166,9 @@ def estimate_bag(path: str | Path, noise: str | None = None, control_dt: float =
                 run.add(names[message.topic], msg, message.log_ns)
         run.set_noise(DEFAULT_NOISE)  # a bag without sim diagnostics
         assembler, estimator = run.assembler, run.estimator
-        assembler.flush()
-        rejected = {**assembler.rejected, **assembler.sync.rejected}
+        rejected = dict(assembler.rejected)
+        if run.stale:
+            rejected['stale'] = rejected.get('stale', 0) + run.stale
         final = estimator.solve() if passes == 1 else estimator.final()
         return BagEstimate(final, estimator.samples, rejected, truth, run.noise,
                            namespace, run.history, reader.note, sim_status)

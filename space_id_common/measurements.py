@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 
 from space_id_common.parameters import physical_vector, theta_of
+from space_id_common.timebase import to_ns, to_seconds
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,56 @@ class Measurement:
         """The measured target frame placement in `world`."""
         return pin.XYZQUATToSE3(np.concatenate([self.target_position,
                                                 self.target_orientation]))
+
+
+# the fields of a Measurement each sensor's message carries (scenario.SENSORS' names)
+FIELDS = {
+    'joint_states': ('joint_position', 'joint_velocity', 'joint_effort'),
+    'base_odom': ('base_position', 'base_orientation', 'base_twist'),
+    'base_wrench': ('base_wrench',),
+    'target_odom': ('target_position', 'target_orientation', 'target_twist',
+                    'target_pose_sigma', 'target_twist_sigma'),
+}
+SENSOR_ORDER = {name: i for i, name in enumerate(FIELDS)}  # ties of equal stamps: this order
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One sensor's message: what it measured at `stamp_ns` (its FIELDS, by name)."""
+
+    sensor: str
+    stamp_ns: int
+    values: dict  # field name -> array
+
+    @property
+    def stamp(self) -> float:
+        return to_seconds(self.stamp_ns)
+
+    @property
+    def key(self) -> tuple[int, int]:
+        """The order of a stamp-ordered merge: by stamp, then by sensor."""
+        return self.stamp_ns, SENSOR_ORDER[self.sensor]
+
+    def __getattr__(self, name: str):
+        try:
+            return self.__dict__['values'][name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+
+def readings_of(m: Measurement, stamp_ns: int | None = None,
+                sensors: tuple[str, ...] = tuple(FIELDS)) -> list[Reading]:
+    """The messages of `sensors` that a measurement of every sensor at one stamp makes
+    (stamped `stamp_ns`, by default the measurement's own)."""
+    ns = to_ns(m.stamp) if stamp_ns is None else stamp_ns
+    return [Reading(name, ns, {f: getattr(m, f) for f in FIELDS[name]})
+            for name in sensors]
+
+
+def measurement_of(readings: list[Reading], step: int) -> Measurement:
+    """The measurement of every sensor at one stamp, from its four readings."""
+    values = {f: value for r in readings for f, value in r.values.items()}
+    return Measurement(step=step, stamp=readings[0].stamp, **values)
 
 
 @dataclass(frozen=True)

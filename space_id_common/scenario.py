@@ -110,6 +110,29 @@ class EstimatorSpec:
     accuracy: AccuracySpec | None = None  # None: no accuracy asked for
 
 
+SENSORS = ('joint_states', 'base_odom', 'base_wrench', 'target_odom')
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """One sensor's stream (DESIGN.md, "Sensor rates and latency"): it samples every
+    1 / rate s, stamps each message with the time it measured, and publishes it `latency`
+    s later. rate None: the control rate."""
+
+    rate: float | None = None  # Hz, a divisor of 1 / physics_dt
+    latency: float = 0.0  # s
+
+
+# named sets of sensor streams (scenario `sensors: NAME`, `space-id run --sensors NAME`):
+# ideal, every sensor at every control step (the default); realistic, a servicer's
+# relative navigation at 10 Hz arriving 100 ms late, joint states at 500 Hz
+SENSOR_PRESETS = {
+    'ideal': {},
+    'realistic': {'joint_states': SensorSpec(500.0), 'base_odom': SensorSpec(100.0),
+                  'base_wrench': SensorSpec(200.0), 'target_odom': SensorSpec(10.0, 0.1)},
+}
+
+
 @dataclass(frozen=True)
 class Scenario:
     target: TargetSpec
@@ -122,6 +145,13 @@ class Scenario:
     contact: ContactSpec = field(default_factory=ContactSpec)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     estimator: EstimatorSpec = field(default_factory=EstimatorSpec)
+    # by sensor (SENSORS); a sensor left out samples at every control step, no latency
+    sensors: dict = field(default_factory=dict)
+
+    def sensor(self, name: str) -> SensorSpec:
+        """The stream of one sensor, its rate filled in (the control rate by default)."""
+        spec = self.sensors.get(name, SensorSpec())
+        return spec if spec.rate is not None else replace(spec, rate=1.0 / self.control_dt)
 
     @property
     def substeps(self) -> int:
@@ -135,7 +165,7 @@ class Scenario:
 
 
 _TOP_KEYS = {'name', 'duration', 'physics_dt', 'control_dt', 'seed', 'noise', 'target',
-             'contact', 'controller', 'estimator'}
+             'contact', 'controller', 'estimator', 'sensors'}
 _SECTIONS = {'target': TargetSpec, 'contact': ContactSpec, 'controller': ControllerSpec,
              'estimator': EstimatorSpec}
 _REQUIRED_TARGET = ('mass', 'com', 'inertia')
@@ -349,11 +379,46 @@ def _noise(value: Any) -> str:
     return value
 
 
+def _sensors(value: Any, physics_dt: float) -> dict:
+    """The `sensors` key: a preset name or a mapping of sensor name to {rate, latency}."""
+    if isinstance(value, str):
+        if value not in SENSOR_PRESETS:
+            raise _fail('sensors', value, f'must be one of {", ".join(SENSOR_PRESETS)} or a '
+                        'mapping of sensor to {rate, latency}')
+        value = {name: {'rate': spec.rate, 'latency': spec.latency}
+                 for name, spec in SENSOR_PRESETS[value].items()}
+    if not isinstance(value, dict):
+        raise _fail('sensors', value, 'must be a preset name or a mapping of sensor to '
+                    '{rate, latency}')
+    _check_keys(value, set(SENSORS), 'sensors.')
+    physics_rate = 1.0 / physics_dt
+    out = {}
+    for name, spec in value.items():
+        key = f'sensors.{name}'
+        if not isinstance(spec, dict):
+            raise _fail(key, spec, 'must be a mapping {rate, latency}')
+        _check_keys(spec, {'rate', 'latency'}, f'{key}.')
+        rate = None
+        if spec.get('rate') is not None:
+            rate = _number(spec['rate'], f'{key}.rate', positive=True)
+            ratio = physics_rate / rate
+            if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+                raise _fail(f'{key}.rate', spec['rate'], f'must divide the physics rate '
+                            f'{physics_rate:g} Hz (1 / physics_dt)')
+        latency = _number(spec.get('latency', 0.0), f'{key}.latency', nonneg=True)
+        out[name] = SensorSpec(rate, latency)
+    return out
+
+
 def with_overrides(scenario: Scenario, *, noise: Any = None, seed: Any = None,
-                   duration: Any = None, sources: Any = None) -> Scenario:
-    """The scenario with the run's noise preset, seed, duration or row sources replaced
-    (command-line overrides), checked as the file's own keys are; None keeps a key."""
+                   duration: Any = None, sources: Any = None,
+                   sensors: Any = None) -> Scenario:
+    """The scenario with the run's noise preset, seed, duration, row sources or sensor
+    streams replaced (command-line overrides), checked as the file's own keys are; None
+    keeps a key."""
     changes = {}
+    if sensors is not None:
+        changes['sensors'] = _sensors(sensors, scenario.physics_dt)
     if sources is not None:
         changes['estimator'] = replace(scenario.estimator, sources=_sources(sources))
     if noise is not None:
@@ -413,11 +478,13 @@ def parse_scenario(data: Any, *, name: str = 'scenario') -> Scenario:
     duration = _duration(data.get('duration', 60.0), control_dt)
     seed = _seed(data.get('seed', 1))
     noise = _noise(data.get('noise', 'nominal'))
+    sensors = _sensors(data.get('sensors', {}), physics_dt)
     return Scenario(
         target=target, name=scenario_name, duration=duration, physics_dt=physics_dt,
         control_dt=control_dt, seed=seed, noise=noise, contact=contact,
         controller=controller, estimator=EstimatorSpec(rows=rows, sources=sources,
                                                        accuracy=accuracy),
+        sensors=sensors,
     )
 
 

@@ -16,9 +16,11 @@ import pinocchio as pin
 from space_id_common.measurements import Command, Measurement
 from space_id_common.robot import RobotModel
 from space_id_common.scenario import ManoeuvreSpec, Scenario
+from space_id_common.timebase import to_seconds
 from space_id_control.admittance import AdmittanceLaw
 from space_id_control.computed_torque import computed_torque
 from space_id_control.gap import FaceGap
+from space_id_control.inputs import ControllerInputs
 from space_id_control.kinematics import ArmLimitError, check_arm, damped_pseudo_inverse
 from space_id_control.manoeuvre import Sweep
 from space_id_control.workspace import (
@@ -263,6 +265,16 @@ class ContactController:
         return self._reference
 
     # ------------------------------------------------------------------ update
+    def command_at(self, inputs: ControllerInputs, step: int, stamp_ns: int) -> Command:
+        """Command for control step `step` (stamped `stamp_ns`) from the latest of every
+        sensor; before every stream the law needs has spoken, nothing to act on: no torque
+        and no thrust (the robot starts at rest)."""
+        m = inputs.measurement(step, stamp_ns)
+        if m is None:
+            return Command(step, to_seconds(stamp_ns), np.zeros(len(self.robot.arm_v_index)),
+                           np.zeros(6))
+        return self.update(m)
+
     def update(self, m: Measurement) -> Command:
         """Command for the period that starts at the measurement's stamp."""
         model, data, cfg, robot = self.model, self.data, self.config, self.robot

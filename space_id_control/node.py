@@ -1,28 +1,32 @@
 """contact_controller_node: the damping contact controller on the graph.
 
-Every complete measurement (the four topics of one stamp) gives one command: arm joint
-torques on arm/joint_command and the base wrench on base/wrench_command, both stamped with
-the measurement time they answer. The gains come from the scenario's controller section,
-as in the in-process loop, so both give the same commands. When the controller is done
+Every control step gives one command: arm joint torques on arm/joint_command and the base
+wrench on base/wrench_command, both stamped with the step they answer, from the latest
+message of each sensor brought forward to the step (inputs.py). The sensors' rates and
+latencies come from the scenario (schedule.py), so the node knows when it has every message
+it will get for a step: it acts then, on exactly what the in-process loop gives the
+controller. The gains come from the scenario's controller section, as in the in-process
+loop, so both give the same commands. When the controller is done
 (released, or stopped by its workspace guard) it sends no command for that step and says so
 on controller/ending, stamped with it: the sim ends the run there. With
-`release_when_identified`, the estimator's progress comes on target/identification; a
-measurement later than the next expected report waits for it (up to
+`release_when_identified`, the estimator's progress comes on target/identification; a step
+after the one at which the next report can exist waits for it (up to
 `identification_timeout`), so the release falls on the same step as in-process.
 """
 
 import time
-from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
 from space_id_common.exit_codes import ExitCode
-from space_id_common.measurements import Measurement
+from space_id_common.measurements import Reading
 from space_id_common.robot import load_robot_model
+from space_id_common.schedule import SensorSchedule
 from space_id_common.timebase import join, to_ns
 from space_id_control.controller import ContactController, controller_config
+from space_id_control.inputs import ControllerInputs
 from space_id_control.kinematics import ArmLimitError
 from space_id_ros import contract
 from space_id_ros.conversions import command_messages
@@ -80,8 +84,12 @@ class ControllerNode(ManagedNode):
                                               profile(contract.DIAGNOSTICS_QOS))
         self.ending_pub = self.create_publisher(DiagnosticArray, contract.CONTROLLER_ENDING,
                                                 profile(contract.LATCHED_QOS))
+        self.schedule = SensorSchedule(self.scenario)
+        self.inputs = ControllerInputs()
+        self._next_step = 0  # the step to answer next
         self.stream = MeasurementStream(self, self.robot.joint_names,
-                                        to_ns(self.scenario.control_dt), self._on_measurement)
+                                        1.0 / self.scenario.sensor('joint_states').rate,
+                                        self._on_reading, merge=False)
         self._joint_msg, self._wrench_msg = JointState(), WrenchStamped()
         self._next_diagnostics_ns = 0
         self._readers_matched = False
@@ -90,8 +98,7 @@ class ControllerNode(ManagedNode):
         self._waits = (self.scenario.controller.release_when_identified
                        and self.params['identification_timeout'] > 0)
         self._report_due_ns: int | None = None  # the next report's stamp
-        self._waiting: deque = deque()  # (measurement, stamp ns) held for that report
-        self._waiting_since = 0.0
+        self._waiting_since: float | None = None  # a step waits for that report
         self.identification_timeouts = 0
         self.create_subscription(DiagnosticArray, contract.IDENTIFICATION,
                                  self._on_identification, profile(contract.MEASUREMENT_QOS))
@@ -124,34 +131,45 @@ class ControllerNode(ManagedNode):
         self._drain()
 
     def _due(self, ns: int) -> bool:
-        """Whether the measurement stamped `ns` must wait for the estimator's next report
-        (in-process, the report of stamp s reaches the controller at the step after s)."""
-        return self._waits and self._report_due_ns is not None and ns > self._report_due_ns
+        """Whether the step stamped `ns` must wait for the estimator's next report (in-process
+        the report reaches the controller at the step after the one at which it can exist:
+        the estimator has its navigation sample then, merge.py)."""
+        if not (self._waits and self._report_due_ns is not None):
+            return False
+        return ns > self.schedule.report_ns(self._report_due_ns)
 
     def _drain(self) -> None:
-        while self._waiting and not self._due(self._waiting[0][1]):
-            self._command(*self._waiting.popleft())
+        """Answer every step for which every sensor's messages are in (and the report it
+        waits for, if any)."""
+        ready = min(self.schedule.complete_until(sensor, reading.stamp_ns if reading else None)
+                    for sensor, reading in ((s, self.inputs.latest.get(s))
+                                            for s in self.schedule.streams))
+        while not self.ended and self._next_step * self.schedule.control_ns <= ready:
+            ns = self._next_step * self.schedule.control_ns
+            if self._report_due_ns is None and self._waits and not self.identification_timeouts:
+                self._report_due_ns = ns + to_ns(self.params['identification_period'])
+            if self._due(ns):
+                if self._waiting_since is None:
+                    self._waiting_since = time.monotonic()
+                return
+            self._waiting_since = None
+            self._command(self._next_step, ns)
+            self._next_step += 1
 
     def _check_wait(self) -> None:
-        if self._waiting and time.monotonic() - self._waiting_since > \
+        if self._waiting_since is not None and time.monotonic() - self._waiting_since > \
                 self.params['identification_timeout']:
             self.identification_timeouts += 1
             self.get_logger().warn('no report from the estimator: going on without it',
                                    throttle_duration_sec=5.0)
             self._report_due_ns = None
+            self._waiting_since = None
             self._drain()
 
     # ------------------------------------------------------------ commands
-    def _on_measurement(self, m: Measurement) -> None:
-        ns = self.stream.last_stamp_ns
-        if self._report_due_ns is None and self._waits and not self.identification_timeouts:
-            self._report_due_ns = ns + to_ns(self.params['identification_period'])
-        if self._waiting or self._due(ns):
-            if not self._waiting:
-                self._waiting_since = time.monotonic()
-            self._waiting.append((m, ns))
-            return
-        self._command(m, ns)
+    def _on_reading(self, reading: Reading) -> None:
+        self.inputs.add(reading)  # in order: the assembler refused any other
+        self._drain()
 
     def _end(self, ns: int, ending: str, reason: str) -> None:
         """Done: no command for this step; the sim ends the run at its stamp."""
@@ -165,13 +183,11 @@ class ControllerNode(ManagedNode):
                                                  'space_id_control', level, reason, values))
         self._publish_diagnostics(ns)
 
-    def _command(self, m: Measurement, ns: int) -> None:
-        if self.ended:
-            return  # done: the sim ends the run
+    def _command(self, step: int, ns: int) -> None:
         if not self.take():
             return
         try:
-            command = self.controller.update(m)
+            command = self.controller.command_at(self.inputs, step, ns)
         except ArmLimitError as exc:
             self.failure = str(exc)
             self.exit_code = ExitCode.WORKSPACE
@@ -180,7 +196,7 @@ class ControllerNode(ManagedNode):
             return
         if self.controller.status.ending == 'released':
             reason = self.controller.status.release_reason
-            self.get_logger().info(f'released at t = {m.stamp:.3f} s: {reason}')
+            self.get_logger().info(f'released at t = {ns / 1e9:.3f} s: {reason}')
             self._end(ns, 'released', reason)
             return
         if not self._readers_matched:

@@ -11,7 +11,7 @@ bound; `error_bounds` turns it into the report's RMS errors.
 
 import numpy as np
 
-from space_id_common.measurements import Measurement
+from space_id_common.measurements import Measurement, Reading, readings_of
 from space_id_common.robot import RobotModel
 from space_id_estimator.estimator import EstimatorConfig, error_bounds
 from space_id_estimator.information import (
@@ -48,18 +48,23 @@ class InformationBound:
         self.samples = 0
 
     def ingest(self, m: Measurement, in_contact: bool = True) -> None:
-        self.builder.add(m, in_contact)
+        for reading in readings_of(m):
+            self.ingest_reading(reading, in_contact)
+
+    def ingest_reading(self, reading: Reading, in_contact: bool = True) -> None:
+        """One sensor's message (the estimator's, without its noise)."""
+        self.builder.add_reading(reading, in_contact)
+        if reading.sensor != 'target_odom':
+            return
         self.samples += 1
         pending = self.builder.pending()
         if len(pending) and pending[-1] - pending[0] >= BATCH and \
                 self.builder.ready(pending[-1]):
-            self._add(self.builder.rows(pending[-1]))
+            self._add_batch(self.builder.rows(pending[-1]))
 
-    def ingest_wrench(self, stamp: float, base_position, base_orientation,
-                      base_wrench) -> None:
-        if self.builder.c0 is not None:
-            self.builder.add_wrench(stamp, base_wrench)
-            self.samples += 1
+    def _add_batch(self, rows) -> None:
+        if rows is not None:  # None: every sample inside a gap of the robot's streams
+            self._add(rows)
 
     def _add(self, rows) -> None:
         """Every row its own block, weighted exactly at theta, every H walking per row."""
@@ -82,7 +87,7 @@ class InformationBound:
     def _flush(self) -> None:
         pending = self.builder.pending()
         if len(pending) and self.builder.ready(pending[-1]):
-            self._add(self.builder.rows(pending[-1]))
+            self._add_batch(self.builder.rows(pending[-1]))
 
     def covariance(self) -> np.ndarray:
         """(10, 10) the bound on the covariance of theta (every row so far; the scales, if

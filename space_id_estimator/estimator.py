@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from space_id_common.measurements import Measurement
+from space_id_common.measurements import Measurement, Reading, readings_of
 from space_id_common.noise import PRESETS
 from space_id_common.parameters import (
     GROUP_INDEX,
@@ -367,23 +367,21 @@ class MomentumEstimator:
 
     # ------------------------------------------------------------------ ingest
     def ingest(self, m: Measurement, in_contact: bool = True) -> None:
-        """Add one sample of every sensor; with rows = contact_only, rows out of contact are
-        left out (their impulses still count: the balance needs every input). ValueError
-        if it does not advance time (nothing is changed then)."""
-        self.builder.add(m, in_contact)
-        self.samples += 1
-        self.stamp = m.stamp
-        self._process()
+        """Add one sample of every sensor at one stamp (readings_of); ValueError if it
+        does not advance time (nothing is changed then)."""
+        for reading in readings_of(m):
+            self.ingest_reading(reading, in_contact)
 
-    def ingest_wrench(self, stamp: float, base_position: np.ndarray | None,
-                      base_orientation: np.ndarray | None, base_wrench: np.ndarray) -> None:
-        """A base wrench without the rest of its stamp (the target's measurement lost for
-        a moment): the impulse goes on, no row; the base pose is interpolated."""
-        if self.builder.c0 is None:
-            return
-        self.builder.add_wrench(stamp, base_wrench)
-        self.samples += 1
-        self.stamp = stamp
+    def ingest_reading(self, reading: Reading, in_contact: bool = True) -> None:
+        """Add one sensor's message (the streams in stamp order: merge.py); with rows =
+        contact_only, the rows of navigation samples out of contact are left out (their
+        impulses still count: the balance needs every input). ValueError if it is not
+        after the last of its sensor (nothing is changed then)."""
+        self.builder.add_reading(reading, in_contact)
+        if reading.sensor == 'target_odom':
+            self.samples += 1
+        self.stamp = max(self.stamp, reading.stamp)
+        self._process()
 
     def _process(self) -> None:
         """Make the rows of every block's worth of navigation samples the streams cover."""
@@ -395,7 +393,9 @@ class MomentumEstimator:
             until = next(t for t in pending if t - pending[0] >= span)
             if not self.builder.ready(until):
                 return
-            self._add_rows(self.builder.rows(until))
+            rows = self.builder.rows(until)
+            if rows is not None:  # None: every sample inside a gap of the robot's streams
+                self._add_rows(rows)
 
     def _add_rows(self, rows) -> None:
         """Rows of one block's worth of time as blocks: broken where a chain broke, where

@@ -1,7 +1,9 @@
 """estimator_node: the momentum-conservation estimator on the graph.
 
-Ingests every complete measurement (the four topics of one stamp, keep-all reliable), and
-every `publish_period` s of simulated time publishes the estimate on target/inertia
+Ingests every sensor message (the four measurement topics, keep-all reliable, each at its
+own rate and latency) in merge order, so live, replayed and in-process runs see the same
+sequence; at the first navigation sample of every `publish_period` s of simulated time it
+publishes the estimate on target/inertia
 (mass, CoM in `target`, inertia about the CoM), the 10 x 10 covariance of those same
 quantities (labelled rows and columns), markers and diagnostics. ~/solve answers with the
 current estimate as JSON in the Trigger message and publishes it too; ~/reset forgets
@@ -12,6 +14,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import InertiaStamped
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -19,7 +22,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from space_id_common.exit_codes import ExitCode
-from space_id_common.measurements import Measurement
+from space_id_common.measurements import Reading
 from space_id_common.noise import PRESETS
 from space_id_common.parameters import PHYSICAL
 from space_id_common.robot import load_robot_model
@@ -54,7 +57,8 @@ PARAMS = (
           "torque N m] (a WrenchStamped has no covariance); [-1]: the noise preset's"),
     Param('effort_sigma', [-1.0], 'per-sample noise of the measured joint efforts, N m, one '
           "per joint (a JointState has no covariance); [-1]: the noise preset's"),
-    Param('control_dt', 0.005, 'measurement period, s', low=1e-6),
+    Param('control_dt', 0.005, 'nominal joint_states period, s (the input-overload check)',
+          low=1e-6),
     Param('block', EstimatorConfig.block, 's of rows averaged into one block (held at one '
           'momentum; shorter where an impact changes it fast)', low=1e-6),
     Param('publish_period', 1.0, 'simulated seconds between published estimates', low=1e-3),
@@ -117,7 +121,7 @@ class EstimatorNode(ManagedNode):
         self.period_ns = to_ns(self.params['control_dt'])
         self.publish_ns = to_ns(self.params['publish_period'])
         self._next_publish_ns: int | None = None
-        self._last: Measurement | None = None
+        self._target: Reading | None = None  # the last navigation sample (markers)
         self.inertia_pub = self.create_publisher(InertiaStamped, contract.INERTIA,
                                                  profile(contract.ESTIMATE_QOS))
         self.covariance_pub = self.create_publisher(Float64MultiArray,
@@ -130,35 +134,29 @@ class EstimatorNode(ManagedNode):
         self.identification_pub = self.create_publisher(DiagnosticArray,
                                                         contract.IDENTIFICATION,
                                                         profile(contract.MEASUREMENT_QOS))
-        self.stream = MeasurementStream(self, self.robot.joint_names, self.period_ns,
-                                        self._on_measurement, self._on_wrench)
+        self.stream = MeasurementStream(self, self.robot.joint_names, 1e9 / self.period_ns,
+                                        self._on_reading)
         self.create_service(Trigger, contract.SOLVE_SERVICE, self._on_solve)
         self.create_service(Trigger, contract.RESET_SERVICE, self._on_reset)
         self.get_logger().info('estimator ready')
 
-    def _on_measurement(self, m: Measurement) -> None:
+    def _on_reading(self, reading: Reading) -> None:
         if not self.take():
             return
         try:
-            self.estimator.ingest(m)
+            self.estimator.ingest_reading(reading)
         except ValueError:  # not after the last sample (e.g. replayed after a resume)
             self.stale += 1
             return
-        self._last = m
-        ns = self.stream.last_stamp_ns
+        ns = reading.stamp_ns
         if self._next_publish_ns is None:
             self._next_publish_ns = ns + self.publish_ns
+        if reading.sensor != 'target_odom':
+            return
+        self._target = reading  # estimates change at navigation samples (their rows)
         if ns >= self._next_publish_ns:
             self._next_publish_ns += self.publish_ns
             self.publish(ns)
-
-    def _on_wrench(self, *sample) -> None:
-        if not self.active:
-            return
-        try:
-            self.estimator.ingest_wrench(*sample)
-        except ValueError:
-            self.stale += 1
 
     def close(self) -> None:
         """Write the snapshot at shutdown (SIGINT, SIGTERM), if one is configured."""
@@ -204,15 +202,17 @@ class EstimatorNode(ManagedNode):
             fill_covariance(covariance, estimate.parameters_covariance, MultiArrayDimension,
                             COVARIANCE_LABELS)
             self.covariance_pub.publish(covariance)
-            self.marker_pub.publish(estimate_markers(ns, self._last.target_pose,
-                                                     estimate.mass, estimate.com,
+            t = self._target
+            pose = pin.XYZQUATToSE3(np.concatenate([t.target_position, t.target_orientation]))
+            self.marker_pub.publish(estimate_markers(ns, pose, estimate.mass, estimate.com,
                                                      estimate.inertia_about_com))
         self._publish_diagnostics(ns, estimate)
 
     def _publish_diagnostics(self, ns: int, estimate: Estimate | None) -> None:
         e = self.estimator
         values = {'samples': e.samples, 'rows': e.rows, 'blocks': e.blocks, 'gaps': e.gaps,
-                  'impulse_only_samples': self.stream.partial, 'rejected_stale': self.stale,
+                  'waiting_in_merge': self.stream.merger.pending, 'rejected_stale': self.stale,
+                  'samples_in_gaps': e.builder.dropped,
                   'numerical_failures': self.numerical_failures,
                   'active': self.active, 'inactive_measurements': self.inactive_inputs,
                   **self.stream.counters()}
@@ -239,7 +239,7 @@ class EstimatorNode(ManagedNode):
         except (np.linalg.LinAlgError, ValueError) as exc:
             response.success, response.message = False, json.dumps({'error': str(exc)})
             return response
-        if estimate is not None and self._last is not None:  # what is asked for, published
+        if estimate is not None and self._target is not None:  # asked for, and published
             self._publish(self.stream.last_stamp_ns, estimate)
         response.success = estimate is not None
         response.message = estimate_json(estimate, self.estimator.samples,
@@ -248,7 +248,7 @@ class EstimatorNode(ManagedNode):
 
     def _on_reset(self, request, response):
         self.estimator.reset()
-        self.stream.sync.reset()
+        self.stream.reset()
         self._next_publish_ns = None
         response.success = True
         response.message = 'estimator reset'

@@ -7,9 +7,7 @@ second pass weighs every row, from the first, at the first pass's final estimate
 this is for bags and experiments, not for the node.
 """
 
-import numpy as np
-
-from space_id_common.measurements import Measurement
+from space_id_common.measurements import Measurement, Reading, readings_of
 from space_id_common.robot import RobotModel
 from space_id_estimator.estimator import Estimate, EstimatorConfig, MomentumEstimator
 
@@ -28,13 +26,12 @@ class TwoPassEstimator:
         return self.live.samples
 
     def ingest(self, m: Measurement, in_contact: bool = True) -> None:
-        self.live.ingest(m, in_contact)  # raises (and keeps nothing) on a refused sample
-        self._calls.append((True, m, in_contact))
+        for reading in readings_of(m):
+            self.ingest_reading(reading, in_contact)
 
-    def ingest_wrench(self, stamp: float, base_position: np.ndarray | None,
-                      base_orientation: np.ndarray | None, base_wrench: np.ndarray) -> None:
-        self.live.ingest_wrench(stamp, base_position, base_orientation, base_wrench)
-        self._calls.append((False, stamp, base_position, base_orientation, base_wrench))
+    def ingest_reading(self, reading: Reading, in_contact: bool = True) -> None:
+        self.live.ingest_reading(reading, in_contact)  # raises (keeps nothing) if refused
+        self._calls.append((reading, in_contact))
 
     def solve(self) -> Estimate | None:
         """The live (first-pass) estimate."""
@@ -47,9 +44,6 @@ class TwoPassEstimator:
             return first
         second = MomentumEstimator(self.robot, self.config)
         second.hold_weights(first.theta)
-        for call in self._calls:
-            if call[0]:
-                second.ingest(call[1], call[2])
-            else:
-                second.ingest_wrench(*call[1:])
+        for reading, in_contact in self._calls:
+            second.ingest_reading(reading, in_contact)
         return second.solve()

@@ -35,7 +35,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.signal import lfilter
 
-from space_id_common.measurements import Measurement
+from space_id_common.measurements import Reading
 from space_id_common.robot import RobotModel
 from space_id_common.scenario import ROW_SOURCES as SOURCES
 from space_id_estimator.regressor import dual_actions, momentum_regressors, noise_bases
@@ -372,6 +372,11 @@ class RowBuilder:
         self.streams = {name: _Stream(name) for name in ('joints', 'base', 'wrench',
                                                          'navigation')}
         self.row_stamp: float | None = None  # the last row made
+        # (last sample before, first after) of every gap longer than max_gap in a stream
+        # the rows need: a navigation sample inside one makes no row (the robot's state and
+        # impulse are unknown there)
+        self.holes: list[tuple[float, float]] = []
+        self.dropped = 0  # navigation samples that fell inside such a gap
         self._momentum: tuple | None = None  # (times, h_R, state maps) at joint samples
         self._base_tail: tuple | None = None  # the last base sample integrated
 
@@ -411,28 +416,31 @@ class RowBuilder:
         for name in self._needs():
             self.streams[name].drop_before(stamp)
 
-    def add(self, m: Measurement, in_contact: bool = True) -> None:
-        """One measurement of every sensor at one stamp; ValueError (nothing changed) if
-        it does not advance time."""
-        stamp = m.stamp
-        latest = self._latest()
-        if latest is not None and not stamp > latest:
-            raise ValueError(f'time step {stamp - latest:.9g} s <= 0 at stamp '
-                             f'{stamp:.9f} s: sample refused')
-        streams = self.streams
-        for name, value in (
-                ('joints', (m.joint_position, m.joint_velocity, m.joint_effort)),
-                ('base', (m.base_position, m.base_orientation, m.base_twist)),
-                ('wrench', m.base_wrench),
-                ('navigation', (m.target_position, m.target_orientation, m.target_twist,
-                                m.target_pose_sigma, m.target_twist_sigma,
-                                (1.0 if in_contact else 0.0,)))):
-            stream = streams[name]
-            stream.times.append(stamp)
-            stream.values.append(value)
-            stream.last = stamp
-        if self.c0 is None:
-            self._set_reference(m.target_position, stamp)
+    def add_reading(self, reading: Reading, in_contact: bool = True) -> None:
+        """One sensor's message, on its own stream; ValueError (nothing changed) if it is
+        not after the last of that stream. `in_contact` marks a navigation sample."""
+        v = reading.values
+        if reading.sensor == 'joint_states':
+            name, value = 'joints', (v['joint_position'], v['joint_velocity'],
+                                     v['joint_effort'])
+        elif reading.sensor == 'base_odom':
+            name, value = 'base', (v['base_position'], v['base_orientation'],
+                                   v['base_twist'])
+        elif reading.sensor == 'base_wrench':
+            name, value = 'wrench', v['base_wrench']
+        else:
+            name, value = 'navigation', (v['target_position'], v['target_orientation'],
+                                         v['target_twist'], v['target_pose_sigma'],
+                                         v['target_twist_sigma'],
+                                         (1.0 if in_contact else 0.0,))
+        stream = self.streams[name]
+        last = stream.last
+        stream.push(reading.stamp, value)
+        if name != 'navigation' and last is not None and \
+                reading.stamp - last > self._args[2]:
+            self.holes.append((last, reading.stamp))
+        if name == 'navigation' and self.c0 is None:
+            self._set_reference(v['target_position'], reading.stamp)
 
     def _latest(self) -> float | None:
         """The latest stamp of any stream."""
@@ -493,6 +501,16 @@ class RowBuilder:
         navigation = _stack(nav.values[:count])
         stamps = np.array(nav.times[:count])
         del nav.times[:count], nav.values[:count]
+        if self.holes:
+            inside = np.zeros(len(stamps), bool)
+            for before, after in self.holes:
+                inside |= (stamps > before + 1e-12) & (stamps < after - 1e-12)
+            self.holes = [h for h in self.holes if h[1] > stamps[-1] + 1e-12]
+            if inside.any():
+                self.dropped += int(inside.sum())
+                navigation, stamps = navigation[~inside], stamps[~inside]
+                if not len(stamps):
+                    return None
         end = stamps[-1]
         joints = self.streams['joints'].take_through(end)
         wrench = self.streams['wrench'].take_through(end) if 'wrench' in self._needs() \

@@ -1,8 +1,10 @@
-"""The measurement topics of one stamp, gathered, checked and converted (no ROS).
+"""The measurement topics, checked and converted into sensor readings (no ROS).
 
-Messages are grouped by stamp (sync.py) and converted to Measurements (conversions.py);
-refused messages are counted by reason and nothing of them reaches a core. The estimator
-and controller nodes feed it from their subscriptions (measurement_stream.py); the offline
+Every message is converted on its own (conversions.py); a malformed one, or one not after
+the last of its topic (duplicate, out of order), is refused, counted by reason, and nothing
+of it reaches a core. The estimator takes the readings in merge order (merge.py: the same
+sequence however the topics interleave), the controller as they come (it acts on the latest
+of each). The nodes feed it from their subscriptions (measurement_stream.py); the offline
 estimate of a bag feeds it the messages rosbags deserialised.
 """
 
@@ -10,77 +12,63 @@ import time
 from collections import Counter
 from collections.abc import Callable
 
-from space_id_common.measurements import Measurement
-from space_id_ros import contract
-from space_id_ros.conversions import (
-    MessageError,
-    measurement_from_messages,
-    stamp_ns,
-    wrench_sample_from_messages,
-)
-from space_id_ros.sync import StampSynchronizer
+from space_id_common.measurements import Reading
+from space_id_common.merge import ReadingMerger
+from space_id_ros.conversions import MessageError, reading_from_message, stamp_ns
 
 OVERLOAD_FACTOR = 3.0  # input above this multiple of the nominal rate is reported
 BUSY_LIMIT = 0.8  # share of wall time spent in the measurement callbacks
 
-class MeasurementAssembler:
-    """Calls `on_measurement(m)` once per complete, valid stamp, in stamp order (no ROS:
+
+class ReadingAssembler:
+    """Calls `on_reading(r)` for every valid message, in merge order when `merge` (no ROS:
     the offline estimate of a bag uses it directly)."""
 
-    def __init__(self, joint_names, period_ns: int,
-                 on_measurement: Callable[[Measurement], None], logger=None,
-                 on_wrench: Callable | None = None) -> None:
+    def __init__(self, joint_names, on_reading: Callable[[Reading], None], logger=None,
+                 merge: bool = True) -> None:
         self.joint_names = tuple(joint_names)
-        self.period_ns = period_ns
-        self.on_measurement = on_measurement
-        # called as on_wrench(stamp_s, base_position, base_orientation, base_wrench) for a
-        # stamp that lost its target (or joint) message but kept the base's
-        self.on_wrench = on_wrench
-        self.partial = 0
-        self.sync = StampSynchronizer(contract.MEASUREMENT_TOPICS)
+        self.on_reading = on_reading
+        self.merger = ReadingMerger() if merge else None
         self.rejected: Counter = Counter()
         self.accepted = 0
-        self.last_stamp_ns: int | None = None
+        self.last_stamp_ns: int | None = None  # of the last reading handed on
+        self._last: dict[str, int] = {}  # by topic
         self._logger = logger
 
     def add(self, topic: str, msg) -> None:
         """One message of `topic` (also the entry point for tests and bag replay)."""
-        self._release(self.sync.add(topic, stamp_ns(msg.header), msg))
-
-    def flush(self) -> None:
-        """Release what still waits (the end of a bag)."""
-        self._release(self.sync.flush())
-
-    def _release(self, groups) -> None:
-        for stamp, group in groups:
-            if len(group) < len(contract.MEASUREMENT_TOPICS):
-                self._partial(stamp, group)
-                continue
-            try:
-                m = measurement_from_messages(stamp // self.period_ns, group, self.joint_names)
-            except MessageError as exc:
-                self._refuse(exc)
-                continue
-            self.accepted += 1
-            self.last_stamp_ns = stamp
-            self.on_measurement(m)
-
-    def _partial(self, stamp: int, group: dict) -> None:
-        missing = [t for t in contract.MEASUREMENT_TOPICS if t not in group]
-        self.rejected['incomplete'] += 1
-        if self.on_wrench is None or contract.BASE_WRENCH not in group:
-            return
         try:
-            sample = wrench_sample_from_messages(group)
+            ns = stamp_ns(msg.header)
+            last = self._last.get(topic)
+            if last is not None and ns <= last:
+                raise MessageError('duplicate' if ns == last else 'out_of_order',
+                                   f'{topic} stamped {ns} ns, not after its last one '
+                                   f'({last} ns)')
+            reading = reading_from_message(topic, msg, self.joint_names)
+            if self.merger is not None and self.merger.refusal(reading):
+                raise MessageError('stale', f'{topic} stamped {ns} ns: readings after it '
+                                   'were already taken')
         except MessageError as exc:
             self._refuse(exc)
             return
-        self.partial += 1
-        self.last_stamp_ns = stamp
-        if self._logger is not None:
-            self._logger.warn(f'stamp {stamp} ns without {missing}: impulse only',
-                              throttle_duration_sec=2.0)
-        self.on_wrench(*sample)
+        self._last[topic] = ns
+        self._release([reading] if self.merger is None else self.merger.add(reading))
+
+    def flush(self) -> None:
+        """Hand on what still waits in the merge (the end of a bag)."""
+        if self.merger is not None:
+            self._release(self.merger.flush())
+
+    def reset(self) -> None:
+        self._last.clear()
+        if self.merger is not None:
+            self.merger.reset()
+
+    def _release(self, readings) -> None:
+        for reading in readings:
+            self.accepted += 1
+            self.last_stamp_ns = reading.stamp_ns
+            self.on_reading(reading)
 
     def _refuse(self, exc: MessageError) -> None:
         self.rejected[exc.reason] += 1
@@ -88,10 +76,8 @@ class MeasurementAssembler:
             self._logger.warn(f'measurement rejected: {exc}', throttle_duration_sec=2.0)
 
     def counters(self) -> dict[str, int]:
-        """Rejections by reason (conversion and synchronisation)."""
-        out = Counter(self.rejected)
-        out.update(self.sync.rejected)
-        return {f'rejected_{k}': v for k, v in sorted(out.items())}
+        """Rejections by reason."""
+        return {f'rejected_{k}': v for k, v in sorted(self.rejected.items())}
 
 
 class InputRate:

@@ -46,6 +46,10 @@ TOOL_FRAME = 'tool'
 TARGET_FRAME = 'target'
 
 MEASUREMENT_TOPICS = (JOINT_STATES, BASE_ODOM, BASE_WRENCH, TARGET_ODOM)
+# the sensor (scenario `sensors`, measurements.FIELDS) each measurement topic carries
+SENSOR_TOPICS = dict(zip(('joint_states', 'base_odom', 'base_wrench', 'target_odom'),
+                         MEASUREMENT_TOPICS, strict=True))
+TOPIC_SENSORS = {topic: sensor for sensor, topic in SENSOR_TOPICS.items()}
 # what each row source of the estimator reads
 SOURCE_TOPICS = {'base_wrench': (JOINT_STATES, BASE_ODOM, BASE_WRENCH, TARGET_ODOM),
                  'joint_effort': (JOINT_STATES, BASE_ODOM, TARGET_ODOM)}

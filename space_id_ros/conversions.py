@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from space_id_common.measurements import Command, Measurement, TargetTruth
+from space_id_common.measurements import Command, Measurement, Reading, TargetTruth, readings_of
 from space_id_common.timebase import join, split
 from space_id_ros import contract
 
@@ -52,13 +52,13 @@ def _quat(q) -> np.ndarray:
 
 
 def _finite(name: str, values: np.ndarray) -> np.ndarray:
-    if not np.all(np.isfinite(values)):
+    if not np.isfinite(values).all():
         raise MessageError('not_finite', f'{name} has NaN or infinite values')
     return values
 
 
 def _unit(name: str, quaternion: np.ndarray) -> np.ndarray:
-    norm = float(np.linalg.norm(quaternion))
+    norm = math.sqrt(float(quaternion @ quaternion))
     if abs(norm - 1.0) > QUATERNION_TOLERANCE:
         raise MessageError('quaternion', f'{name} has norm {norm:.9g}, not 1')
     return quaternion
@@ -85,24 +85,25 @@ def fill_joint_state(msg, ns: int, names, position, velocity, effort) -> None:
     msg.effort = [float(x) for x in effort]
 
 
-def tf_message(m: Measurement, ns: int, message_class):
-    """/tf of a step: world -> base_link and world -> target, the poses the odometry of the
-    same step carries (`message_class` is tf2_msgs' TFMessage, where it imports)."""
+def tf_message(readings, message_class):
+    """/tf of the odometry among `readings`: world -> base_link and world -> target, each
+    stamped and posed as its odometry message (`message_class` is tf2_msgs' TFMessage,
+    where it imports); None when there is none."""
     from geometry_msgs.msg import TransformStamped
 
     transforms = []
-    for child, position, orientation in ((contract.BASE_FRAME, m.base_position,
-                                          m.base_orientation),
-                                         (contract.TARGET_FRAME, m.target_position,
-                                          m.target_orientation)):
+    for reading in readings:
+        if reading.sensor not in ('base_odom', 'target_odom'):
+            continue
+        prefix = reading.sensor.split('_')[0]
         t = TransformStamped()
-        set_stamp(t.header, ns, contract.WORLD_FRAME)
-        t.child_frame_id = child
-        _set_vec(t.transform.translation, position)
+        set_stamp(t.header, reading.stamp_ns, contract.WORLD_FRAME)
+        t.child_frame_id = contract.BASE_FRAME if prefix == 'base' else contract.TARGET_FRAME
+        _set_vec(t.transform.translation, reading.values[f'{prefix}_position'])
         r = t.transform.rotation
-        r.x, r.y, r.z, r.w = (float(x) for x in orientation)
+        r.x, r.y, r.z, r.w = (float(x) for x in reading.values[f'{prefix}_orientation'])
         transforms.append(t)
-    return message_class(transforms=transforms)
+    return message_class(transforms=transforms) if transforms else None
 
 
 def fill_odometry(msg, ns: int, child: str, position, orientation, twist,
@@ -126,17 +127,29 @@ def fill_wrench(msg, ns: int, frame: str, wrench) -> None:
     _set_vec(msg.wrench.torque, wrench[3:])
 
 
+def reading_message(reading: Reading, joint_names, msg) -> None:
+    """Fill the message of one sensor's reading (JointState, base Odometry, base
+    WrenchStamped or target Odometry), stamped with the time it measured."""
+    ns, v = reading.stamp_ns, reading.values
+    if reading.sensor == 'joint_states':
+        fill_joint_state(msg, ns, joint_names, v['joint_position'], v['joint_velocity'],
+                         v['joint_effort'])
+    elif reading.sensor == 'base_odom':
+        fill_odometry(msg, ns, contract.BASE_FRAME, v['base_position'],
+                      v['base_orientation'], v['base_twist'])
+    elif reading.sensor == 'base_wrench':
+        fill_wrench(msg, ns, contract.BASE_FRAME, v['base_wrench'])
+    else:
+        fill_odometry(msg, ns, contract.TARGET_FRAME, v['target_position'],
+                      v['target_orientation'], v['target_twist'], v['target_pose_sigma'],
+                      v['target_twist_sigma'])
+
+
 def measurement_messages(m: Measurement, ns: int, joint_names, msgs: dict) -> dict:
-    """Fill the four measurement messages (JointState, base Odometry, base WrenchStamped,
-    target Odometry; passed in `msgs` by topic) from a measurement stamped `ns`."""
-    fill_joint_state(msgs[contract.JOINT_STATES], ns, joint_names, m.joint_position,
-                     m.joint_velocity, m.joint_effort)
-    fill_odometry(msgs[contract.BASE_ODOM], ns, contract.BASE_FRAME, m.base_position,
-                  m.base_orientation, m.base_twist)
-    fill_wrench(msgs[contract.BASE_WRENCH], ns, contract.BASE_FRAME, m.base_wrench)
-    fill_odometry(msgs[contract.TARGET_ODOM], ns, contract.TARGET_FRAME, m.target_position,
-                  m.target_orientation, m.target_twist, m.target_pose_sigma,
-                  m.target_twist_sigma)
+    """Fill the four measurement messages (passed in `msgs` by topic) of a measurement of
+    every sensor stamped `ns`."""
+    for reading in readings_of(m, ns):
+        reading_message(reading, joint_names, msgs[contract.SENSOR_TOPICS[reading.sensor]])
     return msgs
 
 
@@ -161,57 +174,36 @@ def _odometry(name: str, msg, child: str) -> tuple:
 def _sigma(name: str, covariance) -> np.ndarray:
     matrix = _array(name, covariance, 36).reshape(6, 6)
     diagonal = np.diag(matrix)
-    if np.any(diagonal < 0):
+    if (diagonal < 0).any():
         raise MessageError('covariance', f'{name} has a negative variance')
     return np.sqrt(diagonal)
 
 
-def measurement_from_messages(step: int, msgs: dict, joint_names) -> Measurement:
-    """A measurement from the four messages of one stamp (by topic); MessageError if any
-    is malformed or the stamps differ."""
-    joint = msgs[contract.JOINT_STATES]
-    base = msgs[contract.BASE_ODOM]
-    wrench = msgs[contract.BASE_WRENCH]
-    target = msgs[contract.TARGET_ODOM]
-    ns = stamp_ns(joint.header)
-    for topic, msg in msgs.items():
-        if stamp_ns(msg.header) != ns:
-            raise MessageError('stamp', f'{topic} is stamped {stamp_ns(msg.header)} ns, '
-                               f'joint_states {ns} ns')
-    q, dq, effort = _joint_arrays(joint, joint_names, ('position', 'velocity', 'effort'))
-    base_position, base_orientation, base_twist = _odometry('base/odom', base,
-                                                            contract.BASE_FRAME)
-    _frame('base/wrench', wrench.header.frame_id, contract.BASE_FRAME)
-    base_wrench = _finite('base/wrench', np.concatenate([_vec(wrench.wrench.force),
-                                                         _vec(wrench.wrench.torque)]))
-    target_position, target_orientation, target_twist = _odometry('target/odom', target,
-                                                                  contract.TARGET_FRAME)
-    return Measurement(
-        step=step, stamp=ns / 1e9, joint_position=q, joint_velocity=dq, joint_effort=effort,
-        base_position=base_position, base_orientation=base_orientation, base_twist=base_twist,
-        base_wrench=base_wrench, target_position=target_position,
-        target_orientation=target_orientation, target_twist=target_twist,
-        target_pose_sigma=_sigma('target/odom pose covariance', target.pose.covariance),
-        target_twist_sigma=_sigma('target/odom twist covariance', target.twist.covariance))
-
-
-def wrench_sample_from_messages(msgs: dict) -> tuple:
-    """(stamp s, base position, base orientation, base wrench) from a stamp's base wrench
-    and, if it came, base odometry (else None, None: the last base pose stands in): what the
-    impulse needs when the rest of the stamp was lost."""
-    wrench = msgs[contract.BASE_WRENCH]
-    ns = stamp_ns(wrench.header)
-    position = orientation = None
-    base = msgs.get(contract.BASE_ODOM)
-    if base is not None:
-        if stamp_ns(base.header) != ns:
-            raise MessageError('stamp', f'base/odom is stamped {stamp_ns(base.header)} ns, '
-                               f'base/wrench {ns} ns')
-        position, orientation, _ = _odometry('base/odom', base, contract.BASE_FRAME)
-    _frame('base/wrench', wrench.header.frame_id, contract.BASE_FRAME)
-    values = _finite('base/wrench', np.concatenate([_vec(wrench.wrench.force),
-                                                    _vec(wrench.wrench.torque)]))
-    return ns / 1e9, position, orientation, values
+def reading_from_message(topic: str, msg, joint_names) -> Reading:
+    """The reading of one measurement message (by its topic's name in the contract);
+    MessageError naming what is malformed."""
+    ns = stamp_ns(msg.header)
+    if topic == contract.JOINT_STATES:
+        q, dq, effort = _joint_arrays(msg, joint_names, ('position', 'velocity', 'effort'))
+        values = {'joint_position': q, 'joint_velocity': dq, 'joint_effort': effort}
+    elif topic == contract.BASE_ODOM:
+        values = dict(zip(('base_position', 'base_orientation', 'base_twist'),
+                          _odometry('base/odom', msg, contract.BASE_FRAME), strict=True))
+    elif topic == contract.BASE_WRENCH:
+        _frame('base/wrench', msg.header.frame_id, contract.BASE_FRAME)
+        values = {'base_wrench': _finite('base/wrench', np.concatenate(
+            [_vec(msg.wrench.force), _vec(msg.wrench.torque)]))}
+    elif topic == contract.TARGET_ODOM:
+        position, orientation, twist = _odometry('target/odom', msg, contract.TARGET_FRAME)
+        values = {'target_position': position, 'target_orientation': orientation,
+                  'target_twist': twist,
+                  'target_pose_sigma': _sigma('target/odom pose covariance',
+                                              msg.pose.covariance),
+                  'target_twist_sigma': _sigma('target/odom twist covariance',
+                                               msg.twist.covariance)}
+    else:
+        raise ValueError(f'topic: {topic!r} is no measurement topic')
+    return Reading(contract.TOPIC_SENSORS[topic], ns, values)
 
 
 # ------------------------------------------------------------------ commands

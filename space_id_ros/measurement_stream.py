@@ -1,9 +1,9 @@
 """The measurement topics of a node, assembled into Measurements (controller, estimator).
 
 Subscribes to the four measurement topics with keep-all reliable QoS (overridable with
-the standard `qos_overrides.` parameters) and feeds the
-assembler (assembly.py), which synchronises them by stamp and hands complete, checked
-Measurements to a callback; it also tracks the input rate and how busy the node is.
+the standard `qos_overrides.` parameters) and feeds the assembler (assembly.py), which
+checks every message and hands its reading to a callback (in merge order for the
+estimator); it also tracks the input rate and how busy the node is.
 """
 
 import time
@@ -15,23 +15,23 @@ from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 
-from space_id_common.measurements import Measurement
+from space_id_common.measurements import Reading
 from space_id_ros import contract
-from space_id_ros.assembly import InputRate, MeasurementAssembler
+from space_id_ros.assembly import InputRate, ReadingAssembler
 from space_id_ros.qos import profile
 
 TYPES = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
          contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
 
 
-class MeasurementStream(MeasurementAssembler):
-    """The assembler fed by subscriptions of `node` to the four measurement topics."""
+class MeasurementStream(ReadingAssembler):
+    """The assembler fed by subscriptions of `node` to the four measurement topics; the
+    input rate is that of joint_states against `nominal_hz`."""
 
-    def __init__(self, node: Node, joint_names, period_ns: int,
-                 on_measurement: Callable[[Measurement], None],
-                 on_wrench: Callable | None = None) -> None:
-        super().__init__(joint_names, period_ns, on_measurement, node.get_logger(), on_wrench)
-        self.input = InputRate(1e9 / period_ns)
+    def __init__(self, node: Node, joint_names, nominal_hz: float,
+                 on_reading: Callable[[Reading], None], merge: bool = True) -> None:
+        super().__init__(joint_names, on_reading, node.get_logger(), merge)
+        self.input = InputRate(nominal_hz)
         for topic, kind in TYPES.items():
             # reliable keep-all unless the user overrides it (a best-effort sensor, say):
             # qos_overrides.<topic>.subscription.{reliability,history,depth,durability}

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from space_id_common.measurements import Command, Measurement
+from space_id_common.measurements import Command
 from space_id_sim.simulator import DivergenceError, Simulator
 
 MODES = ('lockstep', 'realtime')
@@ -53,15 +53,15 @@ class StepPolicy:
             raise ValueError(f'mode: must be one of {", ".join(MODES)} (got {self.mode!r})')
 
 
-StepCallback = Callable[[Command, Measurement | None], None]
+StepCallback = Callable[[Command, list | None], None]
 
 
 class Lockstep:
     """Matches commands to steps by stamp and advances the simulator.
 
-    After every integrated period `on_step(command, measurement)` is called with the
-    command that drove it and the measurements of the new step (None once the run has
-    ended); `measurement` is always the latest one published.
+    After every integrated period `on_step(command, readings)` is called with the command
+    that drove it and the sensor messages published at the new step (None once the run has
+    ended); `readings` are always the latest published.
     """
 
     def __init__(self, sim: Simulator, policy: StepPolicy | None = None,
@@ -73,7 +73,7 @@ class Lockstep:
         self.on_step = on_step
         self.state = 'waiting'
         self.failure = ''
-        self.measurement: Measurement | None = None
+        self.readings: list = []  # the sensor messages of the current step
         self.deadline_misses = 0
         self.overruns = 0  # realtime polls that came later than one period
         self.rejected: Counter = Counter()
@@ -99,14 +99,14 @@ class Lockstep:
         """Steps with command parts waiting (at most `policy.max_pending`)."""
         return len(self._commands)
 
-    def start(self) -> Measurement:
-        """Step 0: the first measurements (the graph is ready, the controller listens)."""
+    def start(self) -> list:
+        """Step 0: the first readings (the graph is ready, the controller listens)."""
         if self.state != 'waiting':
             raise RuntimeError(f'the stepper has already started (state {self.state})')
         self.state = 'running'
         self._started_at = self._published_at = self.clock()
-        self.measurement = self.sim.measure()
-        return self.measurement
+        self.readings = self.sim.readings()
+        return self.readings
 
     def end_at(self, stamp_ns: int) -> None:
         """The controller is done (released, or stopped by its guard) and sends nothing for
@@ -230,10 +230,10 @@ class Lockstep:
             self.state = 'done'
             self._notify(command, None)
             return
-        self.measurement = sim.measure()
+        self.readings = sim.readings()
         self._published_at = self.clock()
-        self._notify(command, self.measurement)
+        self._notify(command, self.readings)
 
-    def _notify(self, command: Command, measurement: Measurement | None) -> None:
+    def _notify(self, command: Command, readings: list | None) -> None:
         if self.on_step is not None:
-            self.on_step(command, measurement)
+            self.on_step(command, readings)

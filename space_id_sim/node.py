@@ -1,5 +1,7 @@
 """sim_node: the simulator core on the graph. Owns time (/clock), publishes the measurements
-of DESIGN.md, applies the commands through the lockstep stepper (lockstep.py).
+of DESIGN.md (each sensor at its rate, its messages stamped when measured and published
+`latency` later: the scenario's `sensors`), applies the commands through the lockstep
+stepper (lockstep.py).
 
 The node only waits for the graph (every reader and both command writers matched, then
 `start_delay`), feeds the stepper its commands and a wall-clock timer, and publishes what
@@ -25,7 +27,7 @@ except ImportError:  # the PyPI stack has no tf2_msgs: the recorder makes /tf fo
     TFMessage = None
 
 from space_id_common.exit_codes import ExitCode
-from space_id_common.measurements import Command, Measurement
+from space_id_common.measurements import Command
 from space_id_common.robot import load_robot_model, urdf_path
 from space_id_common.timebase import join, split, to_ns
 from space_id_ros import contract
@@ -34,7 +36,7 @@ from space_id_ros.conversions import (
     fill_inertia,
     fill_wrench,
     joint_command_from_message,
-    measurement_messages,
+    reading_message,
     tf_message,
     wrench_command_from_message,
 )
@@ -230,37 +232,41 @@ class SimNode(Node):
         self._check_end()
 
     # ------------------------------------------------------------------ publishing
-    def _on_step(self, _command: Command, measurement: Measurement | None) -> None:
-        """A period was integrated: its contact wrench, then the new step's measurements."""
+    def _on_step(self, _command: Command, readings: list | None) -> None:
+        """A period was integrated: its contact wrench, then the new step's messages."""
         sim = self.sim
         if self.stepper.state != 'diverged':
             contact = WrenchStamped()
             fill_wrench(contact, sim.time_ns, contract.TOOL_FRAME, sim.contact_wrench_tool())
             self.backpressure += publish_reliably(self.contact_pub, contact)
-        if measurement is not None:
-            self._publish_step(measurement)
+        if readings is not None:
+            self._publish_step(readings)
 
-    def _publish_step(self, m: Measurement) -> None:
+    def _publish_step(self, readings: list) -> None:
+        """/clock of the step, then the sensor messages published at it (each stamped with
+        the time it measured, by the scenario's sensor rates and latencies)."""
         ns = self.sim.time_ns
         clock = Clock()
         clock.clock.sec, clock.clock.nanosec = split(ns)
         self.backpressure += publish_reliably(self.clock_pub, clock)
-        measurement_messages(m, ns, self.joint_names, self._msgs)
-        for topic, msg in self._msgs.items():
-            self.backpressure += publish_reliably(self.pubs[topic], msg)
-        if self.tf_pub is not None:
-            self.backpressure += publish_reliably(self.tf_pub, tf_message(m, ns, TFMessage))
+        for reading in readings:
+            topic = contract.SENSOR_TOPICS[reading.sensor]
+            reading_message(reading, self.joint_names, self._msgs[topic])
+            self.backpressure += publish_reliably(self.pubs[topic], self._msgs[topic])
+        tf = tf_message(readings, TFMessage) if self.tf_pub is not None else None
+        if tf is not None:
+            self.backpressure += publish_reliably(self.tf_pub, tf)
         period = self.params['marker_period']
         if period > 0 and ns >= self._next_marker_ns:
             self._next_marker_ns = ns + to_ns(period)
-            self._publish_markers(ns, m)
+            self._publish_markers(ns)
         if ns >= self._next_diagnostics_ns:
             self._next_diagnostics_ns = ns + to_ns(self.params['diagnostics_period'])
             self._publish_diagnostics()
 
-    def _publish_markers(self, ns: int, m: Measurement) -> None:
+    def _publish_markers(self, ns: int) -> None:
         sample = self.sim.last_contact
-        markers = sim_markers(ns, m.target_pose, self.scenario.target.size,
+        markers = sim_markers(ns, self.sim.target_placement(), self.scenario.target.size,
                               self.sim.fingertip_positions(), self.sim.fingertip_radius,
                               sample.points, sample.forces)
         self.backpressure += publish_reliably(self.marker_pub, markers)

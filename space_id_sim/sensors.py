@@ -42,16 +42,21 @@ class ActuationModel:
 class SensorModel:
     """Draws the measurement noise of one preset from a seeded generator in a fixed order."""
 
-    def __init__(self, preset: NoisePreset, seed: int) -> None:
+    def __init__(self, preset: NoisePreset, seed: int, joints: int = 6) -> None:
         self.preset = preset
         self.rng = np.random.Generator(np.random.PCG64(seed))
         p = preset
         self._sigma = np.concatenate([
-            np.full(6, p.joint_position), np.full(6, p.joint_velocity),
+            np.full(joints, p.joint_position), np.full(joints, p.joint_velocity),
             np.full(3, p.base_position), np.full(3, p.base_attitude),
             np.full(3, p.base_linear_velocity), np.full(3, p.base_angular_velocity),
-            p.wrench_sigma, p.target_pose_sigma, p.target_twist_sigma, p.effort_sigma,
+            p.wrench_sigma, p.target_pose_sigma, p.target_twist_sigma,
+            p.effort_sigma[:joints],
         ])
+        n = 2 * joints  # the order of the draws: joints, base, wrench, target, efforts
+        self._slices = [slice(0, joints), slice(joints, n)] + [
+            slice(n + a, n + b) for a, b in ((0, 3), (3, 6), (6, 12), (12, 18), (18, 21),
+                                             (21, 24), (24, 30), (30, 30 + joints))]
         self.target_pose_sigma = p.target_pose_sigma
         self.target_twist_sigma = p.target_twist_sigma
 
@@ -71,21 +76,23 @@ class SensorModel:
         """One noisy measurement of the true state (robot q, v; target q, body twist) and of
         what acted over the period ending at `stamp` (joint torques, base wrench)."""
         e = self.rng.standard_normal(self._sigma.size) * self._sigma
-        wrench = (1.0 + self.preset.wrench_scale_bias) * base_wrench + e[24:30]
-        effort = (1.0 + self.preset.effort_scale_bias) * arm_torque + e[42:48]
+        (position, velocity, base_p, base_r, base_v, wrench_e, target_p, target_r,
+         target_v, effort_e) = (e[s] for s in self._slices)
+        wrench = (1.0 + self.preset.wrench_scale_bias) * base_wrench + wrench_e
+        effort = (1.0 + self.preset.effort_scale_bias) * arm_torque + effort_e
         return Measurement(
             step=step,
             stamp=stamp,
-            joint_position=q[arm_q_index] + e[0:6],
-            joint_velocity=v[arm_v_index] + e[6:12],
+            joint_position=q[arm_q_index] + position,
+            joint_velocity=v[arm_v_index] + velocity,
             joint_effort=effort,
-            base_position=q[:3] + e[12:15],
-            base_orientation=_perturb_attitude(q[3:7], e[15:18]),
-            base_twist=v[:6] + e[18:24],
+            base_position=q[:3] + base_p,
+            base_orientation=_perturb_attitude(q[3:7], base_r),
+            base_twist=v[:6] + base_v,
             base_wrench=wrench,
-            target_position=q_target[:3] + e[30:33],
-            target_orientation=_perturb_attitude(q_target[3:7], e[33:36]),
-            target_twist=v_target + e[36:42],
+            target_position=q_target[:3] + target_p,
+            target_orientation=_perturb_attitude(q_target[3:7], target_r),
+            target_twist=v_target + target_v,
             target_pose_sigma=self.target_pose_sigma,
             target_twist_sigma=self.target_twist_sigma,
         )

@@ -1,15 +1,24 @@
 """The simulator core: scenario in, measurements out, commands applied with zero-order hold."""
 
+import heapq
+from collections import deque
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
 
-from space_id_common.measurements import Command, Measurement, TargetTruth
+from space_id_common.measurements import (
+    FIELDS,
+    Command,
+    Measurement,
+    TargetTruth,
+    readings_of,
+)
 from space_id_common.noise import PRESETS
 from space_id_common.placement import initial_target_state
 from space_id_common.robot import RobotModel, load_robot_model
 from space_id_common.scenario import Scenario
+from space_id_common.schedule import SensorSchedule
 from space_id_common.target import target_inertia
 from space_id_common.timebase import to_ns, to_seconds
 from space_id_sim.contact import ContactLaw
@@ -79,7 +88,8 @@ class Simulator:
     """Robot + target world driven at the control period by commands, measured with noise."""
 
     def __init__(self, scenario: Scenario, robot: RobotModel | None = None,
-                 integrator: str = 'midpoint', max_penetration: float = MAX_PENETRATION) -> None:
+                 integrator: str = 'midpoint', max_penetration: float = MAX_PENETRATION,
+                 keep_truth: bool = False) -> None:
         self.scenario = scenario
         self.max_penetration = max_penetration
         self.robot = robot or load_robot_model()
@@ -96,9 +106,10 @@ class Simulator:
         q0 = self.robot.start_configuration()
         q_target, v_target = initial_target_state(scenario, self.robot, q0)
         self.world.set_state(q0, np.zeros(self.robot.model.nv), q_target, v_target)
-        self.sensors = SensorModel(PRESETS[scenario.noise], scenario.seed)
+        joints = len(self.robot.arm_v_index)
+        self.sensors = SensorModel(PRESETS[scenario.noise], scenario.seed, joints)
         self.actuators = ActuationModel(PRESETS[scenario.noise], scenario.seed)
-        self._truth_sensors = SensorModel(PRESETS['none'], 0)
+        self._truth_sensors = SensorModel(PRESETS['none'], 0, joints)
         self.monitor = ContactMonitor()
         self.step_index = 0
         self.period_ns = to_ns(scenario.control_dt)
@@ -106,9 +117,19 @@ class Simulator:
         self.base_wrench = np.zeros(6)
         self._applied_torque = np.zeros_like(self.joint_torque)
         self._applied_wrench = np.zeros(6)
+        # the sensor streams: what acted over the last periods (a sensor's effort and wrench
+        # are means over its own period), the samples waiting for their publication time
+        self.schedule = SensorSchedule(scenario)
+        self.keep_truth = keep_truth  # also the noise-free readings (an experiment's bound)
+        self._acting: deque = deque()  # (start ns, end ns, joint torque, base wrench)
+        self._longest_ns = max(s.period_ns for s in self.schedule.streams.values())
+        self._queue: list = []  # heap of (publish ns, merge key, reading, truth reading)
+        self._snapshot: Measurement | None = None
         self.last_contact: ContactSample = self.world.evaluate_contact()
         self.monitor.update(self.last_contact.fingertip_distance, 0.0)
         self.period_min_distance = self.last_contact.fingertip_distance
+        self._sample(0, (self.world.q, self.world.v, self.world.q_target,
+                         self.world.v_target))
 
     @property
     def time(self) -> float:
@@ -136,11 +157,59 @@ class Simulator:
         return self.world.v[self.robot.arm_v_index]
 
     def measure(self) -> Measurement:
-        """Noisy measurements of step k (what the sim publishes before waiting for commands)."""
-        w = self.world
-        return self.sensors.measure(
-            self.step_index, self.time, w.q, w.v, self._applied_torque, self._applied_wrench,
-            w.q_target, w.v_target, self.robot.arm_q_index, self.robot.arm_v_index)
+        """The noisy measurements of every sensor at the current step, when every sensor
+        sampled at it (the default streams); the graph carries them as `readings`."""
+        if self._snapshot is None or self._snapshot.stamp != self.time:
+            raise RuntimeError(f'not every sensor sampled at t = {self.time} s (scenario '
+                               'sensors): take the readings instead')
+        return self._snapshot
+
+    def readings(self) -> list:
+        """The sensor messages published at the current step (their stamps and latencies
+        by the scenario's sensors), in merge order; with `keep_truth`, (noisy, truth)
+        pairs."""
+        out = []
+        while self._queue and self._queue[0][0] <= self.time_ns:
+            _, _, reading, truth = heapq.heappop(self._queue)
+            out.append((reading, truth) if self.keep_truth else reading)
+        return out
+
+    def _acting_mean(self, stamp_ns: int, period_ns: int, index: int) -> np.ndarray:
+        """What acted (joint torques: 2, base wrench: 3) averaged over the period ending at
+        `stamp_ns` (zero before the start)."""
+        start = stamp_ns - period_ns
+        parts = [(min(end, stamp_ns) - max(begin, start), piece[index])
+                 for piece in self._acting for begin, end in (piece[:2],)
+                 if min(end, stamp_ns) > max(begin, start)]
+        if len(parts) == 1 and parts[0][0] == period_ns:
+            return parts[0][1]  # held over the whole period (the default streams): itself
+        total = np.zeros(self.arm_dof if index == 2 else 6)
+        for span, value in parts:
+            total = total + span * value
+        return total / period_ns
+
+    def _sample(self, stamp_ns: int, state: tuple) -> None:
+        """The sensors that sample at `stamp_ns`, measured at the world state of then."""
+        sensors = self.schedule.samples_at(stamp_ns)
+        if not sensors:
+            return
+        q, v, q_target, v_target = state
+        streams = self.schedule.streams
+        torque = self._acting_mean(stamp_ns, streams['joint_states'].period_ns, 2)
+        wrench = self._acting_mean(stamp_ns, streams['base_wrench'].period_ns, 3)
+        args = (stamp_ns // self.period_ns, to_seconds(stamp_ns), q, v, torque, wrench,
+                q_target, v_target, self.robot.arm_q_index, self.robot.arm_v_index)
+        m = self.sensors.measure(*args)
+        self._snapshot = m if len(sensors) == len(FIELDS) else None
+        truth = [None] * len(sensors)
+        if self.keep_truth:
+            clean = replace(self._truth_sensors.measure(*args),
+                            target_pose_sigma=self.sensors.target_pose_sigma,
+                            target_twist_sigma=self.sensors.target_twist_sigma)
+            truth = readings_of(clean, stamp_ns, sensors)
+        for reading, clean in zip(readings_of(m, stamp_ns, sensors), truth, strict=True):
+            publish = self.schedule.publish_ns(reading.sensor, stamp_ns)
+            heapq.heappush(self._queue, (publish, reading.key, reading, clean))
 
     def measure_truth(self) -> Measurement:
         """What `measure` would give without noise or scale errors (the truth the bound of
@@ -159,12 +228,18 @@ class Simulator:
                                                                  command.base_wrench)
 
     def advance(self) -> None:
-        """Integrate one control period with the held command."""
+        """Integrate one control period with the held command; the sensors that sample in
+        it measure the state of their instants."""
         tau = np.concatenate([self.base_wrench, np.zeros(self.robot.model.nv - 6)])
         tau[self.robot.arm_v_index] = self.joint_torque
         dt = self.scenario.physics_dt
-        t0 = self.time
-        samples = self.world.advance(tau, dt, self.scenario.substeps)
+        t0, start_ns = self.time, self.time_ns
+        end_ns = start_ns + self.period_ns
+        instants = sorted({stamp for name in self.schedule.streams
+                           for stamp in self.schedule.samples_between(name, start_ns, end_ns)})
+        physics_ns = self.schedule.physics_ns
+        inside = {(stamp - start_ns) // physics_ns for stamp in instants if stamp < end_ns}
+        samples = self.world.advance(tau, dt, self.scenario.substeps, inside)
         self._check(samples, t0)
         self.period_min_distance = min(s.fingertip_distance for s in samples)
         for i, sample in enumerate(samples):
@@ -174,6 +249,14 @@ class Simulator:
         self.last_contact = samples[-1]
         self._applied_torque = self.joint_torque.copy()
         self._applied_wrench = self.base_wrench.copy()
+        self._acting.append((start_ns, end_ns, self._applied_torque, self._applied_wrench))
+        while self._acting and self._acting[0][1] <= end_ns - self._longest_ns:
+            self._acting.popleft()
+        w = self.world
+        for stamp in instants:
+            state = (w.q, w.v, w.q_target, w.v_target) if stamp == end_ns else \
+                w.captured[(stamp - start_ns) // physics_ns]
+            self._sample(stamp, state)
 
     def _check(self, samples, t0: float) -> None:
         """Stop at a non-finite state or a penetration deeper than `max_penetration`."""

@@ -301,7 +301,18 @@ class World:
         self._broadphase()
         return self._contact(self.q, self.v, self.q_target, self.v_target)
 
-    def advance(self, tau: np.ndarray, dt: float, substeps: int) -> list[ContactSample]:
-        """Integrate one control period: broadphase once, then `substeps` physics steps."""
+    def advance(self, tau: np.ndarray, dt: float, substeps: int,
+                capture=()) -> list[ContactSample]:
+        """Integrate one control period: broadphase once, then `substeps` physics steps;
+        the state after each physics step numbered in `capture` (from 1) is kept in
+        `captured` (sensors that sample inside the period)."""
         self._broadphase()
-        return [self.step(tau, dt) for _ in range(substeps)]
+        self.captured = {}
+        if not capture:
+            return [self.step(tau, dt) for _ in range(substeps)]
+        out = []
+        for j in range(1, substeps + 1):
+            out.append(self.step(tau, dt))
+            if j in capture:
+                self.captured[j] = (self.q, self.v, self.q_target, self.v_target)
+        return out

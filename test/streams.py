@@ -7,6 +7,7 @@ from sensor_msgs.msg import JointState
 
 from space_id_bringup.bags.writer import BagWriter, TopicSpec
 from space_id_bringup.closed_loop import LoopResult, run_closed_loop
+from space_id_common.measurements import measurement_of
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_common.timebase import to_ns
@@ -18,23 +19,35 @@ MEASUREMENT_TYPES = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odom
 
 
 class _Recorder:
-    """Takes the estimator's place in the loop and keeps every measurement."""
+    """Takes the estimator's place in the loop and keeps every reading, in merge order."""
 
     def __init__(self) -> None:
-        self.samples = []
+        self.readings = []
 
-    def ingest(self, m, in_contact) -> None:
-        self.samples.append((m, in_contact))
+    def ingest_reading(self, reading, in_contact) -> None:
+        self.readings.append((reading, in_contact))
 
     def solve(self) -> None:
         return None
 
 
-def record_measurements(scenario, robot) -> tuple[list, LoopResult]:
-    """((measurement, in_contact) for every step, the loop's result) of one run."""
+def record_readings(scenario, robot) -> tuple[list, LoopResult]:
+    """((reading, in_contact) in merge order, the loop's result) of one run."""
     recorder = _Recorder()
     result = run_closed_loop(scenario, robot, estimator=recorder, progress=False)
-    return recorder.samples, result
+    return recorder.readings, result
+
+
+def record_measurements(scenario, robot) -> tuple[list, LoopResult]:
+    """((measurement, in_contact) for every step, the loop's result) of one run with the
+    default sensor streams (every sensor at every step)."""
+    readings, result = record_readings(scenario, robot)
+    period = to_ns(scenario.control_dt)
+    samples = [(measurement_of([r for r, _ in readings[i:i + 4]], readings[i][0].stamp_ns
+                               // period), readings[i + 3][1])
+               for i in range(0, len(readings) - 3, 4)]
+    assert all(m.stamp == readings[4 * i + 3][0].stamp for i, (m, _) in enumerate(samples))
+    return samples, result
 
 
 def write_measurement_bag(path, scenario_path) -> int:

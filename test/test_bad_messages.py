@@ -12,12 +12,12 @@ from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
-from space_id_common.measurements import Measurement
+from space_id_common.measurements import Measurement, Reading, readings_of
 from space_id_common.robot import load_robot_model
 from space_id_common.timebase import to_ns
 from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator
 from space_id_ros import contract
-from space_id_ros.assembly import MeasurementAssembler
+from space_id_ros.assembly import ReadingAssembler
 from space_id_ros.conversions import measurement_messages, stamp_ns
 
 PERIOD = 0.005
@@ -143,7 +143,7 @@ class _Resized:
 @given(kind=st.sampled_from(sorted(CORRUPTIONS)), data=st.data())
 def test_a_malformed_measurement_is_refused_and_changes_nothing(kind, data):
     estimator = MomentumEstimator(ROBOT, EstimatorConfig(wrench_sigma=(0.5, 0.5)))
-    assembler = MeasurementAssembler(NAMES, to_ns(PERIOD), estimator.ingest)
+    assembler = ReadingAssembler(NAMES, estimator.ingest_reading)
     steps = data.draw(st.integers(1, 150))
     for step in range(steps):
         for topic, msg in _messages(step).items():
@@ -155,10 +155,11 @@ def test_a_malformed_measurement_is_refused_and_changes_nothing(kind, data):
         assembler.add(topic, msg)
     assert _same(before, _state(estimator)), kind
     assert assembler.rejected[CORRUPTIONS[kind][2]] == 1, (kind, dict(assembler.rejected))
-    # the next good sample is taken
+    # the next good sample is taken, and the good messages of the bad one's stamp too
     for topic, msg in _messages(steps + 1).items():
         assembler.add(topic, msg)
-    assert estimator.samples == samples + 1
+    lost = CORRUPTIONS[kind][0] == contract.TARGET_ODOM
+    assert estimator.samples == samples + (1 if lost else 2)
 
 
 @settings(max_examples=60, deadline=None)
@@ -166,7 +167,7 @@ def test_a_malformed_measurement_is_refused_and_changes_nothing(kind, data):
        steps=st.integers(45, 120))
 def test_duplicate_and_out_of_order_stamps_are_refused(back, topic, steps):
     estimator = MomentumEstimator(ROBOT)
-    assembler = MeasurementAssembler(NAMES, to_ns(PERIOD), estimator.ingest)
+    assembler = ReadingAssembler(NAMES, estimator.ingest_reading)
     for step in range(steps):
         for name, msg in _messages(step).items():
             assembler.add(name, msg)
@@ -175,7 +176,11 @@ def test_duplicate_and_out_of_order_stamps_are_refused(back, topic, steps):
     assembler.add(topic, old)
     assert _same(before, _state(estimator))
     reason = 'duplicate' if back == 0 else 'out_of_order'
-    assert assembler.sync.rejected[reason] == 1
+    assert dict(assembler.rejected) == {reason: 1}
+    # the stream goes on: the next stamp of every topic is taken
+    for name, msg in _messages(steps).items():
+        assembler.add(name, msg)
+    assert estimator.samples == steps + 1
 
 
 def test_estimator_core_refuses_a_sample_that_does_not_advance_time():
@@ -205,7 +210,7 @@ def test_tf_of_a_step_carries_the_poses_of_its_odometry():
             self.transforms = transforms
 
     m = _measurement(3)
-    msg = tf_message(m, 15_000_000, TFMessage)
+    msg = tf_message(readings_of(m, 15_000_000), TFMessage)
     base, target = msg.transforms
     assert (base.header.frame_id, base.child_frame_id) == ('world', 'base_link')
     assert (target.header.frame_id, target.child_frame_id) == ('world', 'target')
@@ -213,3 +218,34 @@ def test_tf_of_a_step_carries_the_poses_of_its_odometry():
     t, r = target.transform.translation, target.transform.rotation
     np.testing.assert_array_equal([t.x, t.y, t.z], m.target_position)
     np.testing.assert_array_equal([r.x, r.y, r.z, r.w], m.target_orientation)
+
+
+def test_tf_of_readings_without_odometry_is_none_and_each_transform_has_its_own_stamp():
+    from space_id_ros.conversions import tf_message
+
+    class TFMessage:
+        def __init__(self, transforms):
+            self.transforms = transforms
+
+    joints, base, wrench, _ = readings_of(_measurement(3), 15_000_000)
+    target = readings_of(_measurement(1), 5_000_000)[3]
+    assert tf_message([joints, wrench], TFMessage) is None
+    stamps = [(t.child_frame_id, t.header.stamp.nanosec)
+              for t in tf_message([base, target], TFMessage).transforms]
+    assert stamps == [('base_link', 15_000_000), ('target', 5_000_000)]
+
+
+def test_a_reading_survives_the_round_trip_through_its_message_exactly():
+    from space_id_ros.conversions import reading_from_message, reading_message
+
+    kinds = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
+             contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
+    for reading in readings_of(_measurement(7), 35_000_000):
+        topic = contract.SENSOR_TOPICS[reading.sensor]
+        msg = kinds[topic]()
+        reading_message(reading, NAMES, msg)
+        back = reading_from_message(topic, msg, NAMES)
+        assert isinstance(back, Reading) and back.sensor == reading.sensor
+        assert back.stamp_ns == 35_000_000
+        for name, value in reading.values.items():
+            np.testing.assert_allclose(back.values[name], value, rtol=0, atol=1e-15)

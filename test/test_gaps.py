@@ -1,5 +1,6 @@
 """Gaps and drops: lost measurement messages and an outage of the
-relative navigation, through the same stamp synchronisation the estimator node uses."""
+relative navigation, through the same checks and stream merge the estimator node uses: each
+stream goes on by itself, so a lost message costs only its own sample."""
 
 from dataclasses import replace
 
@@ -16,7 +17,7 @@ from space_id_common.scenario import load_scenario
 from space_id_common.timebase import to_ns
 from space_id_estimator.estimator import MomentumEstimator, estimator_config
 from space_id_ros import contract
-from space_id_ros.assembly import MeasurementAssembler
+from space_id_ros.assembly import ReadingAssembler
 from space_id_ros.conversions import measurement_messages
 
 pytestmark = pytest.mark.slow
@@ -40,8 +41,7 @@ def stream(repo_root):
 
 def _estimate(scenario, robot, groups, keep):
     estimator = MomentumEstimator(robot, estimator_config(scenario))
-    assembler = MeasurementAssembler(robot.joint_names, to_ns(scenario.control_dt),
-                                     estimator.ingest, on_wrench=estimator.ingest_wrench)
+    assembler = ReadingAssembler(robot.joint_names, estimator.ingest_reading)
     for k, msgs in enumerate(groups):
         for topic, msg in msgs.items():
             if keep(k, topic):
@@ -69,11 +69,11 @@ def test_ten_percent_of_the_messages_lost(stream):
     topics = contract.MEASUREMENT_TOPICS
     estimator, assembler, estimate = _estimate(
         scenario, robot, groups, lambda k, topic: not lost[k, topics.index(topic)])
-    complete = int(np.sum(~lost.any(axis=1)))
-    assert assembler.accepted == complete  # about 66 % of the stamps keep all four
-    assert assembler.partial > 0  # stamps that lost only the target still give the impulse
-    # a third of the stamps incomplete costs information (every bridged wrench widens the
-    # walk: the mass sigma is about 0.9 % here, 0.2 % with every message); what is left is
+    # every message kept is taken (each stream goes on by itself; a third of the stamps
+    # lack one topic, none of the others is lost with it)
+    assert assembler.accepted == int(np.sum(~lost))
+    assert estimator.samples == int(np.sum(~lost[:, topics.index(contract.TARGET_ODOM)]))
+    # the losses cost information (every bridged wrench widens the walk); what is left is
     # reported honestly: every parameter within its own 3 sigma, mass and CoM near
     assert np.all(np.abs(_z(estimate, truth)) <= 3.0)
     assert abs(estimate.mass - truth.mass) / truth.mass <= 0.01
@@ -92,7 +92,8 @@ def test_two_second_outage_of_the_relative_navigation_is_bridged(stream):
         return not (topic == contract.TARGET_ODOM and outage[0] <= k < outage[1])
 
     estimator, assembler, estimate = _estimate(scenario, robot, groups, keep)
-    assert assembler.partial == outage[1] - outage[0]  # the impulse carried through
+    # the impulse carried through: no row in the outage, no break of the chain
+    assert estimator.samples == len(groups) - (outage[1] - outage[0])
     assert estimator.gaps == 0
     _assert_nominal(estimate, truth)
 
@@ -109,7 +110,7 @@ def test_a_gap_in_the_wrench_is_never_bridged_by_a_row(stream):
 
     estimator, assembler, estimate = _estimate(scenario, robot, groups, keep)
     assert estimator.gaps == 1
-    assert assembler.partial == 0
+    assert estimator.samples == len(groups)
     _assert_nominal(estimate, truth)
     inertia = pin.Inertia.FromDynamicParameters(estimate.theta)
     assert inertia.mass > 0

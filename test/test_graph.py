@@ -442,3 +442,97 @@ def test_deactivating_the_controller_puts_the_sim_in_its_safe_state(tmp_path):
         side.close()
     safe = next(d for d in diagnostics if d[3]['state'] == 'safe')
     assert float(safe[3]['safe_since']) >= 2.0
+
+
+def _thinned_bag(source, path) -> dict:
+    """The measurement topics of a recorded bag, thinned so that they share no stamp:
+    target/odom keeps every 10th message, joint_states and base/odom the odd ones (each
+    message untouched, still the measurement of its own stamp); returns what was kept."""
+    from space_id_bringup.bags.reader import BagReader
+    from space_id_bringup.bags.writer import BagWriter, TopicSpec
+    from space_id_ros import contract
+
+    keep = {'target/odom': lambda k: k % 10 == 0, 'joint_states': lambda k: k % 2 == 1,
+            'base/odom': lambda k: k % 2 == 1, 'base/wrench': lambda k: True}
+    names = {f'{NAMESPACE}/{t}': t for t in keep}
+    qos = {t.name: t.qos.as_dict() for t in contract.GRAPH_TOPICS}
+    seen, kept = dict.fromkeys(keep, 0), dict.fromkeys(keep, 0)
+    with BagReader(source) as reader, BagWriter(path) as writer:
+        for name, short in names.items():
+            writer.add_topic(TopicSpec(name, reader.topics[name], qos[short]))
+        for message in reader.messages(set(names)):
+            short = names[message.topic]
+            if keep[short](seen[short]):
+                writer.write(message.topic, message.log_ns, message.data)
+                kept[short] += 1
+            seen[short] += 1
+    return kept
+
+
+def _replayed(bag, tmp, samples: int) -> dict:
+    """The answer of ~/solve of a live estimator fed `bag` by bag_player."""
+    domain = random_domain()
+    side = SideNode('replay_client', domain, namespace=NAMESPACE)
+    answer = None
+    try:
+        with Graph(private_environment(domain), tmp) as graph:
+            graph.start('estimator', {'noise': 'nominal'}, NAMESPACE)
+            graph.start('bag_player', {'bag': str(bag), 'rate': 0.0}, NAMESPACE)
+            graph.expected_exit.add('bag_player')
+            assert graph.wait('bag_player', timeout=180) == 0, graph.tail('bag_player')
+            for _ in range(300):
+                result = side.call(Trigger, 'estimator/solve')
+                answer = json.loads(result.message) if result else None
+                if answer and answer['samples'] >= samples:
+                    break
+                time.sleep(0.2)
+            graph.check()
+    finally:
+        side.close()
+    return answer
+
+
+def test_a_bag_whose_topics_share_no_stamp_gives_one_estimate_offline_and_replayed(recorded):
+    thinned = recorded['tmp'] / 'thinned'
+    kept = _thinned_bag(recorded['report']['bag'], thinned)
+    out = subprocess.run([sys.executable, '-m', 'space_id_bringup.cli', 'estimate',
+                          str(thinned), '--noise', 'nominal', '--json'], capture_output=True,
+                         text=True, timeout=120, check=True)
+    offline = json.loads(out.stdout)
+    assert offline['rejected'] == {}
+    # every navigation sample but those the merge still holds at the end (no stream past)
+    assert kept['target/odom'] - 2 <= offline['samples'] <= kept['target/odom']
+    estimate = offline['estimate']
+    assert estimate is not None and estimate['physical']
+    truth = recorded['report']['truth']
+    # a tenth of the navigation, half the robot state: still the target, within 3 sigma
+    assert abs(estimate['mass'] - truth['mass']) <= 3 * estimate['std'][0]
+    live = _replayed(thinned, recorded['tmp'] / 'thinned_logs', offline['samples'])
+    assert live['samples'] == offline['samples']
+    assert live['theta'] == estimate['theta']  # the same merge, the same numbers: exactly
+
+
+def test_graph_equals_in_process_with_sensors_at_their_own_rates(tmp_path):
+    """Navigation at 10 Hz and 100 ms late, joints at 500 Hz, base at 100 Hz, the wrench at
+    200 Hz: the controller acts on the latest of each, the estimator merges them, the
+    release waits for the report the navigation latency delays; the graph gives the same
+    run as in-process, exactly."""
+    path = tmp_path / 'streams.yaml'
+    path.write_text((short_scenario(tmp_path, 10.0, base='target_a')).read_text()
+                    + 'sensors: realistic\n'
+                    'controller: {release_when_identified: true}\n'
+                    'estimator: {accuracy: {mass: 0.05, com: 0.05, inertia: 0.5}}\n')
+    scenario = load_scenario(path)
+    robot = load_robot_model()
+    estimator = MomentumEstimator(robot, estimator_config(scenario))
+    result = run_closed_loop(scenario, robot, estimator=estimator, progress=False)
+    assert result.ending['ending'] == 'released'
+    assert result.contact['impacts'] == 1
+    report = run_demo(str(path), tmp_path / 'run', progress=False)
+    assert report['ending'] == result.ending
+    assert report['timing']['sim_s'] == result.timing['sim_s']
+    assert report['live_samples'] == estimator.samples
+    assert report['estimate']['theta'] == estimator.solve().theta.tolist()
+    assert report['contact']['impacts'] == result.contact['impacts']
+    assert report['timing']['deadline_misses'] == 0
+    assert report['live_offline_agree']

@@ -33,7 +33,7 @@ PURE_MODULES = (
     + [m for package in NODE_PACKAGES for m in _modules(package, skip=('node',))]
     + _modules('space_id_bringup.bags')
     + ['space_id_ros.contract', 'space_id_ros.conversions', 'space_id_ros.assembly',
-       'space_id_ros.sync', 'space_id_ros.diagnostics', 'space_id_bringup.offline',
+       'space_id_ros.diagnostics', 'space_id_bringup.offline',
        'space_id_bringup.closed_loop', 'space_id_bringup.cli',
        'space_id_bringup.experiments.identification']
 )

@@ -30,7 +30,7 @@ from space_id_common.scenario import load_scenario
 from space_id_common.timebase import split
 from space_id_estimator.estimator import MomentumEstimator, preset_config
 from space_id_ros import contract
-from space_id_ros.assembly import MeasurementAssembler
+from space_id_ros.assembly import ReadingAssembler
 from space_id_ros.conversions import measurement_messages
 from space_id_ros.diagnostics import values_of
 from space_id_ros.node_tools import publish_reliably
@@ -140,8 +140,7 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
     assert any(float(d.get('bound_mass_rel', 'nan')) > 0 for d in seen)
     # not corrupted: the core on the same samples gives the same estimate
     core = MomentumEstimator(robot, preset_config('nominal'))  # the node's configuration
-    assembler = MeasurementAssembler(robot.joint_names, 5_000_000, core.ingest,
-                                     on_wrench=core.ingest_wrench)
+    assembler = ReadingAssembler(robot.joint_names, core.ingest_reading)
     msgs = {t: k() for t, k in kinds.items()}
     for k in range(step):  # through the same conversions as the node
         index = _lap_index(stream, k)

@@ -53,8 +53,8 @@ class FakeSim:
     def arm_joint_velocity(self) -> np.ndarray:
         return self.velocity
 
-    def measure(self):
-        return ('measurement', self.step_index)
+    def readings(self):
+        return [('reading', self.step_index)]
 
     def apply(self, command: Command) -> None:
         self.applied.append(command)
@@ -78,13 +78,13 @@ def _command(value: float) -> Command:
 
 def test_a_step_is_integrated_once_both_commands_of_its_stamp_are_there():
     stepper, sim, _, seen = _stepper()
-    assert stepper.measurement == ('measurement', 0)
+    assert stepper.readings == [('reading', 0)]
     assert stepper.offer(0, 'joint', np.ones(6)) is None
     assert sim.step_index == 0  # half a command: wait
     assert stepper.offer(0, 'wrench', np.zeros(6)) is None
-    assert sim.step_index == 1 and stepper.measurement == ('measurement', 1)
+    assert sim.step_index == 1 and stepper.readings == [('reading', 1)]
     np.testing.assert_array_equal(sim.applied[0].joint_torque, np.ones(6))
-    assert seen[0][1] == ('measurement', 1)
+    assert seen[0][1] == [('reading', 1)]
 
 
 def test_stale_and_duplicate_commands_are_refused_and_counted():

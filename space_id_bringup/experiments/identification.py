@@ -42,9 +42,9 @@ class Fanout:
         self.members = members
         self.all_physical = dict.fromkeys(members, True)
 
-    def ingest(self, m, in_contact: bool = True) -> None:
+    def ingest_reading(self, reading, in_contact: bool = True) -> None:
         for member in self.members.values():
-            member.ingest(m, in_contact)
+            member.ingest_reading(reading, in_contact)
 
     def solve(self):
         estimates = {name: member.solve() for name, member in self.members.items()}
@@ -74,9 +74,11 @@ def _summary(estimate, truth, bound: dict | None) -> dict:
 
 def run_case(target: str, noise: str, seed: int, duration: float | None,
              rows: str | None = None, source_sets: tuple[str, ...] = tuple(SOURCE_SETS),
-             with_bound: bool = True, manoeuvre: ManoeuvreSpec | None = None) -> dict:
+             with_bound: bool = True, manoeuvre: ManoeuvreSpec | None = None,
+             sensors: str | None = None) -> dict:
     """One closed-loop identification run, estimated with each row-source set; with
-    `manoeuvre`, the controller runs that identification manoeuvre."""
+    `manoeuvre`, the controller runs that identification manoeuvre; `sensors`, a set of
+    sensor streams (scenario.SENSOR_PRESETS) instead of the scenario's."""
     from space_id_bringup.closed_loop import run_closed_loop
     from space_id_common.measurements import TargetTruth
     from space_id_common.robot import load_robot_model
@@ -85,7 +87,7 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
     from space_id_estimator.passes import TwoPassEstimator
 
     scenario = with_overrides(load_scenario(scenario_path(target)), noise=noise, seed=seed,
-                              duration=duration)
+                              duration=duration, sensors=sensors)
     if rows is not None:
         scenario = replace(scenario, estimator=replace(scenario.estimator, rows=rows))
     if manoeuvre is not None:
@@ -103,7 +105,7 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
     bounds = (Fanout({name: InformationBound(robot, c, truth.theta)
                       for name, c in configs.items()}) if with_bound else None)
     case = {'target': target, 'noise': noise, 'seed': seed, 'rows': scenario.estimator.rows,
-            'manoeuvre': asdict(manoeuvre) if manoeuvre else None}
+            'manoeuvre': asdict(manoeuvre) if manoeuvre else None, 'sensors': sensors}
     result = run_closed_loop(scenario, robot, estimator=estimators, bound=bounds,
                              progress=False)
     if result.ending['ending'] == 'stopped':
@@ -178,17 +180,22 @@ def _group_statistics(runs: list[dict]) -> dict:
 
 def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = None,
                     jobs: int | None = None, targets: tuple[str, ...] = TARGETS,
-                    noise: str = 'nominal') -> dict:
+                    noise: str = 'nominal', sensors: str | None = None) -> dict:
     """`seeds` runs per target: how often the truth lies within 3 sigma of each parameter,
-    and the RMS error over seeds against the RMS bound, for every row-source set."""
+    and the RMS error over seeds against the RMS bound, for every row-source set; with
+    `sensors`, every run with that set of sensor streams."""
     cases = [(t, noise, s, duration) for t in targets for s in range(1, seeds + 1)]
-    results = _run_all(cases, jobs, 'calibration')
+    results = _run_all(cases, jobs, 'calibration', {'sensors': sensors})
     summary = {}
     for target in targets:
         done = [r for r in results if r['target'] == target and r['failed'] is None]
         summary[target] = {'runs': len(done),
                            'failed': sum(1 for r in results
-                                         if r['target'] == target and r['failed'])}
+                                         if r['target'] == target and r['failed']),
+                           'impacts_max': max((r['contact']['impacts'] for r in done),
+                                              default=None),
+                           'separations': sum(r['contact']['separations_after_settle']
+                                              for r in done)}
         for name in ESTIMATES:
             runs = [r['sources'][name] for r in done if name in r['sources']
                     and r['sources'][name].get('errors')]
@@ -212,7 +219,8 @@ def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = 
             f'{t} {name}': np.array([r['sources'][name]['z'] for r in results
                                      if r['target'] == t and r['failed'] is None])
             for t in targets for name in ('fused',) if name in SOURCE_SETS}, LABELS))
-    return {'seeds': seeds, 'noise': noise, 'summary': summary,
+    return {'seeds': seeds, 'noise': noise, 'sensors': sensors or 'scenario',
+            'summary': summary,
             'cases': [_public(r) for r in results], 'plot': plot}
 
 
@@ -228,10 +236,13 @@ class _QuietNavigation:
     def __init__(self, bound, pose: float, twist: float) -> None:
         self.bound, self.pose, self.twist = bound, pose, twist
 
-    def ingest(self, m, in_contact: bool = True) -> None:
-        self.bound.ingest(replace(m, target_pose_sigma=m.target_pose_sigma * self.pose,
-                                  target_twist_sigma=m.target_twist_sigma * self.twist),
-                          in_contact)
+    def ingest_reading(self, reading, in_contact: bool = True) -> None:
+        if reading.sensor == 'target_odom':
+            values = dict(reading.values)
+            values['target_pose_sigma'] = values['target_pose_sigma'] * self.pose
+            values['target_twist_sigma'] = values['target_twist_sigma'] * self.twist
+            reading = replace(reading, values=values)
+        self.bound.ingest_reading(reading, in_contact)
 
     def bounds(self) -> dict:
         return self.bound.bounds()
@@ -378,9 +389,12 @@ def format_targets(report: dict) -> str:
 
 
 def format_calibration(report: dict) -> str:
-    lines = [f"calibration: {report['seeds']} seeds per target, {report['noise']} noise"]
+    lines = [f"calibration: {report['seeds']} seeds per target, {report['noise']} noise, "
+             f"sensors {report.get('sensors', 'scenario')}"]
     for target, s in report['summary'].items():
-        lines.append(f"\n{target}: {s['runs']} runs ({s['failed']} stopped)")
+        lines.append(f"\n{target}: {s['runs']} runs ({s['failed']} stopped), at most "
+                     f"{s.get('impacts_max')} impacts, {s.get('separations')} separations "
+                     'after settling')
         for name in ESTIMATES:
             if name not in s:
                 continue

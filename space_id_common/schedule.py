@@ -1,0 +1,89 @@
+"""When each sensor samples and when its messages are published (no ROS).
+
+Sensor `s` samples at the multiples of its period and publishes each sample at the first
+control step at or after `stamp + latency` (the sim publishes between control periods).
+Everyone on the graph knows the scenario, so everyone can tell from a stamp alone what has
+been published by a step: the controller knows when it has all it will get for a step, and
+when the estimator's report of a stamp can exist. All in integer nanoseconds.
+"""
+
+from dataclasses import dataclass
+
+from space_id_common.scenario import SENSORS, Scenario
+from space_id_common.timebase import to_ns
+
+
+@dataclass(frozen=True)
+class Stream:
+    """One sensor's sampling period and latency, ns."""
+
+    period_ns: int
+    latency_ns: int
+
+
+class SensorSchedule:
+    """The sampling and publishing times of every sensor of a scenario."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.control_ns = to_ns(scenario.control_dt)
+        self.physics_ns = to_ns(scenario.physics_dt)
+        self.streams = {name: Stream(to_ns(1.0 / scenario.sensor(name).rate),
+                                     to_ns(scenario.sensor(name).latency))
+                        for name in SENSORS}
+
+    @property
+    def is_lockstep_default(self) -> bool:
+        """Every sensor samples at every control step and publishes at once (every topic
+        then shares every stamp)."""
+        return all(s.period_ns == self.control_ns and s.latency_ns == 0
+                   for s in self.streams.values())
+
+    def samples_between(self, sensor: str, start_ns: int, end_ns: int) -> range:
+        """The sample stamps of `sensor` in (start_ns, end_ns]."""
+        period = self.streams[sensor].period_ns
+        first = (start_ns // period + 1) * period
+        return range(first, end_ns + 1, period)
+
+    def samples_at(self, stamp_ns: int) -> tuple[str, ...]:
+        """The sensors that sample at `stamp_ns` (in SENSORS order)."""
+        return tuple(name for name, s in self.streams.items() if stamp_ns % s.period_ns == 0)
+
+    def publish_ns(self, sensor: str, stamp_ns: int) -> int:
+        """The control step at which the sample stamped `stamp_ns` is published."""
+        due = stamp_ns + self.streams[sensor].latency_ns
+        return -(-due // self.control_ns) * self.control_ns
+
+    def first_sample_from(self, sensor: str, stamp_ns: int) -> int:
+        """The first sample stamp of `sensor` at or after `stamp_ns`."""
+        period = self.streams[sensor].period_ns
+        return -(-stamp_ns // period) * period
+
+    def complete_until(self, sensor: str, last_ns: int | None) -> int:
+        """The last control step whose messages of `sensor` have all been received when the
+        latest received is stamped `last_ns` (None: none yet): the step before the next
+        sample's publication."""
+        following = 0 if last_ns is None else last_ns + self.streams[sensor].period_ns
+        return self.publish_ns(sensor, following) - self.control_ns
+
+    def available_ns(self, stamp_ns: int, sensors=SENSORS) -> int:
+        """The control step from which every one of `sensors` has published a sample
+        stamped at or after `stamp_ns`: when a stamp-ordered merge of them (merge.py) can
+        release it, and so when the estimator's report of that stamp can exist."""
+        return max(self.publish_ns(s, self.first_sample_from(s, stamp_ns)) for s in sensors)
+
+    def merged_by(self, sensor: str, end_ns: int) -> int:
+        """How many samples of `sensor` a stamp-ordered merge of every sensor has handed on
+        once the control step `end_ns` has been published (the estimator's count)."""
+        period = self.streams[sensor].period_ns
+        count = 0
+        while self.available_ns(count * period) <= end_ns:
+            count += 1
+        return count
+
+    def report_ns(self, stamp_ns: int) -> int:
+        """The control step at which the estimator, fed in merge order, solves its estimate
+        of `stamp_ns`: it does so at its first navigation sample from that stamp on."""
+        return self.available_ns(self.first_sample_from('target_odom', stamp_ns))
+
+
+__all__ = ['SensorSchedule', 'Stream']

@@ -1,0 +1,82 @@
+"""The controller's view of the sensor streams: the latest message of each sensor, brought
+forward to the control step it acts at (no ROS).
+
+Each stream comes at its own rate and latency (DESIGN.md, "Sensor rates and latency"). The
+controller runs at its own period on the latest of each, predicted over its age: the joints
+by their rates, the base and the target by their body twists (a constant-twist screw; the
+target is in free flight or pushed softly, so over a navigation latency of 0.1 s the error
+is well under a millimetre). A message as fresh as the step is used as it is.
+"""
+
+import numpy as np
+import pinocchio as pin
+
+from space_id_common.measurements import Measurement, Reading
+from space_id_common.timebase import to_seconds
+
+NEEDED = ('joint_states', 'base_odom', 'target_odom')  # the law needs these; the wrench not
+
+
+def _screw(position: np.ndarray, orientation: np.ndarray, twist: np.ndarray,
+           age: float) -> tuple[np.ndarray, np.ndarray]:
+    """A pose moved on for `age` s with its body twist held."""
+    pose = pin.XYZQUATToSE3(np.concatenate([position, orientation]))
+    moved = pin.SE3ToXYZQUAT(pose * pin.exp6(pin.Motion(twist * age)))
+    return moved[:3], moved[3:]
+
+
+class ControllerInputs:
+    """The latest reading of each sensor; `measurement` gives the controller's input."""
+
+    def __init__(self) -> None:
+        self.latest: dict[str, Reading] = {}
+
+    def refusal(self, reading: Reading) -> str | None:
+        """Why `reading` would be refused (not after the last of its sensor), or None."""
+        last = self.latest.get(reading.sensor)
+        if last is not None and reading.stamp_ns <= last.stamp_ns:
+            return 'duplicate' if reading.stamp_ns == last.stamp_ns else 'out_of_order'
+        return None
+
+    def add(self, reading: Reading) -> str | None:
+        """Keep `reading` as its sensor's latest; returns the reason it was refused, or None
+        (a refused one changes nothing)."""
+        reason = self.refusal(reading)
+        if reason is None:
+            self.latest[reading.sensor] = reading
+        return reason
+
+    def measurement(self, step: int, stamp_ns: int) -> Measurement | None:
+        """Every sensor's latest, predicted to `stamp_ns`; None before every sensor the law
+        needs has spoken once."""
+        if any(name not in self.latest for name in NEEDED):
+            return None
+        joints, base, target = (self.latest[name] for name in NEEDED)
+        position = joints.joint_position
+        age = to_seconds(stamp_ns - joints.stamp_ns)
+        if age > 0:
+            position = position + age * joints.joint_velocity
+        base_position, base_orientation = base.base_position, base.base_orientation
+        age = to_seconds(stamp_ns - base.stamp_ns)
+        if age > 0:
+            base_position, base_orientation = _screw(base_position, base_orientation,
+                                                     base.base_twist, age)
+        target_position, target_orientation = target.target_position, \
+            target.target_orientation
+        age = to_seconds(stamp_ns - target.stamp_ns)
+        if age > 0:
+            target_position, target_orientation = _screw(
+                target_position, target_orientation, target.target_twist, age)
+        wrench = self.latest.get('base_wrench')
+        return Measurement(
+            step=step, stamp=to_seconds(stamp_ns), joint_position=position,
+            joint_velocity=joints.joint_velocity, joint_effort=joints.joint_effort,
+            base_position=base_position, base_orientation=base_orientation,
+            base_twist=base.base_twist,
+            base_wrench=wrench.base_wrench if wrench is not None else np.zeros(6),
+            target_position=target_position, target_orientation=target_orientation,
+            target_twist=target.target_twist, target_pose_sigma=target.target_pose_sigma,
+            target_twist_sigma=target.target_twist_sigma)
+
+
+__all__ = ['NEEDED', 'ControllerInputs']
