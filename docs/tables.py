@@ -191,22 +191,31 @@ def _calibration_table(name: str) -> str | None:
     return _table(['target', 'rows', *keys], rows, command_of(name))
 
 
+def _summary_rows(r: dict):
+    """(target, row sources, the target's summary, the sources' statistics) of a
+    calibration report."""
+    for t, s in r['summary'].items():
+        for source, c in s.items():
+            if isinstance(c, dict):
+                yield t, source, s, c
+
+
+def _group_cells(c: dict) -> list[str]:
+    """Each group's RMS error over the seeds with the RMS bound, and their ratio."""
+    cells = []
+    for key, unit in (('mass_rel', '%'), ('com_m', 'mm'), ('inertia_rel_fro', '%')):
+        g = c['groups'][key]
+        eff = '' if g['efficiency'] is None else f" → {g['efficiency']:.2f}"
+        cells.append(_with_bound(g['rms'], g['rms_bound'], unit) + eff)
+    return cells
+
+
 def _calibration_errors_table(name: str) -> str | None:
     r = load(name)
     if r is None:
         return None
-    rows = []
-    for t, s in r['summary'].items():
-        for source, c in s.items():
-            if not isinstance(c, dict):
-                continue
-            cells = [t, source, s['runs']]
-            for key, unit in (('mass_rel', '%'), ('com_m', 'mm'), ('inertia_rel_fro', '%')):
-                g = c['groups'][key]
-                eff = '' if g['efficiency'] is None else f" → {g['efficiency']:.2f}"
-                cells.append(_with_bound(g['rms'], g['rms_bound'], unit) + eff)
-            cells.append(c['converged'])
-            rows.append(cells)
+    rows = [[t, source, s['runs'], *_group_cells(c), c['converged']]
+            for t, source, s, c in _summary_rows(r)]
     return _table(['target', 'rows', 'runs', 'mass RMS [%] (bound) → efficiency',
                    'CoM RMS [mm] (bound) → efficiency',
                    'inertia RMS [%] (bound) → efficiency', 'converged'], rows,
@@ -219,17 +228,8 @@ def streams_table() -> str | None:
     r = load('calibration_realistic')
     if r is None:
         return None
-    rows = []
-    for t, s in r['summary'].items():
-        for source, c in s.items():
-            if not isinstance(c, dict):
-                continue
-            cells = [t, source, s['runs'], s['impacts_max'], s['separations']]
-            for key, unit in (('mass_rel', '%'), ('com_m', 'mm'), ('inertia_rel_fro', '%')):
-                g = c['groups'][key]
-                eff = '' if g['efficiency'] is None else f" → {g['efficiency']:.2f}"
-                cells.append(_with_bound(g['rms'], g['rms_bound'], unit) + eff)
-            rows.append(cells)
+    rows = [[t, source, s['runs'], s['impacts_max'], s['separations'], *_group_cells(c)]
+            for t, source, s, c in _summary_rows(r)]
     return _table(['target', 'rows', 'runs', 'impacts (max)', 'separations',
                    'mass RMS [%] (bound) → efficiency', 'CoM RMS [mm] (bound) → efficiency',
                    'inertia RMS [%] (bound) → efficiency'], rows,

@@ -1,6 +1,7 @@
 """Helpers for tests that talk to a live graph: a ROS node of the test's own, on its own
 context and domain, spun in a background thread (as another servicing node would be)."""
 
+import json
 import threading
 import time
 from pathlib import Path
@@ -67,6 +68,20 @@ class SideNode:
         while not future.done() and time.monotonic() < deadline:
             time.sleep(0.02)
         return future.result() if future.done() else None
+
+    def solve_until(self, samples: int, tries: int = 300) -> dict | None:
+        """The estimator's ~/solve answer (JSON) once it has `samples` samples, polled every
+        0.2 s; the last answer after `tries` polls."""
+        from std_srvs.srv import Trigger
+
+        answer = None
+        for _ in range(tries):
+            result = self.call(Trigger, 'estimator/solve')
+            answer = json.loads(result.message) if result else None
+            if answer and answer['samples'] >= samples:
+                break
+            time.sleep(0.2)
+        return answer
 
     def close(self) -> None:
         self._stop = True

@@ -17,7 +17,6 @@ from rclpy.qos import QoSProfile
 from rosgraph import SideNode, short_scenario
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
-from std_srvs.srv import Trigger
 
 from space_id_bringup.closed_loop import run_closed_loop
 from space_id_bringup.demo import run_demo
@@ -166,25 +165,7 @@ def test_outside_node_under_the_namespace_gets_good_estimates(recorded):
 
 def test_player_feeds_a_live_estimator_the_same_estimate(recorded):
     report = recorded['report']
-    domain = random_domain()
-    env = private_environment(domain)
-    side = SideNode('replay_client', domain, namespace=NAMESPACE)
-    try:
-        with Graph(env, recorded['tmp'] / 'replay_logs') as graph:
-            graph.start('estimator', {'noise': 'nominal'}, NAMESPACE)
-            graph.start('bag_player', {'bag': report['bag'], 'rate': 0.0}, NAMESPACE)
-            graph.expected_exit.add('bag_player')
-            assert graph.wait('bag_player', timeout=180) == 0, graph.tail('bag_player')
-            answer = None
-            for _ in range(300):
-                result = side.call(Trigger, 'estimator/solve')  # its ~/solve
-                answer = json.loads(result.message) if result else None
-                if answer and answer['samples'] >= report['live_samples']:
-                    break
-                time.sleep(0.2)
-            graph.check()
-    finally:
-        side.close()
+    answer = _replayed(report['bag'], recorded['tmp'] / 'replay_logs', report['live_samples'])
     assert answer['samples'] == report['live_samples']
     theta, live = np.asarray(answer['theta']), np.asarray(report['estimate']['theta'])
     assert np.max(np.abs(theta - live)) / np.max(np.abs(live)) <= 1e-9
@@ -291,11 +272,11 @@ def test_demo_fails_naming_a_process_that_died(tmp_path):
             os.kill(pid, 0)
 
 
-def test_graph_releases_on_the_same_step_as_in_process(tmp_path):
-    """The estimator's progress crosses the graph on target/identification, the release
-    ends the run through controller/ending: same ending, same last step, same estimate."""
+def _released_in_process(tmp_path, extra: str = '') -> tuple:
+    """Target A released once identified (with `extra` scenario keys): the scenario's
+    path, and the in-process run's estimator and result."""
     path = tmp_path / 'release.yaml'
-    path.write_text((short_scenario(tmp_path, 10.0, base='target_a')).read_text()
+    path.write_text((short_scenario(tmp_path, 10.0, base='target_a')).read_text() + extra
                     + 'controller: {release_when_identified: true}\n'
                     'estimator: {accuracy: {mass: 0.05, com: 0.05, inertia: 0.5}}\n')
     scenario = load_scenario(path)
@@ -303,6 +284,13 @@ def test_graph_releases_on_the_same_step_as_in_process(tmp_path):
     estimator = MomentumEstimator(robot, estimator_config(scenario))
     result = run_closed_loop(scenario, robot, estimator=estimator, progress=False)
     assert result.ending['ending'] == 'released'
+    return path, estimator, result
+
+
+def test_graph_releases_on_the_same_step_as_in_process(tmp_path):
+    """The estimator's progress crosses the graph on target/identification, the release
+    ends the run through controller/ending: same ending, same last step, same estimate."""
+    path, estimator, result = _released_in_process(tmp_path)
     report = run_demo(str(path), tmp_path / 'run', progress=False)
     assert report['ending'] == result.ending
     assert report['timing']['sim_s'] == pytest.approx(result.timing['sim_s'])
@@ -473,19 +461,13 @@ def _replayed(bag, tmp, samples: int) -> dict:
     """The answer of ~/solve of a live estimator fed `bag` by bag_player."""
     domain = random_domain()
     side = SideNode('replay_client', domain, namespace=NAMESPACE)
-    answer = None
     try:
         with Graph(private_environment(domain), tmp) as graph:
             graph.start('estimator', {'noise': 'nominal'}, NAMESPACE)
             graph.start('bag_player', {'bag': str(bag), 'rate': 0.0}, NAMESPACE)
             graph.expected_exit.add('bag_player')
             assert graph.wait('bag_player', timeout=180) == 0, graph.tail('bag_player')
-            for _ in range(300):
-                result = side.call(Trigger, 'estimator/solve')
-                answer = json.loads(result.message) if result else None
-                if answer and answer['samples'] >= samples:
-                    break
-                time.sleep(0.2)
+            answer = side.solve_until(samples)
             graph.check()
     finally:
         side.close()
@@ -517,16 +499,7 @@ def test_graph_equals_in_process_with_sensors_at_their_own_rates(tmp_path):
     200 Hz: the controller acts on the latest of each, the estimator merges them, the
     release waits for the report the navigation latency delays; the graph gives the same
     run as in-process, exactly."""
-    path = tmp_path / 'streams.yaml'
-    path.write_text((short_scenario(tmp_path, 10.0, base='target_a')).read_text()
-                    + 'sensors: realistic\n'
-                    'controller: {release_when_identified: true}\n'
-                    'estimator: {accuracy: {mass: 0.05, com: 0.05, inertia: 0.5}}\n')
-    scenario = load_scenario(path)
-    robot = load_robot_model()
-    estimator = MomentumEstimator(robot, estimator_config(scenario))
-    result = run_closed_loop(scenario, robot, estimator=estimator, progress=False)
-    assert result.ending['ending'] == 'released'
+    path, estimator, result = _released_in_process(tmp_path, 'sensors: realistic\n')
     assert result.contact['impacts'] == 1
     report = run_demo(str(path), tmp_path / 'run', progress=False)
     assert report['ending'] == result.ending

@@ -8,7 +8,6 @@ estimator bridges, so each lap is its own chain of rows and all of them are true
 same target. (A stream of unrelated states made every solve a 0.6 s projection of a wild
 estimate, so the test measured the projection instead of the node's intake.)"""
 
-import json
 import os
 import struct
 import time
@@ -21,7 +20,6 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from rosgraph import SideNode, short_scenario
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
 from streams import record_measurements
 
 from space_id_bringup.graph import Graph, private_environment, random_domain
@@ -113,13 +111,7 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
                     next_sample += 10.0
                 time.sleep(0.001)
             published, wall = sent, time.monotonic() - start
-            answer = None
-            for _ in range(600):
-                result = side.call(Trigger, 'estimator/solve')
-                answer = json.loads(result.message) if result else None
-                if answer and answer['samples'] >= published:
-                    break
-                time.sleep(0.2)
+            answer = side.solve_until(published, tries=600)
             behind = time.monotonic() - start - wall  # the estimator's backlog at the end
             rss.append(_rss_kib(pid))
             graph.check()
