@@ -69,17 +69,20 @@ class SideNode:
             time.sleep(0.02)
         return future.result() if future.done() else None
 
-    def solve_until(self, samples: int, tries: int = 300) -> dict | None:
+    def solve_until(self, samples: int, stall: float = 60.0) -> dict | None:
         """The estimator's ~/solve answer (JSON) once it has `samples` samples, polled every
-        0.2 s; the last answer after `tries` polls."""
+        0.2 s for as long as its count keeps growing (a busy machine only takes longer);
+        the last answer once it has not grown for `stall` s."""
         from std_srvs.srv import Trigger
 
-        answer = None
-        for _ in range(tries):
+        answer, count, since = None, -1, time.monotonic()
+        while time.monotonic() - since < stall:
             result = self.call(Trigger, 'estimator/solve')
             answer = json.loads(result.message) if result else None
             if answer and answer['samples'] >= samples:
                 break
+            if answer and answer['samples'] > count:
+                count, since = answer['samples'], time.monotonic()
             time.sleep(0.2)
         return answer
 

@@ -111,7 +111,7 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
                     next_sample += 10.0
                 time.sleep(0.001)
             published, wall = sent, time.monotonic() - start
-            answer = side.solve_until(published, tries=600)
+            answer = side.solve_until(published)
             behind = time.monotonic() - start - wall  # the estimator's backlog at the end
             rss.append(_rss_kib(pid))
             graph.check()
