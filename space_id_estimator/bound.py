@@ -11,7 +11,7 @@ bound; `error_bounds` turns it into the report's RMS errors.
 
 import numpy as np
 
-from space_id_common.measurements import Measurement, Reading, readings_of
+from space_id_common.measurements import Reading
 from space_id_common.robot import RobotModel
 from space_id_estimator.estimator import EstimatorConfig, error_bounds
 from space_id_estimator.information import (
@@ -46,10 +46,6 @@ class InformationBound:
         self._pending_walk = np.zeros((lay.s, 6, 6))
         self._pending_broken = np.zeros(lay.s, bool)
         self.samples = 0
-
-    def ingest(self, m: Measurement, in_contact: bool = True) -> None:
-        for reading in readings_of(m):
-            self.ingest_reading(reading, in_contact)
 
     def ingest_reading(self, reading: Reading, in_contact: bool = True) -> None:
         """One sensor's message (the estimator's, without its noise)."""

@@ -390,24 +390,6 @@ class RowBuilder:
         """Samples lost inside bridged gaps (the most any source bridged)."""
         return max(s.held.bridged for s in self.sources)
 
-    def add_joints(self, stamp: float, position: np.ndarray, velocity: np.ndarray,
-                   effort: np.ndarray) -> None:
-        self.streams['joints'].push(stamp, np.concatenate([position, velocity, effort]))
-
-    def add_base(self, stamp: float, position: np.ndarray, orientation: np.ndarray,
-                 twist: np.ndarray) -> None:
-        self.streams['base'].push(stamp, np.concatenate([position, orientation, twist]))
-
-    def add_wrench(self, stamp: float, wrench: np.ndarray) -> None:
-        self.streams['wrench'].push(stamp, np.asarray(wrench, float))
-
-    def add_navigation(self, stamp: float, position: np.ndarray, orientation: np.ndarray,
-                       twist: np.ndarray, sigma: np.ndarray, in_contact: bool = True) -> None:
-        self.streams['navigation'].push(stamp, np.concatenate(
-            [position, orientation, twist, sigma, [float(in_contact)]]))
-        if self.c0 is None:
-            self._set_reference(position, stamp)
-
     def _set_reference(self, position: np.ndarray, stamp: float) -> None:
         """c0, the first navigation position; the robot's data before it is not needed."""
         self.c0 = np.array(position, float)
@@ -441,11 +423,6 @@ class RowBuilder:
             self.holes.append((last, reading.stamp))
         if name == 'navigation' and self.c0 is None:
             self._set_reference(v['target_position'], reading.stamp)
-
-    def _latest(self) -> float | None:
-        """The latest stamp of any stream."""
-        stamps = [s.last for s in self.streams.values() if s.last is not None]
-        return max(stamps) if stamps else None
 
     def pending(self) -> list[float]:
         """Navigation stamps waiting to become rows."""

@@ -211,16 +211,6 @@ class Simulator:
             publish = self.schedule.publish_ns(reading.sensor, stamp_ns)
             heapq.heappush(self._queue, (publish, reading.key, reading, clean))
 
-    def measure_truth(self) -> Measurement:
-        """What `measure` would give without noise or scale errors (the truth the bound of
-        an experiment is taken at), with the configured noise sigmas of the navigation."""
-        w = self.world
-        m = self._truth_sensors.measure(
-            self.step_index, self.time, w.q, w.v, self._applied_torque, self._applied_wrench,
-            w.q_target, w.v_target, self.robot.arm_q_index, self.robot.arm_v_index)
-        return replace(m, target_pose_sigma=self.sensors.target_pose_sigma,
-                       target_twist_sigma=self.sensors.target_twist_sigma)
-
     def apply(self, command: Command) -> None:
         """Hold this command over the next control period; what acts over it is the
         command with the preset's actuation error."""
