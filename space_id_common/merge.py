@@ -15,7 +15,7 @@ from collections import Counter
 
 from space_id_common.measurements import SENSOR_ORDER, Reading
 
-MAX_WAIT_NS = 2_000_000_000  # stamps a silent stream may hold the others back
+MAX_WAIT_NS = 30_000_000_000  # stamps a silent (or far behind) stream may hold the others back
 MAX_PENDING = 50_000  # readings waiting, whatever the input
 
 
