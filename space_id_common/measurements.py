@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 
 from space_id_common.parameters import physical_vector, theta_of
+from space_id_common.scenario import SENSORS
 from space_id_common.timebase import to_ns, to_seconds
 
 
@@ -63,7 +64,8 @@ FIELDS = {
     'target_odom': ('target_position', 'target_orientation', 'target_twist',
                     'target_pose_sigma', 'target_twist_sigma'),
 }
-SENSOR_ORDER = {name: i for i, name in enumerate(FIELDS)}  # ties of equal stamps: this order
+SENSOR_ORDER = {name: i for i, name in enumerate(SENSORS)}  # ties of equal stamps: this order
+assert tuple(FIELDS) == SENSORS
 
 
 @dataclass(frozen=True)

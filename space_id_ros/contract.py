@@ -10,6 +10,8 @@ transient-local, so a node that joins late still gets them.
 
 from dataclasses import asdict, dataclass
 
+from space_id_common.scenario import SENSORS
+
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
 JOINT_STATES = 'joint_states'
@@ -47,8 +49,7 @@ TARGET_FRAME = 'target'
 
 MEASUREMENT_TOPICS = (JOINT_STATES, BASE_ODOM, BASE_WRENCH, TARGET_ODOM)
 # the sensor (scenario `sensors`, measurements.FIELDS) each measurement topic carries
-SENSOR_TOPICS = dict(zip(('joint_states', 'base_odom', 'base_wrench', 'target_odom'),
-                         MEASUREMENT_TOPICS, strict=True))
+SENSOR_TOPICS = dict(zip(SENSORS, MEASUREMENT_TOPICS, strict=True))
 TOPIC_SENSORS = {topic: sensor for sensor, topic in SENSOR_TOPICS.items()}
 # what each row source of the estimator reads
 SOURCE_TOPICS = {'base_wrench': (JOINT_STATES, BASE_ODOM, BASE_WRENCH, TARGET_ODOM),
