@@ -112,8 +112,9 @@ class Graph:
         except subprocess.TimeoutExpired:
             return None
 
-    def interrupt(self, name: str, timeout: float = 10.0) -> int | None:
-        """SIGINT (a clean shutdown: the recorder closes its bag), SIGKILL if it hangs."""
+    def interrupt(self, name: str, timeout: float = 30.0) -> int | None:
+        """SIGINT (a clean shutdown: the recorder closes its bag), SIGKILL if it hangs (a
+        recorder writing out what it holds can take several seconds on a busy machine)."""
         if name not in self.procs:
             return None
         proc = self.procs[name][0]

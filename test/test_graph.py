@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 from bagtools import mcap_topic_counts, topic_counts
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import InertiaStamped
+from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from rclpy.qos import QoSProfile
 from rosgraph import SideNode, short_scenario
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import MarkerArray
 
 from space_id_bringup.closed_loop import run_closed_loop
 from space_id_bringup.demo import run_demo
@@ -203,11 +204,17 @@ def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path):
             clocks.append((time.monotonic(), msg.clock.sec + msg.clock.nanosec * 1e-9))
 
     side.node.create_subscription(Clock, '/clock', on_clock, 100)
+    # readers of sim/contact and sim/markers too, so that the sim, told to wait for all
+    # readers, starts only once this node is matched (on a busy machine discovery can take
+    # longer than the window looked at)
+    for kind, topic in ((WrenchStamped, 'sim/contact'), (MarkerArray, 'sim/markers')):
+        side.node.create_subscription(kind, topic, lambda _: None, 10)
     _sim_diagnostics(side, diagnostics)
     try:
         with Graph(private_environment(domain), tmp_path / 'logs') as graph:
             graph.start('contact_controller', {'scenario': str(scenario)})
-            graph.start('sim', {'scenario': str(scenario), 'mode': 'realtime'})
+            graph.start('sim', {'scenario': str(scenario), 'mode': 'realtime',
+                                'wait_for_all_readers': 1})
             graph.expected_exit.add('sim')
             assert graph.wait('sim', timeout=90) == 0, graph.tail('sim')
         side.wait_for(lambda: bool(diagnostics) and diagnostics[-1][3]['state'] == 'done', 5)
