@@ -28,11 +28,12 @@ class Measurement:
     base_orientation: np.ndarray  # (4,) x, y, z, w
     base_twist: np.ndarray  # (6,) [v, w] in base_link
     base_wrench: np.ndarray  # (6,) [f, tau] in base_link about its origin, period ending at stamp
-    target_position: np.ndarray  # (3,) target frame origin, world
-    target_orientation: np.ndarray  # (4,) x, y, z, w
-    target_twist: np.ndarray  # (6,) [v, w] of the target frame, in target axes
-    target_pose_sigma: np.ndarray  # (6,) position m, attitude rad (covariance diagonal sqrt)
-    target_twist_sigma: np.ndarray  # (6,)
+    # the target's (None in the controller's input before the first navigation sample)
+    target_position: np.ndarray | None  # (3,) target frame origin, world
+    target_orientation: np.ndarray | None  # (4,) x, y, z, w
+    target_twist: np.ndarray | None  # (6,) [v, w] of the target frame, in target axes
+    target_pose_sigma: np.ndarray | None  # (6,) position m, attitude rad (covariance sqrt)
+    target_twist_sigma: np.ndarray | None  # (6,)
 
     @cached_property
     def robot_q(self) -> np.ndarray:

@@ -51,6 +51,14 @@ class ControllerConfig:
     gap_gain: float = 1.0  # 1/s: a measured gap to the touched face closes at this rate
     gap_deadband: float = 0.5e-3  # m of measured gap left alone (navigation noise)
     gap_filter: float = 0.5  # s, low-pass of the measured gap
+    # m/s the tip chases a receding face faster than the face itself (a gap below the
+    # navigation noise closes at this rate)
+    chase_margin: float = 0.0
+    # the face's level: averaged over gap_settle s from gap_delay s after the touch (one
+    # navigation sample is 2-3 mm off under `nominal`; the impact's compression relaxes
+    # meanwhile; the preload holds the contact)
+    gap_delay: float = 2.0
+    gap_settle: float = 1.0
     align_phases: tuple[str, ...] = ('approach', 'contact', 'maintain')
     align_rate: float = 0.3  # 1/s, turn of the approach axis toward the facing face normal
     soft_hold: bool = True  # hold the start pose with the admittance itself (yields at once)
@@ -137,7 +145,9 @@ class ContactController:
         self._predicted_twist = np.zeros(6)
         self._zero_v = np.zeros(self.model.nv)
         self.follower = BaseFollower(config.follow, self.period)
-        self.gap = FaceGap(self.period, config.gap_filter)
+        self.gap = FaceGap(self.period, config.gap_filter, config.gap_settle,
+                           config.gap_delay)
+        self._tips = np.zeros((0, 3))  # fingertip positions, world, at the latest update
         self.manoeuvre = Sweep(config.manoeuvre) if config.manoeuvre else None
         # the shoulder, elbow and wrist of the arm (joints 2, 3, 4): its reach
         self._reach_joints = [self.model.getJointId(n) for n in robot.joint_names[1:4]]
@@ -249,9 +259,9 @@ class ContactController:
         # low-pass: rectifying the noisy measurement would turn its noise into a steady
         # outward chase). Releasing: the tip backs away from the face instead.
         releasing = phase in ('release', 'released')
-        gap = self.gap.update(target, tool)
+        gap = self.gap.update(target, self._tips)
         closing = 0.0 if releasing else cfg.gap_gain * max(0.0, gap - cfg.gap_deadband)
-        receding = at_tool[0] - cfg.preload / cfg.damping
+        receding = at_tool[0] - cfg.preload / cfg.damping + cfg.chase_margin
         at_tool[0] = receding if phase in cfg.follow_phases or releasing else 0.0
         at_tool[3] = 0.0
         gain = min(1.0, self.period / cfg.follow_filter)
@@ -267,7 +277,7 @@ class ContactController:
     # ------------------------------------------------------------------ update
     def command_at(self, inputs: ControllerInputs, step: int, stamp_ns: int) -> Command:
         """Command for control step `step` (stamped `stamp_ns`) from the latest of every
-        sensor; before every stream the law needs has spoken, nothing to act on: no torque
+        sensor; before the robot's own sensors have spoken, nothing to act on: no torque
         and no thrust (the robot starts at rest)."""
         m = inputs.measurement(step, stamp_ns)
         if m is None:
@@ -300,8 +310,10 @@ class ContactController:
         self.workspace.update(singular, m.joint_position, float(np.linalg.norm(wrist - shoulder)))
         self._update_phase(twist, m.stamp)
         phase = self.status.phase
-        if phase == 'contact' and not self.gap.touched:
-            self.gap.touch(m.target_pose, tool)
+        seen = m.target_position is not None  # the target, once navigation has spoken
+        self._tips = np.array([data.oMf[f].translation for f in robot.fingertip_frames])
+        if phase == 'contact' and not self.gap.touched and seen:
+            self.gap.touch(m.target_pose, tool, self._tips)
 
         q_des = self._hold.copy()
         v_des = np.zeros(model.nv)
@@ -312,7 +324,9 @@ class ContactController:
         q_des[:7] = pin.SE3ToXYZQUAT(reference)
         v_des[:6] = base_twist
         if phase != 'approach' or cfg.soft_hold:
-            wrench = cfg.damping * self._tangential_reference(m, tool)
+            # before the first navigation sample: the start pose held, nothing followed
+            wrench = cfg.damping * self._tangential_reference(m, tool) if seen else \
+                np.zeros(6)
             if phase in ('contact', 'maintain'):
                 wrench = wrench + self._preload
             tip = self.admittance.step(tool, twist, self._anchor, wrench)

@@ -5,7 +5,10 @@ Each stream comes at its own rate and latency (DESIGN.md, "Sensor rates and late
 controller runs at its own period on the latest of each, predicted over its age: the joints
 by their rates, the base and the target by their body twists (a constant-twist screw; the
 target is in free flight or pushed softly, so over a navigation latency of 0.1 s the error
-is well under a millimetre). A message as fresh as the step is used as it is.
+is well under a millimetre). A message as fresh as the step is used as it is. Before the
+first navigation sample the target fields are None: the controller holds the arm (with
+nothing to hold it, the actuation noise alone would set the tip moving, and that motion
+would read as the first contact).
 """
 
 import numpy as np
@@ -14,7 +17,7 @@ import pinocchio as pin
 from space_id_common.measurements import Measurement, Reading
 from space_id_common.timebase import to_seconds
 
-NEEDED = ('joint_states', 'base_odom', 'target_odom')  # the law needs these; the wrench not
+NEEDED = ('joint_states', 'base_odom')  # the law needs these; the target and the wrench not
 
 
 def _screw(position: np.ndarray, orientation: np.ndarray, twist: np.ndarray,
@@ -47,11 +50,12 @@ class ControllerInputs:
         return reason
 
     def measurement(self, step: int, stamp_ns: int) -> Measurement | None:
-        """Every sensor's latest, predicted to `stamp_ns`; None before every sensor the law
-        needs has spoken once."""
+        """Every sensor's latest, predicted to `stamp_ns`; None before the robot's own
+        sensors have spoken once, the target fields None before the first navigation
+        sample."""
         if any(name not in self.latest for name in NEEDED):
             return None
-        joints, base, target = (self.latest[name] for name in NEEDED)
+        joints, base = (self.latest[name] for name in NEEDED)
         position = joints.joint_position
         age = to_seconds(stamp_ns - joints.stamp_ns)
         if age > 0:
@@ -61,22 +65,26 @@ class ControllerInputs:
         if age > 0:
             base_position, base_orientation = _screw(base_position, base_orientation,
                                                      base.base_twist, age)
-        target_position, target_orientation = target.target_position, \
-            target.target_orientation
-        age = to_seconds(stamp_ns - target.stamp_ns)
-        if age > 0:
-            target_position, target_orientation = _screw(
-                target_position, target_orientation, target.target_twist, age)
+        target = self.latest.get('target_odom')
+        fields = dict.fromkeys(('target_position', 'target_orientation', 'target_twist',
+                                'target_pose_sigma', 'target_twist_sigma'))
+        if target is not None:
+            position_t, orientation_t = target.target_position, target.target_orientation
+            age = to_seconds(stamp_ns - target.stamp_ns)
+            if age > 0:
+                position_t, orientation_t = _screw(position_t, orientation_t,
+                                                   target.target_twist, age)
+            fields.update(target_position=position_t, target_orientation=orientation_t,
+                          target_twist=target.target_twist,
+                          target_pose_sigma=target.target_pose_sigma,
+                          target_twist_sigma=target.target_twist_sigma)
         wrench = self.latest.get('base_wrench')
         return Measurement(
             step=step, stamp=to_seconds(stamp_ns), joint_position=position,
             joint_velocity=joints.joint_velocity, joint_effort=joints.joint_effort,
             base_position=base_position, base_orientation=base_orientation,
             base_twist=base.base_twist,
-            base_wrench=wrench.base_wrench if wrench is not None else np.zeros(6),
-            target_position=target_position, target_orientation=target_orientation,
-            target_twist=target.target_twist, target_pose_sigma=target.target_pose_sigma,
-            target_twist_sigma=target.target_twist_sigma)
+            base_wrench=wrench.base_wrench if wrench is not None else np.zeros(6), **fields)
 
 
 __all__ = ['NEEDED', 'ControllerInputs']

@@ -69,18 +69,64 @@ def test_base_follower_moves_slowly_toward_the_pose_that_restores_the_arm():
     assert follower.reference.translation == pytest.approx(held.translation)
 
 
+# fingertip corners of the tool (urdf: 0.3 m ahead of the tool origin, 0.15 m to each side)
+CORNERS = np.array([[0.3, y, z] for y in (-0.15, 0.15) for z in (-0.15, 0.15)])
+
+
+def _tips(tool: pin.SE3) -> np.ndarray:
+    return np.array([tool.act(c) for c in CORNERS])
+
+
 def test_face_gap_sees_a_face_that_recedes_and_not_one_that_slides():
     gap = FaceGap(0.005, filter_time=0.005)  # unfiltered
-    tool = pin.SE3(np.eye(3), np.array([3.0, 0.0, 0.0]))  # approach axis +x
+    tool = pin.SE3(np.eye(3), np.array([2.7, 0.0, 0.0]))  # approach axis +x, tips at x = 3
     target = pin.SE3(np.eye(3), np.array([3.0, -0.5, -0.5]))  # its -x face at x = 3
-    assert gap.update(target, tool) == 0.0  # untouched
-    gap.touch(target, tool)
+    assert gap.update(target, _tips(tool)) == 0.0  # untouched
+    gap.touch(target, tool, _tips(tool))
     slid = pin.SE3(np.eye(3), np.array([3.0, -0.4, -0.6]))
-    assert gap.update(slid, tool) == pytest.approx(0.0)
+    assert gap.update(slid, _tips(tool)) == pytest.approx(0.0)
     receded = pin.SE3(np.eye(3), np.array([3.004, -0.5, -0.5]))
-    assert gap.update(receded, tool) == pytest.approx(0.004)
+    assert gap.update(receded, _tips(tool)) == pytest.approx(0.004)
+    # the face turned about the target's z axis through its origin: the lowest fingertip
+    # (y = 0.15, 0.65 m from that axis along the face) is now inside the turned plane
     turned = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.1])), target.translation)
-    assert gap.update(turned, tool) == pytest.approx(-0.5 * np.sin(0.1), abs=1e-9)
+    assert gap.update(turned, _tips(tool)) == pytest.approx(-0.65 * np.sin(0.1), abs=1e-9)
+
+
+def test_face_gap_reads_no_gap_when_a_tilted_touch_turns_flat():
+    """The first contact made on one fingertip, the tool tilted 2 degrees; the tool then
+    turns flat onto the face about that fingertip: the gap stays 0 (the tool origin's height
+    changes by about 0.15 sin 2 deg = 5 mm, which a gap of the tool origin would read)."""
+    gap = FaceGap(0.005, filter_time=0.005)
+    target = pin.SE3(np.eye(3), np.array([3.0, -0.5, -0.5]))  # its -x face at x = 3
+    flat = pin.SE3(np.eye(3), np.array([2.7, 0.0, 0.0]))
+    tilt = pin.SE3(pin.exp3(np.array([0.0, 0.0, np.radians(2.0)])), np.zeros(3))
+    pivot = flat.act(CORNERS[0])  # the fingertip that touches first stays where it is
+    tilted = pin.SE3(tilt.rotation @ flat.rotation,
+                     pivot - tilt.rotation @ flat.rotation @ CORNERS[0])
+    gap.touch(target, tilted, _tips(tilted))
+    assert gap.update(target, _tips(flat)) == pytest.approx(0.0, abs=1e-12)
+    assert abs(target.actInv(flat.translation)[0] - target.actInv(tilted.translation)[0]) > 4e-3
+
+
+def test_face_gap_takes_the_face_level_from_the_mean_of_its_settling_samples():
+    """A touch read through one noisy pose, or while the impact still compresses the
+    contact, would carry its error for the whole run: the level is the mean over the
+    settling window after the delay (the touch's own reading, 5 cm off here, is not kept),
+    and the gap reads 0 until the window has passed."""
+    rng = np.random.default_rng(3)
+    gap = FaceGap(0.005, filter_time=0.005, settle=1.0, delay=0.5)  # 200 averaged after 100
+    tool = pin.SE3(np.eye(3), np.array([2.7, 0.0, 0.0]))
+    truth = np.array([3.0, -0.5, -0.5])
+
+    def measured():
+        return pin.SE3(np.eye(3), truth + rng.normal(0.0, 2e-3, 3))  # 2 mm per sample
+
+    gap.touch(pin.SE3(np.eye(3), truth - [0.05, 0.0, 0.0]), tool, _tips(tool))  # compressed
+    readings = [gap.update(measured(), _tips(tool)) for _ in range(300)]
+    assert not any(readings)  # settling: no gap yet
+    exact = pin.SE3(np.eye(3), truth)
+    assert abs(gap.update(exact, _tips(tool))) < 3 * 2e-3 / np.sqrt(200)
 
 
 def test_generated_targets_are_seeded_valid_and_within_the_envelope():

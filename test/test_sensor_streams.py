@@ -242,9 +242,12 @@ def test_the_controller_inputs_bring_each_stream_forward_to_the_step(paper_cube)
     m = sim.measure()
     inputs = ControllerInputs()
     joints, base, wrench, target = readings_of(m, 0)
+    assert inputs.measurement(0, 0) is None  # not even the robot's own state: nothing
     for reading in (joints, base, wrench):
         inputs.add(reading)
-    assert inputs.measurement(0, 0) is None  # no navigation yet: nothing to act on
+    robot_only = inputs.measurement(0, 0)  # no navigation yet: the robot's state alone
+    assert robot_only.joint_position is m.joint_position
+    assert robot_only.target_position is None and robot_only.target_twist is None
     inputs.add(target)
     same = inputs.measurement(0, 0)
     for name in ('joint_position', 'base_position', 'target_position', 'target_orientation'):
@@ -257,3 +260,20 @@ def test_the_controller_inputs_bring_each_stream_forward_to_the_step(paper_cube)
                                + 0.1 * m.joint_velocity, atol=1e-15)
     assert later.stamp == 0.1 and later.step == 20
     assert inputs.add(target) == 'duplicate'
+
+
+@pytest.mark.slow
+def test_with_late_navigation_the_first_contact_is_taken_when_it_happens():
+    """Navigation first arrives at 0.1 s: meanwhile the controller holds the arm (left
+    without torque, the actuation noise set the tip moving and the controller took that for
+    the first contact, 41 mm before the fingertips met the face)."""
+    from space_id_bringup.closed_loop import run_closed_loop
+    from space_id_common.paths import scenario_path
+    from space_id_common.scenario import load_scenario, with_overrides
+
+    scenario = replace(with_overrides(load_scenario(scenario_path('target_b')), seed=7,
+                                      sensors='realistic'), duration=1.0)
+    result = run_closed_loop(scenario, progress=False)
+    seen, true = result.controller['first_contact_time'], result.contact['first_contact_time']
+    assert true is not None and 0.3 < true < 0.8
+    assert true <= seen <= true + 0.05  # the tip's jump at the impact, a few steps later
