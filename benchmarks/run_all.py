@@ -11,12 +11,14 @@ import bench_closed_loop  # noqa: E402
 import bench_estimator  # noqa: E402
 import bench_graph  # noqa: E402
 import bench_physics  # noqa: E402
+import bench_realtime  # noqa: E402
 
 BENCHMARKS = {
     'physics': bench_physics.main,
     'closed_loop': bench_closed_loop.main,
     'estimator': bench_estimator.main,
     'graph': bench_graph.main,
+    'realtime': bench_realtime.main,
 }
 
 
@@ -32,6 +34,10 @@ def summary(results: dict) -> dict:
         'graph': {'real_time_factor': graph['graph_rtf'], 'target': graph['target_rtf']},
         'estimator': {'samples_per_s': estimator['ingest_samples_per_s'],
                       'solve_ms': estimator['solve_ms']},
+        'realtime': {'busy_share': results['realtime']['busy_share'],
+                     'target': results['realtime']['target_busy'],
+                     'deadline_misses': results['realtime']['deadline_misses'],
+                     'sim_over_wall': results['realtime']['sim_over_wall']},
         'details': results,
     }
 

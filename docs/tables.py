@@ -336,6 +336,11 @@ def bench_table() -> str | None:
          '≥ 20,000'],
         ['estimator solve', f"{e['solve_ms']:.1f} ms", '≤ 50 ms'],
     ]
+    if 'realtime' in r:  # realtime mode: the busiest node's CPU share of the wall time
+        t = r['realtime']
+        rows.append(['realtime graph, busiest node (CPU / wall time)',
+                     f"{t['busy_share']:.2f} ({t['deadline_misses']} deadline misses, "
+                     f"sim / wall {t['sim_over_wall']:.3f})", f"≤ {t['target']:g}"])
     return _table(['benchmark', 'measured', 'target'], rows, command_of('bench'))
 
 

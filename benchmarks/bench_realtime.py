@@ -1,0 +1,105 @@
+"""Realtime mode: the graph (sim, controller, estimator, recorder as processes over DDS)
+paced by the wall clock, and how busy each node is.
+
+A node's busy share is the CPU time its process took over the wall time of the run (from
+/proc, between the first and the last /clock an outside node sees): 0.5 means the node
+could run twice as fast as it must, the headroom a real stack wants. With it, the sim's
+deadline misses and how far simulated time slipped from wall time.
+Target: every node's busy share <= 0.5, no deadline miss, simulated time within 1 %.
+"""
+
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rosgraph import SideNode, short_scenario  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+
+from space_id_bringup.graph import Graph, private_environment, random_domain  # noqa: E402
+from space_id_ros.diagnostics import values_of  # noqa: E402
+
+TARGET_BUSY = 0.5
+NODES = ('sim', 'contact_controller', 'estimator', 'bag_recorder')
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process (/proc/PID/stat), s."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def run(duration: float = 10.0, scenario_name: str = 'paper_cube') -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        scenario = short_scenario(tmp, duration, base=scenario_name)
+        domain = random_domain()
+        side = SideNode('bench_realtime', domain)
+        lock = threading.Lock()
+        clocks, diagnostics, marks = [], [], {}
+
+        def on_clock(msg) -> None:
+            with lock:
+                clocks.append((time.monotonic(), msg.clock.sec + msg.clock.nanosec * 1e-9))
+
+        def on_diagnostics(msg) -> None:
+            values = values_of(msg, '/sim')
+            if values is not None:
+                with lock:
+                    diagnostics.append(values)
+
+        side.node.create_subscription(Clock, '/clock', on_clock, 100)
+        side.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+        try:
+            with Graph(private_environment(domain), tmp / 'logs') as graph:
+                graph.start('contact_controller', {'scenario': str(scenario)})
+                graph.start('estimator', {})
+                graph.start('bag_recorder', {'output': str(tmp / 'bag')})
+                graph.start('sim', {'scenario': str(scenario), 'mode': 'realtime',
+                                    'wait_for_subscribers': 3})
+                graph.expected_exit.add('sim')
+                pids = {name: graph.procs[name][0].pid for name in NODES}
+                # CPU time from the first /clock on (start-up and discovery left out)
+                side.wait_for(lambda: bool(clocks), 120)
+                marks['start'] = (time.monotonic(), {n: cpu_seconds(p) for n, p in pids.items()})
+                # the latest reading while every node lives (the sim leaves at its end)
+                while graph.alive('sim'):
+                    try:
+                        marks['end'] = (time.monotonic(),
+                                        {n: cpu_seconds(p) for n, p in pids.items()})
+                    except (FileNotFoundError, ProcessLookupError):
+                        break
+                    time.sleep(0.05)
+                graph.wait('sim', timeout=120)
+            side.wait_for(lambda: bool(diagnostics) and diagnostics[-1].get('state') == 'done',
+                          5)
+        finally:
+            side.close()
+    (w0, cpu0), (w1, cpu1) = marks['start'], marks['end']
+    busy = {name: (cpu1[name] - cpu0[name]) / (w1 - w0) for name in NODES}
+    (c0, t0), (c1, t1) = clocks[0], clocks[-1]
+    final = diagnostics[-1] if diagnostics else {}
+    return {'busy_share': max(busy.values()), 'busy_by_node': busy,
+            'sim_over_wall': (t1 - t0) / (c1 - c0),
+            'deadline_misses': int(final.get('deadline_misses', -1)),
+            'target_busy': TARGET_BUSY, 'scenario': scenario_name, 'sim_seconds': duration}
+
+
+def main() -> dict:
+    r = run()
+    verdict = 'met' if r['busy_share'] <= TARGET_BUSY else 'MISSED'
+    shares = ', '.join(f'{n} {s:.2f}' for n, s in r['busy_by_node'].items())
+    print(f"realtime graph, {r['scenario']} {r['sim_seconds']:.0f} s: busiest node "
+          f"{r['busy_share']:.2f} of the wall time (target <= {TARGET_BUSY}: {verdict}; "
+          f"{shares}); simulated / wall time {r['sim_over_wall']:.3f}, "
+          f"{r['deadline_misses']} deadline misses")
+    return r
+
+
+if __name__ == '__main__':
+    main()
