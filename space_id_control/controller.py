@@ -51,9 +51,6 @@ class ControllerConfig:
     gap_gain: float = 1.0  # 1/s: a measured gap to the touched face closes at this rate
     gap_deadband: float = 0.5e-3  # m of measured gap left alone (navigation noise)
     gap_filter: float = 0.5  # s, low-pass of the measured gap
-    # m/s the tip chases a receding face faster than the face itself (a gap below the
-    # navigation noise closes at this rate)
-    chase_margin: float = 0.0
     # the face's level: averaged over gap_settle s from gap_delay s after the touch (one
     # navigation sample is 2-3 mm off under `nominal`; the impact's compression relaxes
     # meanwhile; the preload holds the contact)
@@ -261,7 +258,7 @@ class ContactController:
         releasing = phase in ('release', 'released')
         gap = self.gap.update(target, self._tips)
         closing = 0.0 if releasing else cfg.gap_gain * max(0.0, gap - cfg.gap_deadband)
-        receding = at_tool[0] - cfg.preload / cfg.damping + cfg.chase_margin
+        receding = at_tool[0] - cfg.preload / cfg.damping
         at_tool[0] = receding if phase in cfg.follow_phases or releasing else 0.0
         at_tool[3] = 0.0
         gain = min(1.0, self.period / cfg.follow_filter)

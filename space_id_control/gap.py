@@ -19,7 +19,7 @@ import pinocchio as pin
 
 
 class FaceGap:
-    """Height of the tool origin above the touched face plane, filtered."""
+    """Height of the lowest fingertip above the touched face plane, filtered."""
 
     def __init__(self, period: float, filter_time: float, settle: float = 0.0,
                  delay: float = 0.0) -> None:
@@ -29,7 +29,7 @@ class FaceGap:
         self._count = 0  # updates since the touch
         self._point: np.ndarray | None = None  # the tool origin at the touch, target coords
         self._normal: np.ndarray | None = None  # outward, target coordinates
-        self._level = 0.0  # the lowest fingertip's height along the normal at the touch
+        self._level = 0.0  # the face's height along the normal (the settling mean)
         self.axes = np.zeros((3, 2))  # the face's two axes, target coordinates
         self.gap = 0.0
 

@@ -14,7 +14,7 @@ would read as the first contact).
 import numpy as np
 import pinocchio as pin
 
-from space_id_common.measurements import Measurement, Reading
+from space_id_common.measurements import FIELDS, Measurement, Reading
 from space_id_common.timebase import to_seconds
 
 NEEDED = ('joint_states', 'base_odom')  # the law needs these; the target and the wrench not
@@ -66,8 +66,7 @@ class ControllerInputs:
             base_position, base_orientation = _screw(base_position, base_orientation,
                                                      base.base_twist, age)
         target = self.latest.get('target_odom')
-        fields = dict.fromkeys(('target_position', 'target_orientation', 'target_twist',
-                                'target_pose_sigma', 'target_twist_sigma'))
+        fields = dict.fromkeys(FIELDS['target_odom'])
         if target is not None:
             position_t, orientation_t = target.target_position, target.target_orientation
             age = to_seconds(stamp_ns - target.stamp_ns)

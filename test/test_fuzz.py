@@ -74,7 +74,7 @@ def _run_briefly(scenario) -> None:
         assert '\n' not in str(exc)
 
 
-@settings(max_examples=300, deadline=2000, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(path=st.sampled_from(PATHS), value=values, delete=st.booleans())
 def test_a_generated_scenario_is_run_or_refused_in_one_line(path, value, delete):
     data = _mutated(path, value, delete)
@@ -90,10 +90,11 @@ def test_a_generated_scenario_is_run_or_refused_in_one_line(path, value, delete)
         _run_briefly(scenario)
     except ScenarioError as exc:  # e.g. a placement inside the robot
         assert '\n' not in str(exc)
-    assert time.monotonic() - start < 2.0
+    # a hang, not a slow machine: an accepted case takes about 0.1 s (2 s seen under load)
+    assert time.monotonic() - start < 60.0
 
 
-@settings(max_examples=200, deadline=2000)
+@settings(max_examples=200, deadline=None)
 @given(section=st.sampled_from(['target', 'contact', 'controller']),
        key=st.text(min_size=1, max_size=10), value=leaves)
 def test_unknown_keys_are_refused_naming_them(section, key, value):
