@@ -22,6 +22,16 @@ from space_id_bringup.graph import Graph, private_environment, random_domain  # 
 TARGET_RTF = 5.0
 
 
+def start_nodes(graph: Graph, scenario: Path, bag: Path, **sim) -> None:
+    """The benchmarked graph: controller, estimator, recorder, then the sim (its extra
+    parameters `sim`) once the three are there."""
+    graph.start('contact_controller', {'scenario': str(scenario)})
+    graph.start('estimator', {})
+    graph.start('bag_recorder', {'output': str(bag)})
+    graph.start('sim', {'scenario': str(scenario), 'wait_for_subscribers': 3, **sim})
+    graph.expected_exit.add('sim')
+
+
 def run(duration: float = 10.0) -> dict:
     loop = run_paper_cube(duration)
     in_process = duration / loop.seconds
@@ -36,11 +46,7 @@ def run(duration: float = 10.0) -> dict:
                                                       + m.clock.nanosec * 1e-9)), 100)
         try:
             with Graph(private_environment(domain), tmp / 'logs') as graph:
-                graph.start('contact_controller', {'scenario': str(scenario)})
-                graph.start('estimator', {})
-                graph.start('bag_recorder', {'output': str(tmp / 'bag')})
-                graph.start('sim', {'scenario': str(scenario), 'wait_for_subscribers': 3})
-                graph.expected_exit.add('sim')
+                start_nodes(graph, scenario, tmp / 'bag')
                 graph.wait('sim', timeout=600)
         finally:
             side.close()

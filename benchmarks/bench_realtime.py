@@ -17,6 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 
+from bench_graph import start_nodes  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph import SideNode, short_scenario  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -57,12 +58,7 @@ def run(duration: float = 10.0, scenario_name: str = 'paper_cube') -> dict:
         side.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
         try:
             with Graph(private_environment(domain), tmp / 'logs') as graph:
-                graph.start('contact_controller', {'scenario': str(scenario)})
-                graph.start('estimator', {})
-                graph.start('bag_recorder', {'output': str(tmp / 'bag')})
-                graph.start('sim', {'scenario': str(scenario), 'mode': 'realtime',
-                                    'wait_for_subscribers': 3})
-                graph.expected_exit.add('sim')
+                start_nodes(graph, scenario, tmp / 'bag', mode='realtime')
                 pids = {name: graph.procs[name][0].pid for name in NODES}
                 # CPU time from the first /clock on (start-up and discovery left out)
                 side.wait_for(lambda: bool(clocks), 120)

@@ -308,7 +308,8 @@ class ContactController:
         self._update_phase(twist, m.stamp)
         phase = self.status.phase
         seen = m.target_position is not None  # the target, once navigation has spoken
-        self._tips = np.array([data.oMf[f].translation for f in robot.fingertip_frames])
+        if phase != 'approach':  # the gap's input, from the first contact on
+            self._tips = np.array([data.oMf[f].translation for f in robot.fingertip_frames])
         if phase == 'contact' and not self.gap.touched and seen:
             self.gap.touch(m.target_pose, tool, self._tips)
 
