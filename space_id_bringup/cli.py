@@ -126,8 +126,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         print(results_table(report))
         print(f"{'bag':38s} {report['bag']}")
         agree = 'agree' if report['live_offline_agree'] else 'DISAGREE'
-        print(f"{'live and offline (bag) estimates':38s} {agree} (max relative difference "
-              f"{report['live_offline_relative_difference']:.2e})")
+        difference = report['live_offline_relative_difference']
+        detail = (f'max relative difference {difference:.2e}' if difference is not None
+                  else 'no estimate: no contact information')
+        print(f"{'live and offline (bag) estimates':38s} {agree} ({detail})")
     return ExitCode.OK if report['live_offline_agree'] else ExitCode.FAILED
 
 

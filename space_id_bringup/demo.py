@@ -41,6 +41,15 @@ AGREEMENT = 1e-9  # relative difference allowed between the live and the offline
 IDENTIFICATION_WAIT = 5.0
 
 
+def _difference(live: dict, estimate) -> float | None:
+    """Largest live - offline parameter difference relative to the largest parameter; None
+    unless both have an estimate (a run without contact has none)."""
+    if 'theta' not in live or estimate is None:
+        return None
+    theta = estimate.theta
+    return float(np.max(np.abs(np.asarray(live['theta']) - theta)) / np.max(np.abs(theta)))
+
+
 def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
              mode: str = 'lockstep', namespace: str = '', progress: bool = True,
              domain: int | None = None) -> dict:
@@ -127,10 +136,7 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
         node.destroy_node()
         rclpy.try_shutdown()
     offline = estimate_bag(bag, noise=scenario.noise, every=1.0)
-    theta_live = np.asarray(live['theta'])
-    theta_offline = offline.estimate.theta
-    difference = float(np.max(np.abs(theta_live - theta_offline))
-                       / np.max(np.abs(theta_offline)))
+    difference = _difference(live, offline.estimate)
     status = offline.sim_status or {}
     report = {'scenario': scenario.name, **estimate_report(offline.estimate, offline.truth),
               'contact': {'impacts': int(status.get('impacts', 0)),
@@ -147,7 +153,8 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
               'bag': str(bag), 'domain': domain, 'live_samples': live['samples'],
               'offline_samples': offline.samples,
               'live_offline_relative_difference': difference,
-              'live_offline_agree': difference <= AGREEMENT}
+              'live_offline_agree': (difference <= AGREEMENT if difference is not None
+                                     else 'theta' not in live and offline.estimate is None)}
     from space_id_bringup.plots import plot_estimates
 
     history = [(t, e) for t, e in offline.history if e is not None]

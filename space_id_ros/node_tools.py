@@ -158,10 +158,15 @@ def use_dds_profile(env: dict | None = None) -> None:
     env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(config_dir() / 'fastdds.xml'))
 
 
-def _executor():
+def _executor(node: Node):
     """rclpy's C++ events executor (a fraction of the per-callback cost of the Python
-    one; docs/graph.md), unless SPACE_ID_EXECUTOR=single asks for the classic one."""
-    if os.environ.get('SPACE_ID_EXECUTOR', 'events') == 'events':
+    one; docs/graph.md), unless SPACE_ID_EXECUTOR=single asks for the classic one or the
+    node needs fair turns (`node.fair_turns`): the events executor runs an overdue timer
+    again before the messages that came in during its callback (measured: a 5 ms timer
+    whose callback takes 6 ms let 80 of 600 messages through in 3 s, the classic executor
+    all of them), which starves the commands of a realtime sim whose step overruns."""
+    if (os.environ.get('SPACE_ID_EXECUTOR', 'events') == 'events'
+            and not getattr(node, 'fair_turns', False)):
         try:
             from rclpy.experimental import EventsExecutor
 
@@ -209,7 +214,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
     code = ExitCode.OK
     try:
         node = factory()
-        executor = _executor()
+        executor = _executor(node)
         executor.add_node(node)
         while rclpy.ok() and not stop and not (until is not None and until(node)):
             executor.spin_once(timeout_sec=0.05)

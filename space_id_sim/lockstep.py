@@ -7,8 +7,10 @@ integrated with the last command held, and counted as a deadline miss; once one 
 is missed the held command runs at the poll's pace until an answer comes back. The
 controller's first answer completes the start handshake instead: it is awaited for up to
 `start_timeout`, not `command_timeout`. `realtime`: steps at wall-clock rate with a
-zero-order hold of the latest command; a late poll takes the steps it missed (up to
-`catch_up`), so simulated time keeps to wall time. In both modes a controller silent for
+zero-order hold of the latest command, late ones included (an answer for a step already
+integrated is the newest the controller has said, and drives the steps until the next); a
+late poll takes the steps it missed (up to `catch_up`), so simulated time keeps to wall
+time. In both modes a controller silent for
 `hold_timeout` seconds of simulated time puts the robot in its safe state: arm joints
 braked (viscous, within the torque limits), base thrusters off.
 
@@ -25,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from space_id_common.measurements import Command
+from space_id_common.timebase import to_ns, to_seconds
 from space_id_sim.simulator import DivergenceError, Simulator
 
 MODES = ('lockstep', 'realtime')
@@ -81,6 +84,7 @@ class Lockstep:
         self._commands: dict[int, dict[str, np.ndarray]] = {}
         self._held: Command | None = None  # the last answer (None before the first)
         self._held_since_ns: int | None = None  # when a deadline was first missed
+        self._held_ns = -1  # the stamp of the held command
         self._published_at = 0.0
         self._started_at = 0.0
         self._end_ns: int | None = None  # the controller is done from this step on
@@ -123,7 +127,8 @@ class Lockstep:
         as soon as both parts of the current one are there."""
         if part not in PARTS:
             raise ValueError(f'part: must be one of {PARTS} (got {part!r})')
-        if stamp_ns < self.sim.time_ns:
+        late = self.policy.mode == 'realtime' and stamp_ns > self._held_ns
+        if stamp_ns < self.sim.time_ns and not late:
             self.rejected['stale'] += 1
             return 'stale'
         entry = self._commands.setdefault(stamp_ns, {})
@@ -178,6 +183,7 @@ class Lockstep:
             elif len(self._commands.get(self.sim.time_ns, {})) == len(PARTS):
                 self._apply_answer()
             else:
+                self._take_late()
                 self._miss()
             if not self.running:
                 return
@@ -189,8 +195,23 @@ class Lockstep:
             del self._commands[stamp]
         self._held = Command(self.sim.step_index, self.sim.time, entry['joint'],
                              entry['wrench'])
-        self._held_since_ns = None
+        self._held_ns, self._held_since_ns = self.sim.time_ns, None
         self._advance(self._held)
+
+    def _take_late(self) -> None:
+        """Realtime: the newest complete answer for a step already integrated becomes the
+        held command (the controller is late, not silent)."""
+        late = [stamp for stamp, entry in self._commands.items()
+                if stamp < self.sim.time_ns and len(entry) == len(PARTS)]
+        if not late:
+            return
+        stamp = max(late)
+        entry = self._commands.pop(stamp)
+        for older in [s for s in self._commands if s < stamp]:
+            del self._commands[older]
+        step = stamp // to_ns(self.sim.scenario.control_dt)
+        self._held = Command(step, to_seconds(stamp), entry['joint'], entry['wrench'])
+        self._held_ns, self._held_since_ns = stamp, None
 
     def _miss(self) -> None:
         """No answer in time: hold the last command, or brake once held too long."""
@@ -212,9 +233,7 @@ class Lockstep:
 
     def brake_command(self) -> Command:
         """The safe state: viscous joint brakes within the torque limits, no base wrench."""
-        velocity = self.sim.arm_joint_velocity()
-        limit = self.sim.arm_torque_limit
-        torque = np.clip(-self.policy.brake_damping * velocity, -limit, limit)
+        torque = self.sim.brake_torque(self.policy.brake_damping)
         return Command(self.sim.step_index, self.sim.time, torque, np.zeros(6))
 
     def _advance(self, command: Command) -> None:

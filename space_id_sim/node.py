@@ -56,6 +56,8 @@ from space_id_sim.lockstep import MODES, Lockstep, StepPolicy
 from space_id_sim.simulator import Simulator
 
 _POLICY = StepPolicy()
+REALTIME_CATCH_UP = 2  # realtime: polls per control period, and most steps one poll takes
+
 PARAMS = (
     Param('scenario', 'paper_cube', 'scenario YAML: a path, or a name under config/scenarios'),
     Param('mode', _POLICY.mode, 'lockstep: wait for both commands of every step; realtime: '
@@ -98,11 +100,18 @@ class SimNode(Node):
             self.sim = Simulator(self.scenario, self.robot, max_penetration=p['max_penetration'])
         except ValueError as exc:
             raise StartupError(str(exc)) from None
+        # realtime: polls at twice the control rate, at most two steps each, so that a sim
+        # behind wall time catches up while the commands that came in meanwhile get their
+        # turn between its steps (twenty steps in one callback left a controller that
+        # answers every step further behind with each poll)
         self.policy = StepPolicy(mode=p['mode'], command_timeout=p['command_timeout'],
                                  hold_timeout=p['hold_timeout'],
                                  start_timeout=p['start_timeout'],
-                                 brake_damping=p['brake_damping'])
+                                 brake_damping=p['brake_damping'], catch_up=REALTIME_CATCH_UP)
         self.stepper = Lockstep(self.sim, self.policy, on_step=self._on_step)
+        # realtime: the stepping timer overruns on a busy machine, and the commands that came
+        # in meanwhile must still get their turn before it runs again (node_tools._executor)
+        self.fair_turns = self.policy.mode == 'realtime'
         self.joint_names = self.robot.joint_names
         self.exit_code = ExitCode.OK
         self.finished = False
@@ -145,7 +154,7 @@ class SimNode(Node):
         self.create_subscription(DiagnosticArray, contract.CONTROLLER_ENDING, self._on_ending,
                                  profile(contract.LATCHED_QOS))
         self._publish_static()
-        period = (self.scenario.control_dt if self.policy.mode == 'realtime'
+        period = (self.scenario.control_dt / REALTIME_CATCH_UP if self.policy.mode == 'realtime'
                   else self.policy.poll_period)
         self.timer = self.create_timer(period, self._on_timer, clock=STEADY)
         self.get_logger().info(

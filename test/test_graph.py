@@ -191,10 +191,15 @@ def _sim_diagnostics(side: SideNode, store: list) -> None:
 def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path):
     """The sim node in `realtime` mode paces by the wall clock (the pacing itself, catch-up
     and holds included, is tested in-process with a fake clock in test_lockstep.py): here
-    only that simulated time follows wall time and the counters are reported. The target
-    starts 2 m away, so the run makes no contact."""
-    scenario = short_scenario(tmp_path, 5.0)
-    scenario.write_text(scenario.read_text().replace('gap: 0.05', 'gap: 2.0'))
+    only that simulated time follows wall time and the counters are reported, to the end of
+    the scenario. The target starts 2 m away without spin and the sensors are exact, so the
+    arm holds still and the run makes no contact whatever the load: the controller's
+    commands stay near zero however late they come (a tumbling face is followed by the
+    wrist, and a controller that falls behind wall time can wind it to its limit)."""
+    scenario = short_scenario(tmp_path, 5.0, noise='none')
+    text = scenario.read_text().replace('gap: 0.05', 'gap: 2.0')
+    scenario.write_text(text.replace('angular_velocity: [0.15, 0.04, 0.04]',
+                                     'angular_velocity: [0.0, 0.0, 0.0]'))
     domain = random_domain()
     side = SideNode('clock_watch', domain)
     clocks, diagnostics = [], []
@@ -220,11 +225,12 @@ def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path):
         side.wait_for(lambda: bool(diagnostics) and diagnostics[-1][3]['state'] == 'done', 5)
     finally:
         side.close()
+    final = diagnostics[-1][3]
+    assert final['ending'] == 'duration', final['ending_reason']
     inside = [(w, t) for w, t in clocks if 1.0 <= t <= 4.0]
     wall = inside[-1][0] - inside[0][0]
     simulated = inside[-1][1] - inside[0][1]
     assert abs(simulated / wall - 1.0) <= 0.25
-    final = diagnostics[-1][3]
     assert 'deadline_misses' in final and 'overruns' in final
     assert final['mode'] == 'realtime'
 

@@ -53,6 +53,9 @@ class FakeSim:
     def arm_joint_velocity(self) -> np.ndarray:
         return self.velocity
 
+    def brake_torque(self, damping: float) -> np.ndarray:
+        return np.clip(-damping * self.velocity, -self.arm_torque_limit, self.arm_torque_limit)
+
     def readings(self):
         return [('reading', self.step_index)]
 
@@ -183,6 +186,27 @@ def test_realtime_steps_at_wall_clock_rate_and_catches_up_when_late():
     assert sim.step_index == 106
 
 
+def test_realtime_holds_the_latest_answer_even_when_it_comes_late():
+    """A controller that answers every step one period late is late, not silent: its
+    newest answer drives the steps (a zero-order hold of what it last said), and the robot
+    never goes to its safe state. An answer older than the one held is stale."""
+    stepper, sim, clock, _ = _stepper(StepPolicy(mode='realtime', hold_timeout=0.05))
+    start = clock.now
+    for step in range(100):  # 0.5 s, ten times the hold timeout
+        clock.now = start + (step + 1.02) * PERIOD_NS / 1e9
+        stepper.poll()  # integrates step `step` before its answer is in
+        assert stepper.offer(step * PERIOD_NS, 'joint', np.full(6, float(step))) is None
+        assert stepper.offer(step * PERIOD_NS, 'wrench', np.zeros(6)) is None
+    assert stepper.state == 'running' and stepper.deadline_misses == 100
+    # each step ran on the answer for the one before it (the first on nothing yet)
+    np.testing.assert_array_equal([c.joint_torque[0] for c in sim.applied],
+                                  [0.0] + list(range(99)))
+    clock.now += PERIOD_NS / 1e9
+    stepper.poll()
+    assert stepper.offer(50 * PERIOD_NS, 'joint', np.ones(6)) == 'stale'
+    np.testing.assert_array_equal(sim.applied[-1].joint_torque, np.full(6, 99.0))
+
+
 def test_divergence_and_the_end_of_the_run_stop_the_stepper():
     stepper, sim, _, seen = _stepper(steps=3)
     for _ in range(3):
@@ -200,28 +224,39 @@ def test_divergence_and_the_end_of_the_run_stop_the_stepper():
 
 def test_the_real_simulator_holds_and_brakes_through_the_stepper(repo_root):
     """The same policy on the simulator itself: a held command is the last one answered,
-    and the brake opposes the true joint rates within the URDF's torque limits (noise
-    `none`: no actuation error, what acts is what was commanded)."""
-    scenario = replace(load_scenario(repo_root / 'config/scenarios/paper_cube.yaml'),
-                       duration=1.0, noise='none')
+    and the brakes stop the arm without reversing it, within the URDF's torque limits
+    (noise `none`: no actuation error, what acts is what was commanded). An explicit
+    -2000 v held over a 5 ms period would reverse the wrist joints every step and grow:
+    that is what a realtime run showed before the brake law became implicit."""
+    scenario = load_scenario(repo_root / 'config/scenarios/paper_cube.yaml')
+    scenario = replace(scenario, duration=2.0, noise='none',
+                       target=replace(scenario.target, gap=1.0))  # no contact
     sim = Simulator(scenario, load_robot_model())
     clock = FakeClock()
-    stepper = Lockstep(sim, StepPolicy(command_timeout=0.01, hold_timeout=0.02), clock)
+    stepper = Lockstep(sim, StepPolicy(command_timeout=0.01, hold_timeout=0.1), clock)
     stepper.start()
-    torque = np.array([5.0, -5.0, 5.0, 1.0, -1.0, 1.0])
+    torque = np.array([20.0, -20.0, 20.0, 2.0, -2.0, 2.0])
     stepper.offer_command(Command(0, 0.0, torque, np.zeros(6)))
     clock.now += 1.0
     stepper.poll()
     np.testing.assert_array_equal(sim.joint_torque, torque)  # held
-    for _ in range(4):
+    while stepper.state == 'running':
         stepper.poll()
     assert stepper.state == 'safe'
-    rates = sim.arm_joint_velocity().copy()
-    brake = stepper.brake_command()
-    np.testing.assert_allclose(brake.joint_torque, np.clip(-2000.0 * rates,
-                                                           -sim.arm_torque_limit,
-                                                           sim.arm_torque_limit))
-    assert np.all(np.abs(brake.joint_torque) <= sim.arm_torque_limit)
+    start = sim.arm_joint_velocity().copy()
+    assert np.all(np.abs(start) > 1e-3)
+    rates = [start]
+    for _ in range(200):  # 1 s braked
+        brake = stepper.brake_command()
+        assert np.all(np.abs(brake.joint_torque) <= sim.arm_torque_limit)
+        stepper.poll()
+        rates.append(sim.arm_joint_velocity().copy())
+    rates = np.array(rates)
+    assert np.all(rates * np.sign(start) >= -0.02 * np.abs(start))  # none turned back
+    speed = np.abs(rates).max(axis=1)
+    assert np.all(np.diff(speed) <= 1e-9) and speed[-1] < 0.05 * speed[0]
+    # a light brake is the plain viscous law
+    np.testing.assert_allclose(sim.brake_torque(1.0), -sim.arm_joint_velocity(), rtol=0.02)
 
 
 def test_the_controller_ending_ends_the_run_on_its_step():
