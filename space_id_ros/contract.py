@@ -71,6 +71,9 @@ class QosSpec:
 
 MEASUREMENT_QOS = QosSpec(history='keep_all')
 COMMAND_QOS = MEASUREMENT_QOS
+# a realtime sim holds the latest command only: older ones queued behind it are worth nothing
+# (and read one per turn of its executor, they would fall further behind with every step)
+REALTIME_COMMAND_READER_QOS = QosSpec(depth=1)
 LATCHED_QOS = QosSpec(durability='transient_local', depth=1)
 ESTIMATE_QOS = LATCHED_QOS  # reliable; the latest one kept for late joiners
 # keep-all as the measurements: a recorder that falls behind slows the sim instead of losing

@@ -143,7 +143,8 @@ class SimNode(Node):
         self.truth_pub = self.create_publisher(InertiaStamped, contract.TARGET_TRUTH, latched)
         self.description_pub = self.create_publisher(String, contract.ROBOT_DESCRIPTION,
                                                      latched)
-        commands = profile(contract.COMMAND_QOS)
+        commands = profile(contract.REALTIME_COMMAND_READER_QOS if self.policy.mode == 'realtime'
+                           else contract.COMMAND_QOS)
         self.command_subs = (
             self.create_subscription(JointState, contract.JOINT_COMMAND,
                                      self._on_joint_command, commands),
