@@ -10,14 +10,17 @@ default step measured in the same run; no absolute time is reported (the machine
 """
 
 import argparse
+import functools
 import json
 import re
+import statistics
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
+import space_id_bringup.closed_loop as closed_loop
 import space_id_sim.world as world_module
 from space_id_bringup.closed_loop import run_closed_loop
 from space_id_common.paths import config_dir
@@ -244,72 +247,96 @@ def _loop_figures(result) -> dict:
             'saturations': result.controller['saturations']}
 
 
-def measure_closed_loop(steps: list[float]) -> list[dict]:
-    """The closed-loop contact figures (midpoint, the only integrator run_closed_loop builds)
-    of every scenario and noise preset at every step, compared with the default step."""
+def _closed_loop(scenario: Scenario, integrator: str):
+    """run_closed_loop with the simulator's integrator chosen: it builds its Simulator with
+    the default one, so for another the name it uses is bound to one with `integrator` set,
+    for this call only."""
+    if integrator == DEFAULT_INTEGRATOR:
+        return run_closed_loop(scenario, progress=False)
+    original = closed_loop.Simulator
+    closed_loop.Simulator = functools.partial(original, integrator=integrator)
+    try:
+        return run_closed_loop(scenario, progress=False)
+    finally:
+        closed_loop.Simulator = original
+
+
+def _loop_run(scenario: Scenario, physics_dt: float, integrator: str) -> tuple[dict, tuple]:
+    """One closed-loop run: its figures and acceptance checks (or how it failed), and its
+    wall and CPU time."""
+    progress(f'closed loop: {scenario.name}, noise {scenario.noise}, '
+             f'{physics_dt * 1e3:g} ms, {integrator}')
+    row = {'scenario': scenario.name, 'noise': scenario.noise, 'physics_dt': physics_dt,
+           'integrator': integrator, 'diverged': False, 'error': None}
+    try:
+        result, wall, cpu = _timed(_closed_loop, with_step(scenario, physics_dt), integrator)
+    except DivergenceError as exc:
+        row.update(diverged=True, error=str(exc))
+        progress(f'  diverged: {exc}')
+        return row, (None, None)
+    except Exception as exc:  # recorded, so the sweep goes on
+        row.update(error=f'{type(exc).__name__}: {exc}')
+        progress(f'  failed: {row["error"]}')
+        return row, (None, None)
+    row['figures'] = _loop_figures(result)
+    row['test_checks'] = {check: bool(test(result)) for check, _, test in LOOP_CHECKS}
+    return row, (wall, cpu)
+
+
+def _compare(row: dict, times: tuple, reference: dict, reference_times: tuple) -> dict:
+    """The run against the default step's run of the same scenario and noise: the same
+    counts, the change of the distances, the time ratios."""
+    if 'figures' not in row or 'figures' not in reference:
+        row['counts_unchanged'] = False
+        return row
+    ours, theirs = row['figures'], reference['figures']
+    row['counts_unchanged'] = all(ours[k] == theirs[k] for k in LOOP_COUNTS)
+    row['distance_change_mm'] = {k: None if ours[k] is None or theirs[k] is None
+                                 else (ours[k] - theirs[k]) * 1e3 for k in LOOP_DISTANCES}
+    row['wall_relative_to_default'] = times[0] / reference_times[0]
+    row['cpu_relative_to_default'] = times[1] / reference_times[1]
+    return row
+
+
+def measure_closed_loop(steps: list[float], extra: list[tuple[float, str]]) -> list[dict]:
+    """The closed-loop contact figures of every scenario and noise preset at every step with
+    the midpoint integrator (the simulator's default), and at the `extra` (step, integrator)
+    pairs, each compared with the default step's run."""
     rows = []
     for name in LOOP_SCENARIOS:
         base = load_scenario(config_dir() / 'scenarios' / f'{name}.yaml')
         for noise in LOOP_NOISE:
             scenario = replace(base, noise=noise, duration=LOOP_SECONDS, seed=LOOP_SEED)
-            runs = {}
-            for dt in steps:
-                progress(f'closed loop: {name}, noise {noise}, {dt * 1e3:g} ms')
-                row = {'scenario': name, 'noise': noise, 'physics_dt': dt,
-                       'integrator': DEFAULT_INTEGRATOR, 'diverged': False, 'error': None}
-                try:
-                    result, wall, cpu = _timed(lambda s: run_closed_loop(s, progress=False),
-                                               with_step(scenario, dt))
-                except DivergenceError as exc:
-                    row.update(diverged=True, error=str(exc))
-                    progress(f'  diverged: {exc}')
-                except Exception as exc:  # recorded, so the sweep goes on
-                    row.update(error=f'{type(exc).__name__}: {exc}')
-                    progress(f'  failed: {row["error"]}')
-                else:
-                    row['figures'] = _loop_figures(result)
-                    row['test_checks'] = {check: bool(test(result))
-                                          for check, _, test in LOOP_CHECKS}
-                    row['wall'], row['cpu'] = wall, cpu
-                runs[dt] = row
-            reference = runs[DEFAULT_DT]
-            times = {dt: (row.pop('wall', None), row.pop('cpu', None))
-                     for dt, row in runs.items()}
-            for dt, row in runs.items():
-                if 'figures' not in row or 'figures' not in reference:
-                    row['counts_unchanged'] = False
-                else:
-                    ours, theirs = row['figures'], reference['figures']
-                    row['counts_unchanged'] = all(ours[k] == theirs[k] for k in LOOP_COUNTS)
-                    row['distance_change_mm'] = {
-                        k: None if ours[k] is None or theirs[k] is None
-                        else (ours[k] - theirs[k]) * 1e3 for k in LOOP_DISTANCES}
-                    row['wall_relative_to_default'] = times[dt][0] / times[DEFAULT_DT][0]
-                    row['cpu_relative_to_default'] = times[dt][1] / times[DEFAULT_DT][1]
-                rows.append(row)
+            runs = {(dt, DEFAULT_INTEGRATOR): _loop_run(scenario, dt, DEFAULT_INTEGRATOR)
+                    for dt in steps}
+            runs.update({(dt, integrator): _loop_run(scenario, dt, integrator)
+                         for dt, integrator in extra})
+            reference, reference_times = runs[(DEFAULT_DT, DEFAULT_INTEGRATOR)]
+            rows += [_compare(row, times, reference, reference_times)
+                     for row, times in runs.values()]
     return rows
 
 
 def recommend(physics: list[dict], loop: list[dict]) -> dict:
-    """The largest step of each integrator whose every check is within its bound and (for
-    the closed-loop integrator) whose closed-loop runs keep the default step's counts, pass
-    the acceptance checks and do not diverge."""
+    """For each integrator, the steps whose every physics check is within its bound, and the
+    largest of them whose closed-loop runs (where measured) all keep the default step's
+    counts, pass the acceptance checks and do not diverge."""
     out = {}
     for integrator in INTEGRATORS:
-        passing = []
+        within, passing = [], []
         for row in (r for r in physics if r['integrator'] == integrator):
             dt = row['physics_dt']
-            ok = row['all_within']
+            if not row['all_within']:
+                continue
+            within.append(dt)
             runs = [r for r in loop if r['physics_dt'] == dt and r['integrator'] == integrator]
-            if runs:
-                ok = ok and all('figures' in r and r['counts_unchanged']
-                                and all(r['test_checks'].values()) for r in runs)
-            if ok:
+            if runs and all('figures' in r and r['counts_unchanged']
+                            and all(r['test_checks'].values()) for r in runs):
                 passing.append(dt)
-        out[integrator] = {'largest_passing_dt': max(passing) if passing else None,
+        measured = sorted({r['physics_dt'] for r in loop if r['integrator'] == integrator})
+        out[integrator] = {'physics_within_dts': within, 'closed_loop_dts': measured,
                            'passing_dts': passing,
-                           'closed_loop_measured': any(r['integrator'] == integrator
-                                                       for r in loop)}
+                           'largest_passing_dt': max(passing) if passing else None}
     return out
 
 
@@ -319,13 +346,27 @@ def measure() -> dict:
     steps = physics_steps(cube.control_dt)
     bounds = test_bounds()
     physics, counted, noise = measure_physics(cube, steps, bounds)
-    loop = measure_closed_loop(steps)
+    # the other integrators in the closed loop too, at their largest step within every
+    # bound (when it is larger than the midpoint's): the one that could be cheaper
+    midpoint = [r['physics_dt'] for r in physics
+                if r['integrator'] == DEFAULT_INTEGRATOR and r['all_within']]
+    extra = []
+    for integrator in INTEGRATORS:
+        within = [r['physics_dt'] for r in physics
+                  if r['integrator'] == integrator and r['all_within']]
+        if integrator != DEFAULT_INTEGRATOR and within and max(within) > max(midpoint,
+                                                                             default=0.0):
+            extra.append((max(within), integrator))
+    loop = measure_closed_loop(steps, extra)
     return {'control_dt': cube.control_dt, 'physics_dts': steps,
             'integrators': list(INTEGRATORS),
             'default': {'physics_dt': DEFAULT_DT, 'integrator': DEFAULT_INTEGRATOR},
             'drift_seconds': DRIFT_SECONDS,
             'closed_loop_setup': {'scenarios': list(LOOP_SCENARIOS), 'noise': list(LOOP_NOISE),
-                                  'duration': LOOP_SECONDS, 'seed': LOOP_SEED},
+                                  'duration': LOOP_SECONDS, 'seed': LOOP_SEED,
+                                  'midpoint_dts': steps,
+                                  'extra': [{'physics_dt': dt, 'integrator': i}
+                                            for dt, i in extra]},
             'bounds': bounds, 'closed_loop_checks': loop_test_checks(),
             'counted_per_step': counted, 'timing_noise': noise,
             'physics': physics, 'closed_loop': loop,
@@ -340,6 +381,7 @@ def plot(result: dict, path: Path) -> Path:
 
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     bounds = result['bounds']
     panels = (
@@ -363,6 +405,9 @@ def plot(result: dict, path: Path) -> Path:
                        f' ({sources})')
         ax.axvline(result['default']['physics_dt'] * 1e3, color='0.6', ls=':', lw=1.0,
                    label='default step')
+        ticks = [dt * 1e3 for dt in result['physics_dts']]
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+        ax.set_xticks(ticks, [f'{t:g}' for t in ticks])
         ax.set_xlabel('physics step [ms]')
         ax.set_ylabel('relative error')
         ax.set_title(title, fontsize=10)
@@ -379,8 +424,44 @@ def _e(x: float) -> str:
     return f'{x:.2e}'
 
 
-def markdown(result: dict) -> str:
-    """The tables of docs/step_size.md, rendered from a recorded result."""
+def _range(values: list[float], digits: int) -> str:
+    low, high = min(values), max(values)
+    return f'{low:+.{digits}f}' if low == high else f'{low:+.{digits}f} to {high:+.{digits}f}'
+
+
+def loop_summary(result: dict) -> str:
+    """One row per step and integrator over all the closed-loop runs (scenarios x noise)."""
+    lines = ['| step [ms] | integrator | runs | diverged | counts as default '
+             '| acceptance checks | impacts | separations after settle '
+             '| min distance change [mm] | max after contact change [mm] '
+             '| CPU × (median, range) |', '|' + '---|' * 11]
+    keys = sorted({(r['physics_dt'], r['integrator']) for r in result['closed_loop']},
+                  key=lambda k: (k[1] != DEFAULT_INTEGRATOR, k[0]))
+    for dt, integrator in keys:
+        runs = [r for r in result['closed_loop']
+                if r['physics_dt'] == dt and r['integrator'] == integrator]
+        done = [r for r in runs if 'figures' in r]
+        counts = sum(r['counts_unchanged'] for r in runs)
+        checks = sum(all(r['test_checks'].values()) for r in done)
+        cpu = sorted(r['cpu_relative_to_default'] for r in done)
+        change = {k: [r['distance_change_mm'][k] for r in done
+                      if r['distance_change_mm'][k] is not None] for k in LOOP_DISTANCES}
+        impacts, after = ({r['figures'][k] for r in done}
+                          for k in ('impacts', 'separations_after_settle'))
+        lines.append(
+            f'| {dt * 1e3:g} | {integrator} | {len(runs)} '
+            f'| {sum(r["diverged"] for r in runs)} | {counts}/{len(runs)} '
+            f'| {checks}/{len(runs)} | {", ".join(map(str, sorted(impacts)))} '
+            f'| {", ".join(map(str, sorted(after)))} '
+            f'| {_range(change["min_distance"], 4)} '
+            f'| {_range(change["max_distance_after_contact"], 4)} '
+            f'| {statistics.median(cpu):.2f} ({cpu[0]:.2f}–{cpu[-1]:.2f}) |')
+    return '\n'.join(lines)
+
+
+def markdown(result: dict, runs: bool = False) -> str:
+    """The tables of docs/step_size.md, rendered from a recorded result: the physics checks
+    and the closed-loop summary (and every closed-loop run, if `runs`)."""
     mark = {True: '', False: ' ✗'}
     lines = ['| step [ms] | integrator | drift linear | drift angular | elastic ΔE/E '
              '| head-on robot | head-on target | all within | aba/s | contact/s '
@@ -400,11 +481,15 @@ def markdown(result: dict) -> str:
             f'| {r["cost"]["aba_per_s"]:.0f} | {r["cost"]["contact_per_s"]:.0f} '
             f'| {r["cost"]["drift_wall_relative_to_default"]:.2f} '
             f'| {r["cost"]["drift_cpu_relative_to_default"]:.2f} |')
-    lines += ['', '| scenario | noise | step [ms] | impacts | separations | after settle '
-              '| min distance [mm] | max after contact [mm] | counts as 0.5 ms '
-              '| acceptance checks | CPU × |', '|' + '---|' * 11]
+    lines += ['', loop_summary(result)]
+    if not runs:
+        return '\n'.join(lines)
+    lines += ['', '| scenario | noise | step [ms] | integrator | impacts | separations '
+              '| after settle | min distance [mm] | max after contact [mm] '
+              '| counts as default | acceptance checks | CPU × |', '|' + '---|' * 12]
     for r in result['closed_loop']:
-        head = f'| {r["scenario"]} | {r["noise"]} | {r["physics_dt"] * 1e3:g} '
+        head = (f'| {r["scenario"]} | {r["noise"]} | {r["physics_dt"] * 1e3:g} '
+                f'| {r["integrator"]} ')
         if 'figures' not in r:
             what = 'diverged' if r['diverged'] else 'failed'
             lines.append(head + f'| {what}: {r["error"]} | | | | | | | |')
@@ -430,6 +515,8 @@ def main(argv: list[str] | None = None) -> int:
                         help='use a recorded result (docs/results/step_size.json) instead of '
                              'measuring')
     parser.add_argument('--markdown', action='store_true', help='print the Markdown tables')
+    parser.add_argument('--runs', action='store_true',
+                        help='with --markdown: also every closed-loop run')
     args = parser.parse_args(argv)
     if args.recorded:
         data = json.loads(args.recorded.read_text())
@@ -439,7 +526,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.plot:
         progress(f'plot: {plot(result, args.plot)}')
     if args.markdown:
-        print(markdown(result))
+        print(markdown(result, args.runs))
     elif args.json:
         print(json.dumps(result))
     elif not args.recorded:

@@ -11,6 +11,7 @@ no figure in docs/ is typed by hand.
 """
 
 import argparse
+import importlib.util
 import json
 import re
 import subprocess
@@ -40,6 +41,8 @@ MEASUREMENTS: dict[str, list[str]] = {
     'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
     'excitation': [*SPACE_ID, 'experiment', 'excitation', '--seeds', '10', '--json'],
     'accuracy': [sys.executable, 'benchmarks/accuracy.py', '--json'],
+    'step_size': [sys.executable, 'benchmarks/step_size.py', '--json', '--plot',
+                  'docs/step_size.png'],
     'bench': [sys.executable, 'benchmarks/run_all.py', '--json'],
 }
 
@@ -344,6 +347,19 @@ def bench_table() -> str | None:
     return _table(['benchmark', 'measured', 'target'], rows, command_of('bench'))
 
 
+def step_size_table() -> str | None:
+    """The physics checks and the closed-loop summary per physics step, rendered by the
+    study's own `markdown` (benchmarks/step_size.py) from its recorded JSON."""
+    r = load('step_size')
+    if r is None:
+        return None
+    spec = importlib.util.spec_from_file_location('step_size',
+                                                  DOCS.parent / 'benchmarks' / 'step_size.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return f"{module.markdown(r)}\n\nMade by `{command_of('step_size')}`."
+
+
 TABLES: dict[str, Callable[[], str | None]] = {
     'contact': contact_table,
     'two_ball': two_ball_table,
@@ -360,6 +376,7 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'sensitivity': sensitivity_table,
     'accuracy': accuracy_table,
     'bench': bench_table,
+    'step_size': step_size_table,
 }
 _BLOCK = re.compile(r'(<!-- table:(\w+) -->\n)(.*?)(<!-- /table:\2 -->)', re.DOTALL)
 

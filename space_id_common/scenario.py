@@ -124,6 +124,11 @@ class SensorSpec:
 
 
 # named sets of sensor streams (scenario `sensors: NAME`, `space-id run --sensors NAME`):
+# s: the largest step that keeps every conservation and contact check within its bound and
+# divides both the control period and the 500 Hz joint states (docs/step_size.md; DESIGN.md
+# shows 0.5 ms, which costs twice as much for errors well inside the same bounds)
+PHYSICS_DT = 0.001
+
 # ideal, every sensor at every control step (the default); realistic, a servicer's
 # relative navigation at 10 Hz arriving 100 ms late, joint states at 500 Hz
 SENSOR_PRESETS = {
@@ -138,7 +143,7 @@ class Scenario:
     target: TargetSpec
     name: str = 'scenario'
     duration: float = 60.0
-    physics_dt: float = 0.0005
+    physics_dt: float = PHYSICS_DT
     control_dt: float = 0.005
     seed: int = 1
     noise: str = 'nominal'
@@ -469,7 +474,7 @@ def parse_scenario(data: Any, *, name: str = 'scenario') -> Scenario:
     scenario_name = data.get('name', name)
     if not isinstance(scenario_name, str) or not scenario_name:
         raise _fail('name', scenario_name, 'must be a non-empty string')
-    physics_dt = _number(data.get('physics_dt', 0.0005), 'physics_dt', positive=True)
+    physics_dt = _number(data.get('physics_dt', PHYSICS_DT), 'physics_dt', positive=True)
     control_dt = _number(data.get('control_dt', 0.005), 'control_dt', positive=True)
     ratio = control_dt / physics_dt
     if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:

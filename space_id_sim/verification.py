@@ -12,7 +12,7 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from space_id_common.robot import load_robot_model
-from space_id_common.scenario import ContactSpec, Scenario, TargetSpec
+from space_id_common.scenario import PHYSICS_DT, ContactSpec, Scenario, TargetSpec
 from space_id_sim.simulator import Simulator
 
 
@@ -53,7 +53,7 @@ def elastic_energy_change(scenario: Scenario, integrator: str = 'midpoint') -> d
             'robot_share': float(robot / before)}
 
 
-def head_on_scenario(physics_dt: float = 0.0005) -> Scenario:
+def head_on_scenario(physics_dt: float = PHYSICS_DT) -> Scenario:
     """A small box flying at one fingertip of the locked robot, its CoM on the line of the
     fingertip's normal. Frictionless: the 1-D problem has no tangential direction (the
     locked robot's rotation makes the tip slip sideways, and friction would couple that
@@ -95,7 +95,7 @@ def one_dimensional_rebound(m1: float, m2: float, speed: float,
     return float(sol.y[1, -1]), float(sol.y[2, -1])
 
 
-def head_on_rebound(physics_dt: float = 0.0005, integrator: str = 'midpoint') -> dict:
+def head_on_rebound(physics_dt: float = PHYSICS_DT, integrator: str = 'midpoint') -> dict:
     """The simulator's rebound speeds of robot (at the fingertip) and target against the 1-D
     reference with the robot's effective mass at the contact point."""
     scenario = head_on_scenario(physics_dt)

@@ -97,11 +97,13 @@ def test_noise_free_estimate_meets_the_bounds(repo_root, name, rows):
 @pytest.fixture(scope='module')
 def clean_stream(repo_root):
     """20 s of noise-free paper-cube measurements with the controller's phase, and truth:
-    the stream of a fixed set-up (base held, 1 N preload), so that these estimator studies
-    do not move with the controller's defaults."""
+    the stream of a fixed set-up (0.5 ms physics, base held, 1 N preload), so that these
+    estimator studies do not move with the simulator's and the controller's defaults (on
+    the 1 ms stream the second pass below gains 11 %, not 20 %: inertia RMS 0.234 -> 0.208)."""
     scenario = load_scenario(repo_root / 'config/scenarios/paper_cube.yaml')
-    scenario = replace(scenario, noise='none', duration=20.0, controller=replace(
-        scenario.controller, follow_base=False, preload=1.0))
+    scenario = replace(scenario, noise='none', duration=20.0, physics_dt=0.0005,
+                       controller=replace(scenario.controller, follow_base=False,
+                                          preload=1.0))
     robot = load_robot_model()
 
     samples, result = record_measurements(scenario, robot)

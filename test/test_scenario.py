@@ -105,10 +105,11 @@ def test_shipped_scenario_loads_with_design_values(name, repo_root, robot):
     np.testing.assert_allclose(t.inertia, inertia)
     np.testing.assert_allclose(t.linear_velocity, v0)
     np.testing.assert_allclose(t.angular_velocity, w0)
-    # every key the file leaves out takes the default DESIGN.md shows
-    assert (scenario.duration, scenario.physics_dt, scenario.control_dt) == (60.0, 0.0005, 0.005)
+    # every key the file leaves out takes the default DESIGN.md shows (the physics step
+    # excepted: 1 ms by measurement, docs/step_size.md)
+    assert (scenario.duration, scenario.physics_dt, scenario.control_dt) == (60.0, 0.001, 0.005)
     assert (scenario.seed, scenario.noise, scenario.estimator.rows) == (1, 'nominal', 'all')
-    assert (scenario.substeps, scenario.steps) == (10, 12000)
+    assert (scenario.substeps, scenario.steps) == (5, 12000)
     np.testing.assert_array_equal(t.size, [1.0, 1.0, 1.0])
     np.testing.assert_array_equal(t.orientation, [0, 0, 0, 1])
     assert t.gap == 0.05 and t.position is None
@@ -128,7 +129,7 @@ def test_target_a_defaults_filled_in(repo_root):
         assert f'{key}:' not in text, f'target_a.yaml is meant to rely on the {key} default'
     scenario = load_scenario(repo_root / 'config/scenarios/target_a.yaml')
     assert scenario.duration == 60.0
-    assert scenario.physics_dt == 0.0005
+    assert scenario.physics_dt == 0.001
     assert scenario.control_dt == 0.005
     assert scenario.noise == 'nominal'
     assert scenario.target.gap == 0.05
@@ -535,7 +536,7 @@ def test_cli_validate_accepts_shipped_scenario(repo_root):
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary['name'] == 'target_a'
-    assert (summary['steps'], summary['substeps']) == (12000, 10)
+    assert (summary['steps'], summary['substeps']) == (12000, 5)
     assert summary['target_mass'] == 1000.0
 
 

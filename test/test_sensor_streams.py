@@ -45,7 +45,7 @@ def _scenario(paper_cube, sensors='realistic', **changes):
 # ------------------------------------------------------------------ the scenario key
 @pytest.mark.parametrize('sensors, message', [
     ({'joint_states': {'rate': 300.0}}, 'sensors.joint_states.rate: must divide the '
-     'physics rate 2000 Hz (1 / physics_dt) (got 300.0)'),
+     'physics rate 1000 Hz (1 / physics_dt) (got 300.0)'),
     ({'target_odom': {'rate': 10.0, 'latency': -0.05}}, 'sensors.target_odom.latency: must '
      'be >= 0 (got -0.05)'),
     ({'star_tracker': {'rate': 10.0}}, 'sensors.star_tracker: '),
@@ -55,7 +55,7 @@ def _scenario(paper_cube, sensors='realistic', **changes):
     ('fast', "sensors: must be one of ideal, realistic or a mapping of sensor to {rate, "
      "latency} (got 'fast')"),
     ({'joint_states': {'rate': 4000.0}}, 'sensors.joint_states.rate: must divide the '
-     'physics rate 2000 Hz (1 / physics_dt) (got 4000.0)'),
+     'physics rate 1000 Hz (1 / physics_dt) (got 4000.0)'),
 ])
 def test_bad_sensor_streams_are_refused_in_one_line_naming_the_key(sensors, message):
     with pytest.raises(ScenarioError) as info:

@@ -1,7 +1,7 @@
 # The paper's Sec. 5.1 cube (DESIGN.md): 1 m, 1000 kg, CoM at its centre, frame at a vertex.
 name: paper_cube
 duration: 60.0
-physics_dt: 0.0005
+physics_dt: 0.001
 control_dt: 0.005
 seed: 1
 noise: nominal
