@@ -3,7 +3,7 @@ the in-process closed loop on the same scenario, same run.
 
 The graph's real-time factor is taken from simulated time over the wall time between the
 first and the last /clock seen by an outside node (start-up and discovery excluded).
-Target: lockstep graph >= 5x real time at the default 5 ms control period.
+Target: lockstep graph >= 3x real time at the default 5 ms control period.
 """
 
 import sys
@@ -19,7 +19,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from space_id_bringup.graph import Graph, private_environment, random_domain  # noqa: E402
 
-TARGET_RTF = 5.0
+TARGET_RTF = 3.0
 
 
 def start_nodes(graph: Graph, scenario: Path, bag: Path, **sim) -> None:

@@ -1,7 +1,7 @@
 """Physics step cost with four fingertips in contact, as a ratio to a bare aba + integrate.
 
 Both loops run in the same process, interleaved, so machine load affects them alike.
-Target: one physics step costs at most 10x the bare step.
+Target: one physics step costs at most 8x the bare step (goal beyond: 5x).
 """
 
 import time
@@ -16,7 +16,7 @@ from space_id_common.scenario import load_scenario
 from space_id_common.target import body_twist_from_world, configuration
 from space_id_sim.simulator import Simulator
 
-TARGET_RATIO = 10.0
+TARGET_RATIO = 8.0  # goal beyond: 5
 
 
 def contact_state(sim: Simulator) -> tuple:
