@@ -41,6 +41,7 @@ MEASUREMENTS: dict[str, list[str]] = {
     'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
     'excitation': [*SPACE_ID, 'experiment', 'excitation', '--seeds', '10', '--json'],
     'accuracy': [sys.executable, 'benchmarks/accuracy.py', '--json'],
+    'profile': [sys.executable, 'benchmarks/profile_loop.py', '--json'],
     'step_size': [sys.executable, 'benchmarks/step_size.py', '--json', '--plot',
                   'docs/step_size.png'],
     'bench': [sys.executable, 'benchmarks/run_all.py', '--json'],
@@ -347,6 +348,23 @@ def bench_table() -> str | None:
     return _table(['benchmark', 'measured', 'target'], rows, command_of('bench'))
 
 
+def profile_table() -> str | None:
+    r = load('profile')
+    if r is None:
+        return None
+    rows = [[part, _pct(s['share'], 1), f"{s['calls_per_sim_s']:,.0f}"]
+            for part, s in r['shares'].items()]
+    shares = _table(['part of the closed loop', 'share of its time (profiled)',
+                     'calls per simulated s'], rows, command_of('profile'))
+    targets = r['targets_us']
+    rows = [[part, f"{c['us']:.1f} µs", f"{c['over_aba']:.1f}×",
+             f"≤ {targets[part]:g} µs" if part in targets else '–']
+            for part, c in r['per_call'].items()]
+    costs = _table(['one call', 'measured (no profiler)', 'in bare `aba` of the robot',
+                    'target'], rows, command_of('profile'))
+    return f'{shares}\n\n{costs}'
+
+
 def step_size_table() -> str | None:
     """The physics checks and the closed-loop summary per physics step, rendered by the
     study's own `markdown` (benchmarks/step_size.py) from its recorded JSON."""
@@ -377,6 +395,7 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'accuracy': accuracy_table,
     'bench': bench_table,
     'step_size': step_size_table,
+    'profile': profile_table,
 }
 _BLOCK = re.compile(r'(<!-- table:(\w+) -->\n)(.*?)(<!-- /table:\2 -->)', re.DOTALL)
 
