@@ -358,7 +358,7 @@ def profile_table() -> str | None:
                      'calls per simulated s'], rows, command_of('profile'))
     targets = r['targets_us']
     rows = [[part, f"{c['us']:.1f} µs", f"{c['over_aba']:.1f}×",
-             f"≤ {targets[part]:g} µs" if part in targets else '–']
+             f'≤ {targets[part]:g} µs' if part in targets else '–']
             for part, c in r['per_call'].items()]
     costs = _table(['one call', 'measured (no profiler)', 'in bare `aba` of the robot',
                     'target'], rows, command_of('profile'))
