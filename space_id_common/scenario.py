@@ -123,12 +123,12 @@ class SensorSpec:
     latency: float = 0.0  # s
 
 
-# named sets of sensor streams (scenario `sensors: NAME`, `space-id run --sensors NAME`):
-# s: the largest step that keeps every conservation and contact check within its bound and
-# divides both the control period and the 500 Hz joint states (docs/step_size.md; DESIGN.md
-# shows 0.5 ms, which costs twice as much for errors well inside the same bounds)
+# s: the largest physics step that keeps every conservation and contact check within its
+# bound and divides both the control period and the 500 Hz joint states (docs/step_size.md;
+# DESIGN.md shows 0.5 ms, which costs twice as much for errors well inside the same bounds)
 PHYSICS_DT = 0.001
 
+# named sets of sensor streams (scenario `sensors: NAME`, `space-id run --sensors NAME`):
 # ideal, every sensor at every control step (the default); realistic, a servicer's
 # relative navigation at 10 Hz arriving 100 ms late, joint states at 500 Hz
 SENSOR_PRESETS = {

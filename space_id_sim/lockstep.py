@@ -10,9 +10,9 @@ controller's first answer completes the start handshake instead: it is awaited f
 zero-order hold of the latest command, late ones included (an answer for a step already
 integrated is the newest the controller has said, and drives the steps until the next); a
 late poll takes the steps it missed (up to `catch_up`), so simulated time keeps to wall
-time. In both modes a controller silent for
-`hold_timeout` seconds of simulated time puts the robot in its safe state: arm joints
-braked (viscous, within the torque limits), base thrusters off.
+time. In both modes a controller silent for `hold_timeout` seconds of simulated time puts
+the robot in its safe state: arm joints braked (viscous, implicit over the period, within
+the torque limits), base thrusters off.
 
 No ROS: the sim node drives it from its timer and command subscriptions, the in-process
 loop from the controller core directly; the wall clock is injected, so the fault paths are
@@ -191,8 +191,7 @@ class Lockstep:
     # ------------------------------------------------------------------ policy
     def _apply_answer(self) -> None:
         entry = self._commands.pop(self.sim.time_ns)
-        for stamp in [s for s in self._commands if s < self.sim.time_ns]:
-            del self._commands[stamp]
+        self._drop_before(self.sim.time_ns)
         self._held = Command(self.sim.step_index, self.sim.time, entry['joint'],
                              entry['wrench'])
         self._held_ns, self._held_since_ns = self.sim.time_ns, None
@@ -207,11 +206,15 @@ class Lockstep:
             return
         stamp = max(late)
         entry = self._commands.pop(stamp)
-        for older in [s for s in self._commands if s < stamp]:
-            del self._commands[older]
+        self._drop_before(stamp)
         step = stamp // to_ns(self.sim.scenario.control_dt)
         self._held = Command(step, to_seconds(stamp), entry['joint'], entry['wrench'])
         self._held_ns, self._held_since_ns = stamp, None
+
+    def _drop_before(self, stamp_ns: int) -> None:
+        """Forget the command parts of steps before `stamp_ns` (superseded)."""
+        for stamp in [s for s in self._commands if s < stamp_ns]:
+            del self._commands[stamp]
 
     def _miss(self) -> None:
         """No answer in time: hold the last command, or brake once held too long."""
