@@ -114,7 +114,7 @@ class Simulator:
         self.step_index = 0
         self.period_ns = to_ns(scenario.control_dt)
         self.joint_torque = np.zeros(len(self.robot.arm_v_index))
-        self._brake_data = None  # pinocchio data of the brake law (the physics' own untouched)
+        self._brake_data = self.robot.model.createData()  # the brake law's (physics' untouched)
         self.base_wrench = np.zeros(6)
         self._applied_torque = np.zeros_like(self.joint_torque)
         self._applied_wrench = np.zeros(6)
@@ -164,14 +164,11 @@ class Simulator:
         and grow (b dt A >> 2); this one brings every rate towards zero without reversing
         it, and is -b v where b dt A is small. Within the URDF's torque limits."""
         model, arm = self.robot.model, self.robot.arm_v_index
-        if self._brake_data is None:
-            self._brake_data = model.createData()
         mass = pin.crba(model, self._brake_data, self.world.q)
         mass = np.triu(mass) + np.triu(mass, 1).T
         a = np.linalg.inv(mass)[np.ix_(arm, arm)]
-        b = damping * np.eye(len(arm))
-        torque = -b @ np.linalg.solve(np.eye(len(arm)) + self.scenario.control_dt * a @ b,
-                                      self.arm_joint_velocity())
+        gain = np.eye(len(arm)) + self.scenario.control_dt * damping * a
+        torque = -damping * np.linalg.solve(gain, self.arm_joint_velocity())
         return np.clip(torque, -self.arm_torque_limit, self.arm_torque_limit)
 
     def measure(self) -> Measurement:
