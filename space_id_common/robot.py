@@ -1,7 +1,7 @@
 """The space robot as pinocchio sees it: free-flyer base, six arm joints, collision spheres."""
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -52,8 +52,9 @@ class RobotModel:
     fingertip_frames: tuple[int, ...]
     last_body_joint: int
 
-    @property
+    @cached_property
     def joint_names(self) -> tuple[str, ...]:
+        """Arm joint names, in v order (kept: nodes and the controller ask every step)."""
         return tuple(self.model.names[j] for j in self.arm_joint_ids)
 
     def start_configuration(self, joints: np.ndarray | None = None) -> np.ndarray:

@@ -15,7 +15,7 @@ import pinocchio as pin
 from scipy.linalg import expm
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class TipMotion:
     """Desired tip pose (world), body twist and body acceleration (tool frame)."""
 
@@ -43,18 +43,22 @@ class AdmittanceLaw:
         a[6:12, 12:] = m_inv
         self._transition = expm(a * self.period)[:12]
         self._m_inv = m_inv
+        self._input = np.zeros(18)  # [xi, nu, w]: filled in place each step
 
     def step(self, pose: pin.SE3, twist: np.ndarray, anchor: pin.SE3,
              wrench: np.ndarray | None = None) -> TipMotion:
         """Desired motion one period after the measured `pose` and body `twist`."""
+        state = self._input
         if self.has_spring:
             origin = anchor
-            displacement = pin.log6(anchor.actInv(pose)).vector
+            state[:6] = pin.log6(anchor.actInv(pose)).vector
         else:  # a pure damper has no anchor: integrate from where the tip is
-            origin = pose
-            displacement = np.zeros(6)
-        wrench = np.zeros(6) if wrench is None else wrench
-        state = self._transition @ np.concatenate([displacement, twist, wrench])
-        xi, nu = state[:6], state[6:]
-        acceleration = self._m_inv @ (wrench - self.damping @ nu - self.stiffness @ xi)
-        return TipMotion(origin * pin.exp6(xi), nu, acceleration)
+            origin = pose  # (the displacement stays zero)
+        state[6:12] = twist
+        state[12:] = 0.0 if wrench is None else wrench
+        ahead = self._transition @ state
+        xi, nu = ahead[:6], ahead[6:]
+        force = state[12:] - self.damping @ nu
+        if self.has_spring:
+            force -= self.stiffness @ xi
+        return TipMotion(origin * pin.exp6(xi), nu, self._m_inv @ force)

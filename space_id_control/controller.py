@@ -21,7 +21,12 @@ from space_id_control.admittance import AdmittanceLaw
 from space_id_control.computed_torque import computed_torque
 from space_id_control.gap import FaceGap
 from space_id_control.inputs import ControllerInputs
-from space_id_control.kinematics import ArmLimitError, check_arm, damped_pseudo_inverse
+from space_id_control.kinematics import (
+    ArmLimitError,
+    check_arm,
+    damped_pseudo_inverse,
+    norm3,
+)
 from space_id_control.manoeuvre import Sweep
 from space_id_control.workspace import (
     BaseFollower,
@@ -145,6 +150,13 @@ class ContactController:
         self.gap = FaceGap(self.period, config.gap_filter, config.gap_settle,
                            config.gap_delay)
         self._tips = np.zeros((0, 3))  # fingertip positions, world, at the latest update
+        frames = self.model.frames
+        tip_joints = {frames[f].parentJoint for f in robot.fingertip_frames}
+        if tip_joints != {frames[robot.tool_frame].parentJoint}:
+            raise ValueError("the fingertip frames must be on the tool's body")
+        # the fingertips in tool coordinates (one body): the tips from the tool pose each step
+        self._tips_in_tool = np.array([(tool_in_joint.actInv(frames[f].placement)).translation
+                                       for f in robot.fingertip_frames])
         self.manoeuvre = Sweep(config.manoeuvre) if config.manoeuvre else None
         # the shoulder, elbow and wrist of the arm (joints 2, 3, 4): its reach
         self._reach_joints = [self.model.getJointId(n) for n in robot.joint_names[1:4]]
@@ -180,13 +192,13 @@ class ContactController:
             status.phase, status.release_reason, status.release_time = 'release', reason, stamp
             return
         if status.phase == 'approach':
-            if np.linalg.norm(twist[:3]) > cfg.contact_speed:
+            if norm3(twist[:3]) > cfg.contact_speed:
                 status.phase = 'contact'
                 status.first_contact_time = stamp
                 status.last_impact_time = stamp
                 status.impacts_seen = 1
             return
-        if np.linalg.norm(twist[:3] - self._predicted_twist[:3]) > cfg.impact_speed:
+        if norm3(twist[:3] - self._predicted_twist[:3]) > cfg.impact_speed:
             if status.phase == 'maintain' or stamp - status.last_impact_time > 2 * self.period:
                 status.impacts_seen += 1
             status.last_impact_time = stamp
@@ -204,7 +216,7 @@ class ContactController:
             tau[6:] = np.clip(arm, -self.torque_limit, self.torque_limit)
         for name, part, limit in (('base_force', slice(0, 3), cfg.base_force_limit),
                                   ('base_torque', slice(3, 6), cfg.base_torque_limit)):
-            norm = float(np.linalg.norm(tau[part]))
+            norm = norm3(tau[part])
             if norm > limit:
                 channels.append(name)
                 tau[part] *= limit / norm
@@ -244,8 +256,10 @@ class ContactController:
                 at_tool[:3] += tool.rotation.T @ target.rotation @ self.gap.axes @ along
         # outward normals of the box faces, in tool axes; the facing one points back at us
         normals = tool.rotation.T @ target.rotation
-        normals = np.concatenate([normals, -normals], axis=1)
-        facing = -normals[:, np.argmin(normals[0])]  # the direction the approach axis wants
+        along = normals[0].tolist()  # each face's normal on the approach axis, + then -
+        face = min(range(6), key=(along + [-x for x in along]).__getitem__)
+        # the direction the approach axis wants
+        facing = -normals[:, face] if face < 3 else normals[:, face - 3]
         if phase in cfg.align_phases:
             # x_tool cross facing, written out (np.cross costs ~40 us on 3-vectors)
             at_tool[3:] += cfg.align_rate * np.array([0.0, -facing[2], facing[1]])
@@ -295,7 +309,7 @@ class ContactController:
         inverse, singular = damped_pseudo_inverse(arm_jacobian)
         smallest = float(singular[-1])
         self.status.smallest_singular = smallest
-        self.status.tip_speed = float(np.linalg.norm(twist[:3]))
+        self.status.tip_speed = norm3(twist[:3])
         self.status.stamp = m.stamp
         check_arm(m.joint_position, self.lower, self.upper, cfg.joint_margin, smallest,
                   cfg.min_singular, robot.joint_names, m.stamp)
@@ -303,13 +317,14 @@ class ContactController:
             self._hold = q.copy()
             self._anchor = tool
             self.follower.start(pin.XYZQUATToSE3(q[:7]), tool)
-        shoulder, _, wrist = (data.oMi[j].translation for j in self._reach_joints)
-        self.workspace.update(singular, m.joint_position, float(np.linalg.norm(wrist - shoulder)))
+        reach = data.oMi[self._reach_joints[2]].translation - \
+            data.oMi[self._reach_joints[0]].translation  # shoulder to wrist
+        self.workspace.update(singular, m.joint_position, norm3(reach))
         self._update_phase(twist, m.stamp)
         phase = self.status.phase
         seen = m.target_position is not None  # the target, once navigation has spoken
         if phase != 'approach':  # the gap's input, from the first contact on
-            self._tips = np.array([data.oMf[f].translation for f in robot.fingertip_frames])
+            self._tips = self._tips_in_tool @ tool.rotation.T + tool.translation
         if phase == 'contact' and not self.gap.touched and seen:
             self.gap.touch(m.target_pose, tool, self._tips)
 

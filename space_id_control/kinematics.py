@@ -1,6 +1,9 @@
 """Differential inverse kinematics of the arm with the base held, and its safety limits."""
 
+import math
+
 import numpy as np
+from scipy.linalg import lapack
 
 
 class ArmLimitError(RuntimeError):
@@ -12,11 +15,20 @@ def damped_pseudo_inverse(jacobian: np.ndarray, threshold: float = 0.05,
     """Damped least-squares inverse J^T (J J^T + lambda^2 I)^-1 and the singular values
     (largest first); lambda grows from 0 as the smallest falls below `threshold`
     (Nakamura-Hanafusa)."""
-    u, s, vt = np.linalg.svd(jacobian, full_matrices=False)
+    # LAPACK directly: numpy's wrapper costs as much as the 6x6 decomposition itself
+    u, s, vt, info = lapack.dgesdd(jacobian, full_matrices=False)
+    if info != 0:
+        raise np.linalg.LinAlgError(f'SVD of the arm Jacobian did not converge (info {info})')
     smallest = float(s[-1])
     lam2 = damping**2 * (1.0 - (smallest / threshold) ** 2) if smallest < threshold else 0.0
     inverse = (vt.T * (s / (s**2 + lam2))) @ u.T
     return inverse, s
+
+
+def norm3(vector: np.ndarray) -> float:
+    """Euclidean norm of a short vector (np.linalg.norm costs 2.5x more on 3-vectors, and
+    the controller takes several per step)."""
+    return math.sqrt(float(vector.dot(vector)))
 
 
 def check_arm(joints: np.ndarray, lower: np.ndarray, upper: np.ndarray, margin: float,
@@ -25,7 +37,8 @@ def check_arm(joints: np.ndarray, lower: np.ndarray, upper: np.ndarray, margin: 
     """Raise ArmLimitError naming the joint (or the singularity) that ends the run."""
     low = joints < lower + margin
     high = joints > upper - margin
-    for i in np.flatnonzero(low | high):
+    out = low | high
+    for i in np.flatnonzero(out) if out.any() else ():
         bound = lower[i] if low[i] else upper[i]
         raise ArmLimitError(
             f'{names[i]} at {joints[i]:.3f} rad reached its limit {bound:.3f} rad '

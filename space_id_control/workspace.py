@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from space_id_control.kinematics import norm3
+
 
 @dataclass(frozen=True)
 class Margins:
@@ -60,11 +62,11 @@ class WorkspaceMonitor:
 
     def update(self, singular_values: np.ndarray, joints: np.ndarray,
                wrist_reach: float) -> Margins:
-        det = float(np.prod(singular_values))
+        det = float(np.multiply.reduce(singular_values))
         if self._nominal_det is None:
             self._nominal_det = det
         margins = np.minimum(joints - self.lower, self.upper - joints)
-        worst = int(np.argmin(margins))
+        worst = int(margins.argmin())
         travel_left = min(self.reach[1] - wrist_reach, wrist_reach - self.reach[0])
         self.latest = Margins(det / self._nominal_det, float(singular_values[-1]),
                               float(margins[worst]), self.names[worst], float(travel_left))
@@ -106,22 +108,22 @@ class BaseFollower:
         self.config, self.period = config, float(period)
         self.reference: pin.SE3 | None = None
         self.twist = np.zeros(6)  # of the reference, in its own axes
-        self._tool_in_base: pin.SE3 | None = None
+        self._base_in_tool: pin.SE3 | None = None
 
     def start(self, base: pin.SE3, tool: pin.SE3) -> None:
         """The reference starts at the base pose; the start configuration is the nominal."""
         self.reference = base.copy()
-        self._tool_in_base = base.actInv(tool)
+        self._base_in_tool = base.actInv(tool).inverse()
 
     def step(self, tool: pin.SE3, follow: bool) -> tuple[pin.SE3, np.ndarray]:
         """Reference pose and twist for the coming period (the twist also moves it)."""
         cfg = self.config
         if follow:
-            wanted = tool * self._tool_in_base.inverse()
+            wanted = tool * self._base_in_tool
             error = pin.log6(self.reference.actInv(wanted)).vector
             twist = error / cfg.time_constant
             for part, limit in ((slice(0, 3), cfg.max_speed), (slice(3, 6), cfg.max_rate)):
-                norm = float(np.linalg.norm(twist[part]))
+                norm = norm3(twist[part])
                 if norm > limit:
                     twist[part] *= limit / norm
             self.twist = twist

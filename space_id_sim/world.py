@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from space_id_common.geometry import sphere_box_proximity
+from space_id_common.geometry import sphere_box_point, sphere_box_proximity
 from space_id_common.momentum import rigid_body_momentum, robot_momentum
 from space_id_common.robot import RobotModel
 from space_id_common.target import build_target_model
@@ -20,9 +20,6 @@ from space_id_sim.contact import ContactLaw
 # for that period (a body would need > 10 m/s to close it within 5 ms).
 BROADPHASE_MARGIN = 0.05
 INTEGRATORS = ('midpoint', 'rk4')
-_LEVI_CIVITA = np.zeros((3, 3, 3))
-_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
-_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
 
 
 _NO_POINTS = np.zeros((0, 3))
@@ -30,8 +27,10 @@ _NO_DEPTH = np.zeros(0)
 
 
 def _moment(points: np.ndarray, forces: np.ndarray) -> np.ndarray:
-    """Total moment about the origin of forces applied at points: sum of p x f."""
-    return np.einsum('ijk,nj,nk->i', _LEVI_CIVITA, points, forces)
+    """Total moment about the origin of forces applied at points: sum of p x f, the axial
+    vector of the antisymmetric part of sum f p^T (one product instead of k cross products)."""
+    m = points.T @ forces
+    return pin.unSkew(m.T - m)
 
 
 @dataclass(slots=True)
@@ -103,6 +102,7 @@ class World:
         self.target_model = build_target_model(target_inertia)
         self.target_data = self.target_model.createData()
         self.size = np.asarray(target_size, float)
+        self._size = tuple(self.size.tolist())
         self.law = law
         self.integrator = integrator
         # where within a physics step the returned contact sample was evaluated
@@ -156,97 +156,109 @@ class World:
         cached = self._selections.get(key)
         if cached is None:
             cached = self._selections[key] = self._grouping(indices)
-        self._groups, self._order, self._radius, self._tip, self._owner = cached
+        (self._groups, self._order, self._radius, self._tips, self._owner,
+         self._stacked) = cached
 
     def _grouping(self, indices: np.ndarray) -> tuple:
         spheres = self.robot.spheres
         order = indices[np.argsort(spheres.joint[indices], kind='stable')]
         joints, starts = np.unique(spheres.joint[order], return_index=True)
         bounds = list(starts) + [len(order)]
-        # sphere centres in homogeneous joint-frame coordinates, (k, 4), per joint
-        homogeneous = np.hstack([spheres.center, np.ones((len(spheres.radius), 1))])
-        groups = [(int(j), homogeneous[order[a:b]], slice(a, b))
+        # sphere centres in joint-frame coordinates, (k, 3), per joint
+        groups = [(int(j), spheres.center[order[a:b]])
                   for j, a, b in zip(joints, bounds[:-1], bounds[1:], strict=True)]
-        tip = np.flatnonzero(spheres.is_fingertip[order])
-        contiguous = len(tip) and tip[-1] - tip[0] + 1 == len(tip)
-        # a slice is cheaper than a mask in the per-step path
-        tips = slice(tip[0], tip[-1] + 1) if contiguous else tip
+        tips = np.flatnonzero(spheres.is_fingertip[order]).tolist()
         owner = np.repeat(np.arange(len(joints)), np.diff(bounds))
-        return groups, order, spheres.radius[order], tips, owner
+        # every centre in homogeneous coordinates of its joint, its group, its radius
+        stacked = (np.hstack([spheres.center[order], np.ones((len(order), 1))]), owner,
+                   spheres.radius[order])
+        # plain lists: the per-step narrow phase works on floats (see _contact)
+        return groups, order, spheres.radius[order].tolist(), tips, owner.tolist(), stacked
 
     def _broadphase(self) -> None:
         """Keep the fingertips and every sphere within the margin of the target."""
         self._select(self._all_spheres)
         pin.forwardKinematics(self.model, self.data, self.q)
-        distance = self._proximity(self.q_target).distance
+        distance = sphere_box_proximity(self._centers(self.q_target), self._stacked[2],
+                                        self.size).distance
         near = self._order[distance < BROADPHASE_MARGIN]
         keep = self.robot.spheres.is_fingertip.copy()
         keep[near] = True
         self._select(np.flatnonzero(keep))
 
-    def _proximity(self, q_target: np.ndarray):
-        """Proximity of the selected spheres to the target; needs forward kinematics first.
+    def _centers(self, q_target: np.ndarray) -> np.ndarray:
+        """Centres of the selected spheres in the target (box) frame; needs forward kinematics.
 
-        Works in the target (box) frame: each sphere-carrying joint's placement relative to
-        the target is computed once, and every sphere centre follows from it.
+        Each sphere-carrying joint's placement relative to the target is computed once (kept
+        for the contact's twists), and every sphere centre follows from it.
         """
         target = pin.XYZQUATToSE3(q_target)
         self._target = target
+        self._relative = [target.actInv(self.data.oMi[joint]) for joint, _ in self._groups]
         if len(self._groups) == 1:  # the usual case: only gripper spheres near the target
-            joint, local, _ = self._groups[0]
-            m = target.actInv(self.data.oMi[joint])
-            self._relative = [m]
-            centers = (local @ m.homogeneous[:3].T)
-        else:
-            relative = [target.actInv(self.data.oMi[joint]) for joint, _, _ in self._groups]
-            self._relative = relative
-            centers = np.concatenate([local @ m.homogeneous[:3].T for m, (_, local, _)
-                                      in zip(relative, self._groups, strict=True)])
-        return sphere_box_proximity(centers, self._radius, self.size)
+            m = self._relative[0]
+            return self._groups[0][1] @ m.rotation.T + m.translation
+        # several bodies (the broadphase): every centre by its joint's placement, in one go
+        local, owner, _ = self._stacked
+        placements = np.array([m.homogeneous[:3] for m in self._relative])
+        return np.einsum('nij,nj->ni', placements[owner], local)
 
     def _contact(self, q, v, q_target, v_target) -> ContactSample:
         """Contact forces at a state; leaves them in the external-force vectors for aba.
 
         Everything is computed in the target frame, about its origin: relative twist of each
-        robot body, contact-point velocities, forces, and the net wrench on each side.
+        robot body, contact-point velocities, forces, and the net wrench on each side. The
+        narrow phase runs on plain floats, sphere by sphere: on the few spheres near the
+        target a numpy call costs more than its arithmetic (6x faster measured, see
+        docs/benchmarks.md).
         """
         pin.forwardKinematics(self.model, self.data, q, v)
-        prox = self._proximity(q_target)
-        tip_distance = float(prox.distance[self._tip].min())
-        if prox.distance.min() >= 0.0:
-            for joint, _, _ in self._groups:
-                self._fext[joint] = self._zero
+        size = self._size
+        distances, hits = [], []
+        centers = self._centers(q_target).tolist()
+        for i, (center, radius) in enumerate(zip(centers, self._radius, strict=True)):
+            d, normal, point = sphere_box_point(center, radius, size)
+            distances.append(d)
+            if d < 0.0:
+                hits.append((i, -d, normal, point))
+        distance = np.array(distances)
+        tip_distance = min([distances[i] for i in self._tips])
+        for joint, _ in self._groups:
+            self._fext[joint] = self._zero
+        if not hits:
             self._fext_target[1] = self._zero
-            return ContactSample.none(tip_distance, prox.distance)
-        hit = prox.distance < 0.0
-        normal = prox.normal[hit]
-        point = prox.point[hit]
-        depth = -prox.distance[hit]
+            return ContactSample.none(tip_distance, distance)
         target_twist = pin.Motion(v_target)
-        single = len(self._groups) == 1
-        owner = None if single else self._owner[hit]
-        velocity = np.empty_like(point)
-        for k, (joint, _, _) in enumerate(self._groups):
-            # twist of the robot body relative to the target, in target coordinates
-            twist = self._relative[k].act(self.data.v[joint]) - target_twist
-            spin = pin.skew(twist.angular)
-            if single:
-                velocity = twist.linear + point @ spin.T
-            else:
-                mine = owner == k
-                velocity[mine] = twist.linear + point[mine] @ spin.T
-        force = self.law.forces(depth, velocity, normal)
-        if single:
-            wrench = pin.Force(force.sum(0), _moment(point, force))
-            self._fext[self._groups[0][0]] = self._relative[0].actInv(wrench)
-            self._fext_target[1] = -wrench
-        else:
-            for k, (joint, _, _) in enumerate(self._groups):
-                mine = owner == k
-                wrench = pin.Force(force[mine].sum(0), _moment(point[mine], force[mine]))
-                self._fext[joint] = self._relative[k].actInv(wrench)
-            self._fext_target[1] = pin.Force(-force.sum(0), -_moment(point, force))
-        return ContactSample(tip_distance, prox.distance, point, force, depth, self._target)
+        wrenches: dict[int, list[float]] = {}  # per group: [force, moment] in target axes
+        twists: dict[int, list[float]] = {}
+        rows = []
+        for i, depth, normal, (px, py, pz) in hits:
+            k = self._owner[i]
+            twist = twists.get(k)
+            if twist is None:  # the body's twist relative to the target, target coordinates
+                relative = self._relative[k].act(self.data.v[self._groups[k][0]])
+                twist = twists[k] = (relative - target_twist).vector.tolist()
+                wrenches[k] = [0.0] * 6
+            lx, ly, lz, wx, wy, wz = twist
+            velocity = (lx + wy * pz - wz * py, ly + wz * px - wx * pz, lz + wx * py - wy * px)
+            fx, fy, fz = self.law.force(depth, velocity, normal)
+            w = wrenches[k]
+            w[0] += fx
+            w[1] += fy
+            w[2] += fz
+            w[3] += py * fz - pz * fy
+            w[4] += pz * fx - px * fz
+            w[5] += px * fy - py * fx
+            rows.append((px, py, pz, fx, fy, fz, depth))
+        total = pin.Force.Zero()
+        for k, w in wrenches.items():
+            wrench = pin.Force(np.array(w))
+            total += wrench
+            self._fext[self._groups[k][0]] = self._relative[k].actInv(wrench)
+        self._fext_target[1] = -total
+        table = np.array(rows)
+        return ContactSample(tip_distance, distance, table[:, :3], table[:, 3:6], table[:, 6],
+                             self._target)
 
     # -------------------------------------------------------------- dynamics
     def _accelerations(self, q, v, q_target, v_target, tau):
