@@ -261,12 +261,16 @@ class World:
                              self._target)
 
     # -------------------------------------------------------------- dynamics
-    def _accelerations(self, q, v, q_target, v_target, tau):
+    def _accelerations(self, q, v, q_target, v_target, tau, keep: bool = True):
+        """Both bodies' accelerations with the contact at this state; `keep`: copies (aba
+        returns its data's buffer, which the next call overwrites)."""
         sample = self._contact(q, v, q_target, v_target)
         a = pin.aba(self.model, self.data, q, v, tau, self._fext)
         a_target = pin.aba(self.target_model, self.target_data, q_target, v_target,
                            self._zero_target_tau, self._fext_target)
-        return a.copy(), a_target.copy(), sample
+        if keep:
+            return a.copy(), a_target.copy(), sample
+        return a, a_target, sample
 
     def _advance(self, q, qt, dv, dvt, dt):
         """Both configurations moved by velocities dv, dvt over dt (on the Lie group)."""
@@ -286,7 +290,8 @@ class World:
                           self._fext_target)
             v2, vt2 = v + 0.5 * dt * a1, vt + 0.5 * dt * at1
             q2, qt2 = self._advance(q, qt, v, vt, 0.5 * dt)
-            a2, at2, sample = self._accelerations(q2, v2, qt2, vt2, tau)
+            # (used before the next aba: no copies)
+            a2, at2, sample = self._accelerations(q2, v2, qt2, vt2, tau, keep=False)
             self.q, self.q_target = self._advance(q, qt, v2, vt2, dt)
             self.v, self.v_target = v + dt * a2, vt + dt * at2
         else:
