@@ -10,6 +10,7 @@ Reading uses only attribute access, so it works on rclpy messages and on the mes
 rosbags deserialises from a bag alike.
 """
 
+import array
 import math
 
 import numpy as np
@@ -51,6 +52,19 @@ def _quat(q) -> np.ndarray:
     return np.array([q.x, q.y, q.z, q.w], float)
 
 
+def _doubles(values) -> array.array:
+    """A float64 sequence field in one go: rclpy's generated setter takes an array('d') as
+    it is, where a list is checked element by element (a message per sensor per step)."""
+    out = array.array('d')
+    out.frombytes(np.ascontiguousarray(values, dtype=float).tobytes())
+    return out
+
+
+def _covariance(sigma) -> np.ndarray:
+    """A 6 x 6 diagonal covariance as the float64 array a fixed-size field takes as it is."""
+    return np.diag(np.square(np.asarray(sigma, float))).ravel()
+
+
 def _finite(name: str, values: np.ndarray) -> np.ndarray:
     if not np.isfinite(values).all():
         raise MessageError('not_finite', f'{name} has NaN or infinite values')
@@ -79,10 +93,11 @@ def _array(name: str, values, size: int) -> np.ndarray:
 # ------------------------------------------------------------------ measurements
 def fill_joint_state(msg, ns: int, names, position, velocity, effort) -> None:
     set_stamp(msg.header, ns, '')
-    msg.name = list(names)
-    msg.position = [float(x) for x in position]
-    msg.velocity = [float(x) for x in velocity]
-    msg.effort = [float(x) for x in effort]
+    if msg.name != list(names):  # a preallocated message keeps its names
+        msg.name = list(names)
+    msg.position = _doubles(position)
+    msg.velocity = _doubles(velocity)
+    msg.effort = _doubles(effort)
 
 
 def tf_message(readings, message_class):
@@ -116,9 +131,9 @@ def fill_odometry(msg, ns: int, child: str, position, orientation, twist,
     _set_vec(msg.twist.twist.linear, twist[:3])
     _set_vec(msg.twist.twist.angular, twist[3:])
     if pose_sigma is not None:
-        msg.pose.covariance = np.diag(np.square(pose_sigma)).ravel().tolist()
+        msg.pose.covariance = _covariance(pose_sigma)
     if twist_sigma is not None:
-        msg.twist.covariance = np.diag(np.square(twist_sigma)).ravel().tolist()
+        msg.twist.covariance = _covariance(twist_sigma)
 
 
 def fill_wrench(msg, ns: int, frame: str, wrench) -> None:
