@@ -38,6 +38,9 @@ MEASUREMENTS: dict[str, list[str]] = {
                           '--json'],
     'calibration_realistic': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
                               'realistic', '--seeds', '10', '--json'],
+    'calibration_realistic_30': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
+                                 'realistic', '--seeds', '30', '--targets', 'target_a',
+                                 'target_c', '--json'],
     'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
     'excitation': [*SPACE_ID, 'experiment', 'excitation', '--seeds', '10', '--json'],
     'accuracy': [sys.executable, 'benchmarks/accuracy.py', '--json'],
@@ -204,14 +207,30 @@ def _summary_rows(r: dict):
                 yield t, source, s, c
 
 
-def _group_cells(c: dict) -> list[str]:
-    """Each group's RMS error over the seeds with the RMS bound, and their ratio."""
+def _group_cells(c: dict, intervals: dict | None = None) -> list[str]:
+    """Each group's RMS error over the seeds with the RMS bound, and their ratio (with its
+    90 % bootstrap interval over the seeds, when given)."""
     cells = []
     for key, unit in (('mass_rel', '%'), ('com_m', 'mm'), ('inertia_rel_fro', '%')):
         g = c['groups'][key]
         eff = '' if g['efficiency'] is None else f" → {g['efficiency']:.2f}"
+        interval = (intervals or {}).get(key)
+        if eff and interval is not None:
+            eff += f' [{interval[0]:.2f}–{interval[1]:.2f}]'
         cells.append(_with_bound(g['rms'], g['rms_bound'], unit) + eff)
     return cells
+
+
+def _intervals(r: dict, target: str, source: str) -> dict:
+    """The efficiency's bootstrap interval per group, from the report's runs (the same
+    computation as the experiment's summary)."""
+    from space_id_bringup.experiments.identification import efficiency_interval
+
+    runs = [c['sources'][source] for c in r['cases'] if c['target'] == target
+            and c['failed'] is None and c['sources'].get(source, {}).get('errors')]
+    return {key: efficiency_interval([x['errors'][key] for x in runs],
+                                     [x['bound'][key] for x in runs if x.get('bound')])
+            for key in ('mass_rel', 'com_m', 'inertia_rel_fro')}
 
 
 def _calibration_errors_table(name: str) -> str | None:
@@ -229,15 +248,26 @@ def _calibration_errors_table(name: str) -> str | None:
 def streams_table() -> str | None:
     """A, B, C with the sensors at their own rates: contact, and each group's RMS error
     against the RMS bound over the seeds (the efficiency; the target is <= 1.5)."""
-    r = load('calibration_realistic')
+    return _streams('calibration_realistic')
+
+
+def streams_more_seeds_table() -> str | None:
+    """The same on A and C with more seeds: the efficiency known more closely."""
+    return _streams('calibration_realistic_30')
+
+
+def _streams(name: str) -> str | None:
+    r = load(name)
     if r is None:
         return None
-    rows = [[t, source, s['runs'], s['impacts_max'], s['separations'], *_group_cells(c)]
+    rows = [[t, source, s['runs'], s['impacts_max'], s['separations'],
+             *_group_cells(c, _intervals(r, t, source))]
             for t, source, s, c in _summary_rows(r)]
     return _table(['target', 'rows', 'runs', 'impacts (max)', 'separations',
-                   'mass RMS [%] (bound) → efficiency', 'CoM RMS [mm] (bound) → efficiency',
-                   'inertia RMS [%] (bound) → efficiency'], rows,
-                  command_of('calibration_realistic'))
+                   'mass RMS [%] (bound) → efficiency [90 % interval]',
+                   'CoM RMS [mm] (bound) → efficiency [90 % interval]',
+                   'inertia RMS [%] (bound) → efficiency [90 % interval]'], rows,
+                  command_of(name))
 
 
 def envelope_table() -> str | None:
@@ -389,6 +419,7 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'calibration_harsh': lambda: _calibration_table('calibration_harsh'),
     'calibration_harsh_errors': lambda: _calibration_errors_table('calibration_harsh'),
     'streams': streams_table,
+    'streams_more_seeds': streams_more_seeds_table,
     'envelope': envelope_table,
     'excitation': excitation_table,
     'sensitivity': sensitivity_table,

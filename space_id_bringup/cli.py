@@ -184,12 +184,14 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         return ExitCode.OK
     if args.seeds < 1:
         raise CliError(f'--seeds: must be >= 1 (got {args.seeds})')
+    targets = tuple(args.targets) if args.targets else identification.TARGETS
     if args.name == 'excitation':
-        report = identification.run_excitation(args.seeds, args.duration, args.jobs)
+        report = identification.run_excitation(args.seeds, args.duration, args.jobs,
+                                               targets)
         print(json.dumps(report) if args.json else identification.format_excitation(report))
         return ExitCode.OK
     report = identification.run_calibration(out, args.seeds, args.duration, args.jobs,
-                                            noise=args.noise or 'nominal',
+                                            targets, noise=args.noise or 'nominal',
                                             sensors=args.sensors)
     print(json.dumps(report) if args.json else identification.format_calibration(report))
     return ExitCode.OK
@@ -256,6 +258,9 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument('--duration', type=float, help='simulated seconds per case')
     experiment.add_argument('--seeds', type=int, default=20,
                             help='calibration, excitation: seeds per target (default 20)')
+    experiment.add_argument('--targets', nargs='+', metavar='TARGET',
+                            choices=['target_a', 'target_b', 'target_c'],
+                            help='calibration, excitation: the targets (default all three)')
     experiment.add_argument('--n', type=int, default=30,
                             help='envelope: generated targets (default 30)')
     experiment.add_argument('--seed', type=int, default=1,

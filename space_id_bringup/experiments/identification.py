@@ -164,8 +164,30 @@ def run_targets(out: Path | None, duration: float | None = None, jobs: int | Non
     return {'rows': rows, 'cases': [_public(r) for r in results], 'plots': plots}
 
 
+# resamples of the seeds for the efficiency's interval (fixed: the same runs, the same
+# interval), and its coverage
+BOOTSTRAP_RESAMPLES = 4000
+BOOTSTRAP_COVERAGE = 0.9
+
+
+def efficiency_interval(errors, bounds) -> tuple[float, float] | None:
+    """The efficiency's (RMS error over RMS bound) 90 % bootstrap interval over the runs,
+    resampled in pairs: with ten seeds it is known to about +-30 %, which a comparison with
+    a target must allow for."""
+    errors, bounds = np.asarray(errors, float), np.asarray(bounds, float)
+    if len(errors) < 2 or len(bounds) != len(errors):
+        return None
+    rng = np.random.default_rng(0)
+    pick = rng.integers(0, len(errors), (BOOTSTRAP_RESAMPLES, len(errors)))
+    ratios = np.sqrt(np.mean(errors[pick]**2, axis=1) / np.mean(bounds[pick]**2, axis=1))
+    tail = 50.0 * (1.0 - BOOTSTRAP_COVERAGE)
+    low, high = np.percentile(ratios, [tail, 100.0 - tail])
+    return float(low), float(high)
+
+
 def _group_statistics(runs: list[dict]) -> dict:
-    """RMS error, RMS bound and their ratio (efficiency) per parameter group."""
+    """RMS error, RMS bound and their ratio (efficiency, with its bootstrap interval) per
+    parameter group."""
     out = {}
     for key in ERRORS:
         errors = np.array([r['errors'][key] for r in runs])
@@ -174,7 +196,8 @@ def _group_statistics(runs: list[dict]) -> dict:
         rms_bound = float(np.sqrt(np.mean(bounds**2))) if len(bounds) else None
         out[key] = {'rms': rms, 'mean': float(errors.mean()), 'max': float(errors.max()),
                     'rms_bound': rms_bound,
-                    'efficiency': rms / rms_bound if rms_bound else None}
+                    'efficiency': rms / rms_bound if rms_bound else None,
+                    'efficiency_interval': efficiency_interval(errors, bounds)}
     return out
 
 
