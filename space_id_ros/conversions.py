@@ -48,10 +48,6 @@ def _set_vec(target, values) -> None:
     target.x, target.y, target.z = (float(x) for x in values)
 
 
-def _quat(q) -> np.ndarray:
-    return np.array([q.x, q.y, q.z, q.w], float)
-
-
 def _doubles(values) -> array.array:
     """A float64 sequence field in one go: rclpy's generated setter takes an array('d') as
     it is, where a list is checked element by element (a message per sensor per step)."""
@@ -178,17 +174,21 @@ def _joint_arrays(msg, joint_names, fields) -> list[np.ndarray]:
 def _odometry(name: str, msg, child: str) -> tuple:
     _frame(f'{name} header', msg.header.frame_id, contract.WORLD_FRAME)
     _frame(f'{name} child', msg.child_frame_id, child)
-    position = _finite(f'{name} position', _vec(msg.pose.pose.position))
-    orientation = _unit(f'{name} orientation',
-                        _finite(f'{name} orientation', _quat(msg.pose.pose.orientation)))
-    twist = _finite(f'{name} twist', np.concatenate([_vec(msg.twist.twist.linear),
-                                                     _vec(msg.twist.twist.angular)]))
-    return position, orientation, twist
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+    # one array, one finiteness check (a message per sensor per step); the part that is
+    # not finite is named only when one is not
+    values = np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w, lin.x, lin.y, lin.z, ang.x, ang.y,
+                       ang.z])
+    if not np.isfinite(values).all():
+        for part, index in (('position', slice(0, 3)), ('orientation', slice(3, 7)),
+                            ('twist', slice(7, 13))):
+            _finite(f'{name} {part}', values[index])
+    return values[:3], _unit(f'{name} orientation', values[3:7]), values[7:]
 
 
 def _sigma(name: str, covariance) -> np.ndarray:
-    matrix = _array(name, covariance, 36).reshape(6, 6)
-    diagonal = np.diag(matrix)
+    diagonal = _array(name, covariance, 36)[::7]  # the diagonal of the row-major 6 x 6
     if (diagonal < 0).any():
         raise MessageError('covariance', f'{name} has a negative variance')
     return np.sqrt(diagonal)
