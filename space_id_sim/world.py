@@ -209,8 +209,7 @@ class World:
         Everything is computed in the target frame, about its origin: relative twist of each
         robot body, contact-point velocities, forces, and the net wrench on each side. The
         narrow phase runs on plain floats, sphere by sphere: on the few spheres near the
-        target a numpy call costs more than its arithmetic (6x faster measured, see
-        docs/benchmarks.md).
+        target a numpy call costs more than its arithmetic (measured in docs/benchmarks.md).
         """
         pin.forwardKinematics(self.model, self.data, q, v)
         size = self._size
