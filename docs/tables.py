@@ -419,6 +419,7 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'calibration_harsh': lambda: _calibration_table('calibration_harsh'),
     'calibration_harsh_errors': lambda: _calibration_errors_table('calibration_harsh'),
     'streams': streams_table,
+    'streams_more_seeds': streams_more_seeds_table,
     'envelope': envelope_table,
     'excitation': excitation_table,
     'sensitivity': sensitivity_table,
