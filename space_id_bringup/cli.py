@@ -5,6 +5,7 @@ import json
 import sys
 from pathlib import Path
 
+from space_id_bringup.experiments.identification import TARGETS
 from space_id_bringup.reports import efficiency, estimate_report, results_table
 from space_id_common.exit_codes import ExitCode, describe
 from space_id_common.paths import scenario_path
@@ -184,7 +185,7 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         return ExitCode.OK
     if args.seeds < 1:
         raise CliError(f'--seeds: must be >= 1 (got {args.seeds})')
-    targets = tuple(args.targets) if args.targets else identification.TARGETS
+    targets = tuple(args.targets) if args.targets else TARGETS
     if args.name == 'excitation':
         report = identification.run_excitation(args.seeds, args.duration, args.jobs,
                                                targets)
@@ -259,7 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument('--seeds', type=int, default=20,
                             help='calibration, excitation: seeds per target (default 20)')
     experiment.add_argument('--targets', nargs='+', metavar='TARGET',
-                            choices=['target_a', 'target_b', 'target_c'],
+                            choices=TARGETS,
                             help='calibration, excitation: the targets (default all three)')
     experiment.add_argument('--n', type=int, default=30,
                             help='envelope: generated targets (default 30)')
