@@ -9,10 +9,14 @@ rosbags, AnyReader and `ros2 bag info` refuse the folder. What remains:
   flushed message, then raises at the cut.
 - sqlite3: `<bag>/<bag>.db3` with every commit so far and its `topics` table, often a hot
   `-journal` that the next opener rolls back (the open transaction only); plain `sqlite3`
-  reads the `messages` table.
+  reads the `messages` table. A read-only open cannot roll a hot journal back ("attempt to
+  write a readonly database"), so then a copy of the two files is read, and the bag is
+  left as it was.
 """
 
+import shutil
 import sqlite3
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,16 +57,30 @@ def _mcap_rows(path: Path) -> list[RawRow]:
 def _sqlite_rows(path: Path) -> list[RawRow]:
     rows = []
     for file in storage_files(path, '.db3'):
-        connection = sqlite3.connect(f'file:{file}?mode=ro', uri=True)
-        try:
-            topics = {i: (name, kind) for i, name, kind in connection.execute(
-                'SELECT id, name, type FROM topics')}
-            for topic_id, stamp, data in connection.execute(
-                    'SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp'):
-                name, kind = topics[topic_id]
-                rows.append(RawRow(stamp, name, kind, bytes(data)))
-        finally:
-            connection.close()
+        journal = file.with_name(file.name + '-journal')
+        if not journal.is_file():
+            rows += _sqlite_file_rows(f'file:{file}?mode=ro')
+            continue
+        with tempfile.TemporaryDirectory() as tmp:  # the copy's opener rolls it back
+            copy = Path(tmp) / file.name
+            shutil.copyfile(file, copy)
+            shutil.copyfile(journal, copy.with_name(journal.name))
+            rows += _sqlite_file_rows(f'file:{copy}')
+    return rows
+
+
+def _sqlite_file_rows(uri: str) -> list[RawRow]:
+    rows = []
+    connection = sqlite3.connect(uri, uri=True)
+    try:
+        topics = {i: (name, kind) for i, name, kind in connection.execute(
+            'SELECT id, name, type FROM topics')}
+        for topic_id, stamp, data in connection.execute(
+                'SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp'):
+            name, kind = topics[topic_id]
+            rows.append(RawRow(stamp, name, kind, bytes(data)))
+    finally:
+        connection.close()
     return rows
 
 
