@@ -427,6 +427,9 @@ def format_calibration(report: dict) -> str:
                              f'{k} {100 * v:.0f} %' for k, v in c['within_3sigma'].items()))
             for key, g in c['groups'].items():
                 eff = '-' if g['efficiency'] is None else f"{g['efficiency']:.2f}"
+                interval = g.get('efficiency_interval')
+                if interval is not None:
+                    eff += f' [{interval[0]:.2f}-{interval[1]:.2f}]'
                 bound = '-' if g['rms_bound'] is None else f"{g['rms_bound']:.4g}"
                 lines.append(f"    {key:16s} rms {g['rms']:.4g}  bound {bound}  "
                              f"efficiency {eff}  max {g['max']:.4g}")
