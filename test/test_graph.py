@@ -191,12 +191,16 @@ def _sim_diagnostics(side: SideNode, store: list) -> None:
 def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path):
     """The sim node in `realtime` mode paces by the wall clock (the pacing itself, catch-up
     and holds included, is tested in-process with a fake clock in test_lockstep.py): here
-    only that simulated time follows wall time and the counters are reported, to the end of
-    the scenario. The target starts 2 m away without spin and the sensors are exact, so the
-    arm holds still and the run makes no contact whatever the load: the controller's
-    commands stay near zero however late they come (a tumbling face is followed by the
-    wrist, and a controller that falls behind wall time can wind it to its limit)."""
+    only that the node is wired to it, to the end of the scenario. What holds on a machine
+    of any speed or load: simulated time never runs ahead of the sim's wall clock, a sim
+    that fell behind it counted the polls that came late, /clock carries the simulated time
+    to the end. How close to 1 the rate comes is the machine's (measured by the realtime
+    benchmark, not asserted). The target starts 2 m away without spin and the sensors are
+    exact, so the arm holds still and the run makes no contact whatever the load: the
+    controller's commands stay near zero however late they come (a tumbling face is followed
+    by the wrist, and a controller that falls behind wall time can wind it to its limit)."""
     scenario = short_scenario(tmp_path, 5.0, noise='none')
+    last_step = 5.0 - 0.005 - 1e-6  # the /clock of the last step integrated (5 ms period)
     text = scenario.read_text().replace('gap: 0.05', 'gap: 2.0')
     scenario.write_text(text.replace('angular_velocity: [0.15, 0.04, 0.04]',
                                      'angular_velocity: [0.0, 0.0, 0.0]'))
@@ -222,17 +226,21 @@ def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path):
                                 'wait_for_all_readers': 1})
             graph.expected_exit.add('sim')
             assert graph.wait('sim', timeout=90) == 0, graph.tail('sim')
-        side.wait_for(lambda: bool(diagnostics) and diagnostics[-1][3]['state'] == 'done', 5)
+        side.wait_for(lambda: bool(diagnostics) and diagnostics[-1][3]['state'] == 'done'
+                      and bool(clocks) and clocks[-1][1] >= last_step, 30)
     finally:
         side.close()
     final = diagnostics[-1][3]
     assert final['ending'] == 'duration', final['ending_reason']
-    inside = [(w, t) for w, t in clocks if 1.0 <= t <= 4.0]
-    wall = inside[-1][0] - inside[0][0]
-    simulated = inside[-1][1] - inside[0][1]
-    assert abs(simulated / wall - 1.0) <= 0.25
-    assert 'deadline_misses' in final and 'overruns' in final
     assert final['mode'] == 'realtime'
+    # simulated time over the sim's own wall time since its first step: never ahead
+    rate = float(final['real_time_factor'])
+    assert 0.0 < rate <= 1.0 + 1e-6, rate
+    if rate < 0.9:  # behind: the sim saw polls come later than a period
+        assert int(final['overruns']) >= 1, final
+    assert 'deadline_misses' in final
+    stamps = [t for _, t in clocks]
+    assert stamps == sorted(stamps) and stamps[-1] >= last_step, stamps[-3:]
 
 
 def test_a_dead_controller_puts_the_sim_in_its_safe_state(tmp_path):

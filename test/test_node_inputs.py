@@ -63,6 +63,25 @@ def _wrong_joints(msgs):
     msgs[contract.JOINT_STATES].name = list(reversed(ROBOT.joint_names))
 
 
+def _accepted(values: dict) -> int:
+    return int(values.get('samples', values.get('measurements', 0)))
+
+
+def _until_taken(side, pubs, kinds, store, timeout: float = 60.0) -> int:
+    """Good measurements, one step at a time, until the node's diagnostics show it took one:
+    the publishers seeing the node's readers does not mean the readers see the publishers
+    yet (a volatile reader drops what came before its side of the match, however long that
+    takes on a busy machine). Returns the next step to send."""
+    deadline = time.monotonic() + timeout
+    step = 0
+    while time.monotonic() < deadline:
+        _send(pubs, kinds, step)
+        step += 1
+        if side.wait_for(lambda: bool(store) and _accepted(store[-1]) >= 1, 0.1):
+            return step
+    raise AssertionError(f'the node took none of {step} measurements in {timeout} s')
+
+
 @pytest.mark.parametrize('node', ['estimator', 'contact_controller'])
 def test_measurement_consumers_refuse_bad_input_and_keep_running(tmp_path, node):
     domain = random_domain()
@@ -79,8 +98,7 @@ def test_measurement_consumers_refuse_bad_input_and_keep_running(tmp_path, node)
             graph.start(node, params)
             assert side.wait_for(lambda: all(p.get_subscription_count() >= 1
                                              for p in pubs.values()), 30)
-            time.sleep(0.5)
-            step = 0
+            step = _until_taken(side, pubs, kinds, store)
             for corrupt in (None, _nan_joint, None, _bad_quaternion, None, _wrong_joints):
                 for _ in range(5):
                     _send(pubs, kinds, step, corrupt)
@@ -91,20 +109,18 @@ def test_measurement_consumers_refuse_bad_input_and_keep_running(tmp_path, node)
                 step += 1
                 _send(pubs, kinds, step)
             def settled():
-                last = store[-1] if store else {}
-                accepted = int(last.get('samples', last.get('measurements', 0)))
-                return (int(last.get('rejected_not_finite', 0)) == 5 and accepted >= 30
+                last = store[-1]
+                return (int(last.get('rejected_not_finite', 0)) == 5 and _accepted(last) >= 30
                         and int(last.get('rejected_duplicate', 0)) >= 1)
 
-            assert side.wait_for(settled, 30)
+            assert side.wait_for(settled, 60), store[-1]
             graph.check()  # still running
             last = store[-1]
     finally:
         side.close()
     assert int(last['rejected_quaternion']) == 5
     assert int(last['rejected_joint_names']) == 5
-    accepted = int(last.get('samples', last.get('measurements', 0)))
-    assert accepted >= 30  # the good ones, before and after
+    assert _accepted(last) >= 30  # the good ones, before and after
 
 
 def _stand_in_controller(name, store):
