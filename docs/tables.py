@@ -43,6 +43,7 @@ MEASUREMENTS: dict[str, list[str]] = {
                                  'target_c', '--json'],
     'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
     'excitation': [*SPACE_ID, 'experiment', 'excitation', '--seeds', '10', '--json'],
+    'navigation': [*SPACE_ID, 'experiment', 'navigation', '--json'],
     'accuracy': [sys.executable, 'benchmarks/accuracy.py', '--json'],
     'profile': [sys.executable, 'benchmarks/profile_loop.py', '--json'],
     'step_size': [sys.executable, 'benchmarks/step_size.py', '--json', '--plot',
@@ -408,6 +409,21 @@ def step_size_table() -> str | None:
     return f"{module.markdown(r)}\n\nMade by `{command_of('step_size')}`."
 
 
+def navigation_table() -> str | None:
+    """Per navigation noise channel, the spread of the estimates over the draws against
+    the reported sigma, and the mean z (a bias in reported sigmas)."""
+    r = load('navigation')
+    if r is None:
+        return None
+    rows = []
+    for channel, stats in r['channels'].items():
+        rows.append([channel.replace('_', ' '), 'spread / σ',
+                     *(f'{x:.2f}' for x in stats['spread_over_sigma'])])
+        rows.append(['', 'mean z', *(f'{x:+.2f}' for x in stats['mean_z'])])
+    header = ['navigation noise', '', *r['labels']]
+    return _table(header, rows, command_of('navigation'))
+
+
 TABLES: dict[str, Callable[[], str | None]] = {
     'contact': contact_table,
     'two_ball': two_ball_table,
@@ -423,6 +439,7 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'envelope': envelope_table,
     'excitation': excitation_table,
     'sensitivity': sensitivity_table,
+    'navigation': navigation_table,
     'accuracy': accuracy_table,
     'bench': bench_table,
     'step_size': step_size_table,

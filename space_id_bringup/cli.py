@@ -169,13 +169,22 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         report = stiffness.run_stiffness(out, duration=args.duration, progress=not args.json)
         print(json.dumps(report) if args.json else stiffness.format_table(report))
         return ExitCode.OK
+    if args.n is not None and args.n < (2 if args.name == 'navigation' else 1):
+        raise CliError(f'--n: must be >= {2 if args.name == "navigation" else 1} '
+                       f'(got {args.n})')
     if args.name == 'envelope':
         from space_id_bringup.experiments import envelope
 
-        if args.n < 1:
-            raise CliError(f'--n: must be >= 1 (got {args.n})')
-        report = envelope.run_envelope(out, args.n, args.seed, args.jobs, args.duration)
+        report = envelope.run_envelope(out, args.n or 30, args.seed, args.jobs, args.duration)
         print(json.dumps(report) if args.json else envelope.format_envelope(report))
+        return ExitCode.OK
+    if args.name == 'navigation':
+        from space_id_bringup.experiments import navigation
+
+        report = navigation.run_navigation(
+            args.targets[0] if args.targets else 'target_a', args.seed, args.n or 16,
+            args.duration, args.sensors or 'realistic', progress=not args.json)
+        print(json.dumps(report) if args.json else navigation.format_navigation(report))
         return ExitCode.OK
     from space_id_bringup.experiments import identification
 
@@ -253,7 +262,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     experiment = sub.add_parser('experiment', help='reproduce a paper experiment')
     experiment.add_argument('name', choices=['two-ball', 'stiffness', 'targets',
-                                             'calibration', 'envelope', 'excitation'])
+                                             'calibration', 'envelope', 'excitation',
+                                             'navigation'])
     experiment.add_argument('--out', help='folder for plots (PNG)')
     experiment.add_argument('--json', action='store_true', help='print one JSON object')
     experiment.add_argument('--duration', type=float, help='simulated seconds per case')
@@ -261,17 +271,21 @@ def build_parser() -> argparse.ArgumentParser:
                             help='calibration, excitation: seeds per target (default 20)')
     experiment.add_argument('--targets', nargs='+', metavar='TARGET',
                             choices=TARGETS,
-                            help='calibration, excitation: the targets (default all three)')
-    experiment.add_argument('--n', type=int, default=30,
-                            help='envelope: generated targets (default 30)')
+                            help='calibration, excitation: the targets (default all three); '
+                            'navigation: the first one (default target_a)')
+    experiment.add_argument('--n', type=int,
+                            help='envelope: generated targets (default 30); navigation: '
+                            'noise draws per channel (default 16)')
     experiment.add_argument('--seed', type=int, default=1,
-                            help='envelope: seed of the target generator (default 1)')
+                            help='envelope: seed of the target generator; navigation: seed '
+                            'of the recorded run (default 1)')
     experiment.add_argument('--jobs', type=int, help='worker processes (default: CPU count)')
     experiment.add_argument('--noise', choices=['none', 'nominal', 'harsh'],
                             help='calibration: the noise preset (default nominal)')
     experiment.add_argument('--sensors', choices=sorted(SENSOR_PRESETS),
-                            help="calibration: a set of sensor streams instead of the "
-                            "scenarios' (realistic: navigation at 10 Hz, 100 ms late)")
+                            help="calibration, navigation: a set of sensor streams instead "
+                            "of the scenarios' (realistic: navigation at 10 Hz, 100 ms "
+                            'late; navigation defaults to it)')
     experiment.add_argument('--rows', choices=['all', 'contact_only'], default='all',
                             help='targets: row selection of the estimator')
     experiment.set_defaults(func=_cmd_experiment)

@@ -11,7 +11,7 @@ from space_id_common.measurements import Measurement
 from space_id_common.noise import NoisePreset
 
 
-def _perturb_attitude(quaternion_xyzw: np.ndarray, rotation_noise: np.ndarray) -> np.ndarray:
+def perturb_attitude(quaternion_xyzw: np.ndarray, rotation_noise: np.ndarray) -> np.ndarray:
     """Rotate a unit quaternion by a small rotation vector given in the body frame."""
     if not rotation_noise.any():
         return quaternion_xyzw.copy()
@@ -87,11 +87,11 @@ class SensorModel:
             joint_velocity=v[arm_v_index] + velocity,
             joint_effort=effort,
             base_position=q[:3] + base_p,
-            base_orientation=_perturb_attitude(q[3:7], base_r),
+            base_orientation=perturb_attitude(q[3:7], base_r),
             base_twist=v[:6] + base_v,
             base_wrench=wrench,
             target_position=q_target[:3] + target_p,
-            target_orientation=_perturb_attitude(q_target[3:7], target_r),
+            target_orientation=perturb_attitude(q_target[3:7], target_r),
             target_twist=v_target + target_v,
             target_pose_sigma=self.target_pose_sigma,
             target_twist_sigma=self.target_twist_sigma,

@@ -25,7 +25,7 @@ from space_id_estimator.estimator import (
 )
 from space_id_estimator.passes import TwoPassEstimator
 from space_id_estimator.regressor import dual_actions, momentum_regressors
-from space_id_sim.sensors import _perturb_attitude
+from space_id_sim.sensors import perturb_attitude
 
 WRENCH = (NOMINAL.base_force, NOMINAL.base_torque)
 SOURCES = ('base_wrench', 'joint_effort')
@@ -124,7 +124,7 @@ def _noisy(samples, preset, seed, wrench=True):
         e = rng.standard_normal(18)
         out.append((replace(
             m, target_position=m.target_position + pose[:3] * e[:3],
-            target_orientation=_perturb_attitude(m.target_orientation, pose[3:] * e[3:6]),
+            target_orientation=perturb_attitude(m.target_orientation, pose[3:] * e[3:6]),
             target_twist=m.target_twist + twist * e[6:12],
             base_wrench=m.base_wrench + (wrench_sigma * e[12:] if wrench else 0.0),
             target_pose_sigma=pose, target_twist_sigma=twist), in_contact))
