@@ -29,29 +29,27 @@ CHANNELS = {'all': slice(0, 12), 'position': slice(0, 3), 'attitude': slice(3, 6
 
 
 class _Recorder:
-    """An estimator's stand-in in the closed loop: keeps every reading it is fed (merge
-    order) and passes it on."""
+    """In the closed loop's estimator (or bound) place: keeps every reading it is fed, in
+    merge order, and passes it on to `inner` if there is one."""
 
-    def __init__(self, inner) -> None:
+    def __init__(self, inner=None) -> None:
         self.inner, self.readings = inner, []
 
     def ingest_reading(self, reading, in_contact: bool = True) -> None:
         self.readings.append((reading, in_contact))
-        self.inner.ingest_reading(reading, in_contact)
+        if self.inner is not None:
+            self.inner.ingest_reading(reading, in_contact)
 
     def solve(self):
         return self.inner.solve()
 
-    def bounds(self) -> dict:
-        return self.inner.bounds()
-
 
 def record(target: str, seed: int, duration: float | None, sensors: str | None) -> dict:
-    """One closed-loop run: its noisy and noise-free readings, in the order the estimator
-    took them, and the scenario."""
+    """One closed-loop run (its estimator fed the noisy readings, so that a release on
+    identification falls where it would): the noise-free readings in the order the
+    estimator took them, with what a replay needs."""
     from space_id_bringup.closed_loop import run_closed_loop
     from space_id_common.robot import load_robot_model
-    from space_id_estimator.bound import InformationBound
     from space_id_estimator.estimator import MomentumEstimator, estimator_config
 
     scenario = with_overrides(load_scenario(scenario_path(target)), noise='nominal',
@@ -60,12 +58,12 @@ def record(target: str, seed: int, duration: float | None, sensors: str | None) 
     robot, truth = load_robot_model(), TargetTruth.of(scenario.target)
     config = estimator_config(scenario)
     noisy = _Recorder(MomentumEstimator(robot, config))
-    clean = _Recorder(InformationBound(robot, config, truth.theta))
+    clean = _Recorder()  # in the bound's place: the loop hands it the noise-free readings
     result = run_closed_loop(scenario, robot, estimator=noisy, bound=clean, progress=False)
     pairs = list(zip(noisy.readings, clean.readings, strict=True))
     if any((a.sensor, a.stamp) != (b.sensor, b.stamp) for (a, _), (b, _) in pairs):
         raise RuntimeError('the noisy and noise-free streams were merged differently')
-    return {'scenario': scenario, 'robot': robot, 'truth': truth, 'config': config,
+    return {'robot': robot, 'truth': truth, 'config': config,
             'clean': [(b, flag) for _, (b, flag) in pairs], 'ending': result.ending}
 
 
