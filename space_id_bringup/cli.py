@@ -169,9 +169,9 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         report = stiffness.run_stiffness(out, duration=args.duration, progress=not args.json)
         print(json.dumps(report) if args.json else stiffness.format_table(report))
         return ExitCode.OK
-    if args.n is not None and args.n < (2 if args.name == 'navigation' else 1):
-        raise CliError(f'--n: must be >= {2 if args.name == "navigation" else 1} '
-                       f'(got {args.n})')
+    least = 2 if args.name == 'navigation' else 1  # a spread takes two draws
+    if args.n is not None and args.n < least:
+        raise CliError(f'--n: must be >= {least} (got {args.n})')
     if args.name == 'envelope':
         from space_id_bringup.experiments import envelope
 
