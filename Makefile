@@ -23,6 +23,8 @@ $(STAMP): $(VENV_INPUTS)
 	# Editable install of this package; PIP_CONSTRAINT also pins the isolated build env
 	# (setuptools, wheel). Console scripts land in $(VENV)/bin.
 	PIP_CONSTRAINT=$(CURDIR)/constraints.txt $(PY) -m pip install --no-deps -e .
+	# compile the contact narrow phase once into numba's cache (else the first sim does)
+	$(PY) -c 'import space_id_sim.narrow_phase'
 	touch $@
 
 # The inner loop: ruff and the unit tests (no DDS processes, no long runs), under a minute.

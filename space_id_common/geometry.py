@@ -1,6 +1,5 @@
 """Signed distance between spheres and a box, vectorised: the one contact geometry we need."""
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,30 +54,3 @@ def sphere_box_proximity(
     center_distance[inside] = -depth[rows, face]
     return SphereBoxProximity(center_distance - radii, normal, point)
 
-
-def sphere_box_point(
-    center: tuple[float, float, float], radius: float, size: tuple[float, float, float]
-) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
-    """`sphere_box_proximity` of one sphere in plain floats: (distance, normal, point).
-
-    The simulator asks it of a few spheres every physics step, where a numpy call costs
-    more than its arithmetic; `test_geometry` holds it equal to the vectorised form.
-    """
-    x, y, z = center
-    sx, sy, sz = size
-    px = 0.0 if x < 0.0 else (sx if x > sx else x)
-    py = 0.0 if y < 0.0 else (sy if y > sy else y)
-    pz = 0.0 if z < 0.0 else (sz if z > sz else z)
-    ox, oy, oz = x - px, y - py, z - pz
-    gap = math.sqrt(ox * ox + oy * oy + oz * oz)
-    if gap > INSIDE:
-        return gap - radius, (ox / gap, oy / gap, oz / gap), (px, py, pz)
-    # inside (deep penetration): out through the nearest face
-    depths = (x, y, z, sx - x, sy - y, sz - z)  # to faces -x, -y, -z, +x, +y, +z
-    face = min(range(6), key=depths.__getitem__)
-    axis = face % 3
-    normal = [0.0, 0.0, 0.0]
-    point = [x, y, z]
-    normal[axis] = -1.0 if face < 3 else 1.0
-    point[axis] = 0.0 if face < 3 else size[axis]
-    return -depths[face] - radius, tuple(normal), tuple(point)

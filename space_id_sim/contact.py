@@ -1,6 +1,5 @@
 """Hunt-Crossley normal force and regularised Coulomb friction (DESIGN.md, paper Sec. 2.2)."""
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,18 +31,3 @@ class ContactLaw:
         friction = (self.friction * fn / np.maximum(speed, self.slip_speed))[:, None]
         return normal * fn[:, None] - slip * friction
 
-    def force(self, depth: float, velocity: tuple[float, float, float],
-              normal: tuple[float, float, float]) -> tuple[float, float, float]:
-        """`forces` at one point in plain floats: the simulator's per-step form, where a
-        numpy call on a few points costs more than its arithmetic (`test_contact` holds the
-        two equal)."""
-        vx, vy, vz = velocity
-        nx, ny, nz = normal
-        approach = vx * nx + vy * ny + vz * nz
-        fn = depth ** self.exponent * (self.stiffness - self.damping * approach)
-        if fn <= 0.0:
-            return 0.0, 0.0, 0.0
-        ux, uy, uz = vx - approach * nx, vy - approach * ny, vz - approach * nz
-        speed = math.sqrt(ux * ux + uy * uy + uz * uz)
-        friction = self.friction * fn / (speed if speed > self.slip_speed else self.slip_speed)
-        return nx * fn - ux * friction, ny * fn - uy * friction, nz * fn - uz * friction

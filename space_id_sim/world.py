@@ -10,11 +10,11 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from space_id_common.geometry import sphere_box_point, sphere_box_proximity
 from space_id_common.momentum import rigid_body_momentum, robot_momentum
 from space_id_common.robot import RobotModel
 from space_id_common.target import build_target_model
 from space_id_sim.contact import ContactLaw
+from space_id_sim.narrow_phase import ROW, evaluate, law_constants
 
 # Link spheres farther than this from the target at the start of a control period are skipped
 # for that period (a body would need > 10 m/s to close it within 5 ms).
@@ -101,9 +101,9 @@ class World:
         self.target_inertia = target_inertia
         self.target_model = build_target_model(target_inertia)
         self.target_data = self.target_model.createData()
-        self.size = np.asarray(target_size, float)
-        self._size = tuple(self.size.tolist())
+        self.size = np.array(target_size, float)
         self.law = law
+        self._law = law_constants(law)
         self.integrator = integrator
         # where within a physics step the returned contact sample was evaluated
         self.sample_offset = 0.5 if integrator == 'midpoint' else 0.0
@@ -115,6 +115,7 @@ class World:
         spheres = robot.spheres
         self._zero = pin.Force.Zero()
         self._zero_target_tau = np.zeros(6)
+        self._at_rest = np.zeros(6)  # a twist
         self._fext = pin.StdVec_Force()
         for _ in range(self.model.njoints):
             self._fext.append(pin.Force.Zero())
@@ -156,108 +157,77 @@ class World:
         cached = self._selections.get(key)
         if cached is None:
             cached = self._selections[key] = self._grouping(indices)
-        (self._groups, self._order, self._radius, self._tips, self._owner,
-         self._stacked) = cached
+        self._joints, self._order, self._kernel = cached
 
     def _grouping(self, indices: np.ndarray) -> tuple:
         spheres = self.robot.spheres
         order = indices[np.argsort(spheres.joint[indices], kind='stable')]
         joints, starts = np.unique(spheres.joint[order], return_index=True)
         bounds = list(starts) + [len(order)]
-        # sphere centres in joint-frame coordinates, (k, 3), per joint
-        groups = [(int(j), spheres.center[order[a:b]])
-                  for j, a, b in zip(joints, bounds[:-1], bounds[1:], strict=True)]
-        tips = np.flatnonzero(spheres.is_fingertip[order]).tolist()
         owner = np.repeat(np.arange(len(joints)), np.diff(bounds))
-        # every centre in homogeneous coordinates of its joint, its group, its radius
-        stacked = (np.hstack([spheres.center[order], np.ones((len(order), 1))]), owner,
-                   spheres.radius[order])
-        # plain lists: the per-step narrow phase works on floats (see _contact)
-        return groups, order, spheres.radius[order].tolist(), tips, owner.tolist(), stacked
+        # the narrow phase's inputs and the buffers it writes (narrow_phase.evaluate)
+        n, g = len(order), len(joints)
+        kernel = (np.ascontiguousarray(spheres.center[order]), spheres.radius[order].copy(),
+                  owner.astype(np.int64), spheres.is_fingertip[order].copy(),
+                  np.zeros((g, 4, 4)), np.zeros((g, 6)), np.zeros(n), np.zeros((n, ROW)),
+                  np.zeros((g, 6)))
+        return joints.tolist(), order, kernel
 
     def _broadphase(self) -> None:
-        """Keep the fingertips and every sphere within the margin of the target."""
+        """Keep the fingertips and every sphere within the margin of the target (the
+        narrow phase's distances of every sphere, at rest: only the distances are read)."""
         self._select(self._all_spheres)
         pin.forwardKinematics(self.model, self.data, self.q)
-        distance = sphere_box_proximity(self._centers(self.q_target), self._stacked[2],
-                                        self.size).distance
-        near = self._order[distance < BROADPHASE_MARGIN]
+        local, radius, owner, tips, placements, twists, distances, rows, wrenches = \
+            self._kernel
+        self._place(self.q_target, placements)
+        twists[:] = 0.0
+        evaluate(placements, twists, self._at_rest, local, radius, owner, tips,
+                 self.size, self._law, distances, rows, wrenches)
+        near = self._order[distances < BROADPHASE_MARGIN]
         keep = self.robot.spheres.is_fingertip.copy()
         keep[near] = True
         self._select(np.flatnonzero(keep))
 
-    def _centers(self, q_target: np.ndarray) -> np.ndarray:
-        """Centres of the selected spheres in the target (box) frame; needs forward kinematics.
-
-        Each sphere-carrying joint's placement relative to the target is computed once (kept
-        for the contact's twists), and every sphere centre follows from it.
-        """
+    def _place(self, q_target: np.ndarray, placements: np.ndarray) -> pin.SE3:
+        """Each selected joint's placement in the target frame into `placements` (needs
+        forward kinematics); returns the target's placement."""
         target = pin.XYZQUATToSE3(q_target)
-        self._target = target
-        self._relative = [target.actInv(self.data.oMi[joint]) for joint, _ in self._groups]
-        if len(self._groups) == 1:  # the usual case: only gripper spheres near the target
-            m = self._relative[0]
-            return self._groups[0][1] @ m.rotation.T + m.translation
-        # several bodies (the broadphase): every centre by its joint's placement, in one go
-        local, owner, _ = self._stacked
-        placements = np.array([m.homogeneous[:3] for m in self._relative])
-        return np.einsum('nij,nj->ni', placements[owner], local)
+        oMi = self.data.oMi
+        for k, joint in enumerate(self._joints):
+            placements[k] = target.actInv(oMi[joint]).homogeneous
+        return target
 
     def _contact(self, q, v, q_target, v_target) -> ContactSample:
         """Contact forces at a state; leaves them in the external-force vectors for aba.
 
         Everything is computed in the target frame, about its origin: relative twist of each
         robot body, contact-point velocities, forces, and the net wrench on each side. The
-        narrow phase runs on plain floats, sphere by sphere: on the few spheres near the
-        target a numpy call costs more than its arithmetic (measured in docs/benchmarks.md).
+        bodies' placements and twists come from pinocchio, the rest from the compiled narrow
+        phase (narrow_phase.py; its cost measured in docs/benchmarks.md).
         """
         pin.forwardKinematics(self.model, self.data, q, v)
-        size = self._size
-        distances, hits = [], []
-        centers = self._centers(q_target).tolist()
-        for i, (center, radius) in enumerate(zip(centers, self._radius, strict=True)):
-            d, normal, point = sphere_box_point(center, radius, size)
-            distances.append(d)
-            if d < 0.0:
-                hits.append((i, -d, normal, point))
-        distance = np.array(distances)
-        tip_distance = min([distances[i] for i in self._tips])
-        for joint, _ in self._groups:
-            self._fext[joint] = self._zero
+        local, radius, owner, tips, placements, twists, distances, rows, wrenches = \
+            self._kernel
+        target = self._place(q_target, placements)
+        body_v = self.data.v
+        for k, joint in enumerate(self._joints):
+            twists[k] = body_v[joint].vector
+        hits, tip_distance, robot = evaluate(placements, twists, v_target, local, radius, owner,
+                                             tips, self.size, self._law, distances, rows,
+                                             wrenches)
+        distance = distances.copy()
         if not hits:
+            for joint in self._joints:
+                self._fext[joint] = self._zero
             self._fext_target[1] = self._zero
             return ContactSample.none(tip_distance, distance)
-        target_twist = pin.Motion(v_target)
-        wrenches: dict[int, list[float]] = {}  # per group: [force, moment] in target axes
-        twists: dict[int, list[float]] = {}
-        rows = []
-        for i, depth, normal, (px, py, pz) in hits:
-            k = self._owner[i]
-            twist = twists.get(k)
-            if twist is None:  # the body's twist relative to the target, target coordinates
-                relative = self._relative[k].act(self.data.v[self._groups[k][0]])
-                twist = twists[k] = (relative - target_twist).vector.tolist()
-                wrenches[k] = [0.0] * 6
-            lx, ly, lz, wx, wy, wz = twist
-            velocity = (lx + wy * pz - wz * py, ly + wz * px - wx * pz, lz + wx * py - wy * px)
-            fx, fy, fz = self.law.force(depth, velocity, normal)
-            w = wrenches[k]
-            w[0] += fx
-            w[1] += fy
-            w[2] += fz
-            w[3] += py * fz - pz * fy
-            w[4] += pz * fx - px * fz
-            w[5] += px * fy - py * fx
-            rows.append((px, py, pz, fx, fy, fz, depth))
-        total = pin.Force.Zero()
-        for k, w in wrenches.items():
-            wrench = pin.Force(np.array(w))
-            total += wrench
-            self._fext[self._groups[k][0]] = self._relative[k].actInv(wrench)
-        self._fext_target[1] = -total
-        table = np.array(rows)
+        for k, joint in enumerate(self._joints):
+            self._fext[joint] = pin.Force(wrenches[k])
+        self._fext_target[1] = pin.Force(-robot)
+        table = rows[:hits].copy()
         return ContactSample(tip_distance, distance, table[:, :3], table[:, 3:6], table[:, 6],
-                             self._target)
+                             target)
 
     # -------------------------------------------------------------- dynamics
     def _accelerations(self, q, v, q_target, v_target, tau, keep: bool = True):

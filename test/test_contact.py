@@ -4,7 +4,7 @@ Checked: no force without penetration whatever the velocity; F_n = K d^n (1 + (D
 approaching and receding, never negative (a fast separation gives no pull); friction opposes
 the tangential slip with magnitude mu F_n above the slip speed and proportional to the slip
 below it, never above mu F_n; the normal part of `forces()` lies along the normal; rows of a
-batch are independent; the one-point form of the simulator gives the same.
+batch are independent (the simulator's compiled form: test_narrow_phase).
 """
 
 import numpy as np
@@ -152,19 +152,3 @@ def test_the_default_material_is_the_scenario_default():
     assert law.normal_force(np.array([1e-3]), np.zeros(1))[0] == pytest.approx(
         1e6 * 1e-3**1.5, rel=1e-12)
 
-
-def test_the_one_point_form_gives_what_the_vectorised_form_gives():
-    """The simulator's per-step form (plain floats) against `forces`: approaching, receding
-    fast enough to clip the normal force to zero, slipping above and below the slip speed."""
-    rng = np.random.default_rng(5)
-    n = 400
-    depth = rng.uniform(1e-6, 5e-3, n)
-    normal = rng.normal(size=(n, 3))
-    normal /= np.linalg.norm(normal, axis=1)[:, None]
-    scale = rng.choice([1e-4, 1e-3, 1e-2, 1.0, 1e3], n)[:, None]
-    velocity = rng.normal(size=(n, 3)) * scale
-    batch = LAW.forces(depth, velocity, normal)
-    assert np.sum(np.all(batch == 0.0, axis=1)) > 10, 'some rows separate fast (no force)'
-    for i in range(n):
-        one = LAW.force(float(depth[i]), tuple(velocity[i]), tuple(normal[i]))
-        np.testing.assert_allclose(one, batch[i], rtol=1e-12, atol=1e-12 * np.abs(batch[i]).max())

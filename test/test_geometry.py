@@ -4,13 +4,13 @@ Checked with hand-computed values: spheres outside the box in the face, edge and
 regions are at centre-to-surface distance minus radius, the normal is the unit vector from the
 witness point to the centre and the witness point lies on the surface; a touching sphere is at
 distance 0; a centre inside the box is pushed out through the nearest face; many spheres at
-once give what each gives alone, and the one-sphere form of the simulator the same.
+once give what each gives alone (the simulator's compiled form: test_narrow_phase).
 """
 
 import numpy as np
 import pytest
 
-from space_id_common.geometry import sphere_box_point, sphere_box_proximity
+from space_id_common.geometry import sphere_box_proximity
 
 SIZE = np.array([2.0, 3.0, 4.0])
 
@@ -112,19 +112,3 @@ def test_many_spheres_at_once_give_what_each_gives_alone():
     gap = np.linalg.norm(np.maximum(0.0, np.maximum(-outside, outside - SIZE)), axis=1)
     np.testing.assert_allclose(batch.distance[~inside], gap - radii[~inside], atol=1e-12)
 
-
-def test_the_one_sphere_form_gives_what_the_vectorised_form_gives():
-    """The simulator's per-step form (plain floats) against the vectorised one, inside and
-    outside, with centres on the faces' planes and on the surface."""
-    rng = np.random.default_rng(11)
-    centers = rng.uniform(-0.5, 1.5, (300, 3)) * SIZE
-    centers[:20] = np.round(centers[:20] / SIZE) * SIZE  # on the faces' planes
-    centers[20:25] = [[0.0, 1.0, 1.0], [2.0, 3.0, 4.0], [1.0, 1.5, 2.0], [0.5, 0.5, 0.5],
-                      [2.0, 1.5, 2.0]]
-    radii = rng.uniform(0.01, 0.5, 300)
-    batch = sphere_box_proximity(centers, radii, SIZE)
-    for i in range(len(centers)):
-        d, normal, point = sphere_box_point(tuple(centers[i]), float(radii[i]), tuple(SIZE))
-        assert d == pytest.approx(batch.distance[i], abs=1e-14)
-        np.testing.assert_allclose(normal, batch.normal[i], rtol=0, atol=1e-14)
-        np.testing.assert_allclose(point, batch.point[i], rtol=0, atol=1e-14)

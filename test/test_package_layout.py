@@ -29,7 +29,8 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'pyth
                'matplotlib': 'python3-matplotlib', 'pinocchio': 'pinocchio',
                'rosbags': 'python3-rosbags-pip', 'pytest': 'python3-pytest',
                'xdist': 'python3-pytest-xdist', 'hypothesis': 'python3-hypothesis',
-               'mcap': 'python3-mcap-pip', 'mcap_ros2': 'python3-mcap-ros2-support-pip'}
+               'mcap': 'python3-mcap-pip', 'mcap_ros2': 'python3-mcap-ros2-support-pip',
+               'numba': 'python3-numba'}
 ROS_PACKAGES = {'rclpy', 'rcl_interfaces', 'ament_index_python', 'launch', 'launch_ros',
                 'builtin_interfaces', 'std_msgs', 'std_srvs', 'sensor_msgs', 'geometry_msgs',
                 'nav_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'visualization_msgs',
