@@ -266,16 +266,20 @@ class Simulator:
     def _check(self, samples, t0: float) -> None:
         """Stop at a non-finite state or a penetration deeper than `max_penetration`."""
         w = self.world
-        bad = []
-        for body, values in (('robot configuration', w.q), ('robot velocity', w.v),
-                             ('target configuration', w.q_target),
-                             ('target velocity', w.v_target)):
-            index = np.flatnonzero(~np.isfinite(values))
-            if index.size:
-                bad.append(f'{body} (component {int(index[0])} = {values[index[0]]})')
-        if bad:
+        states = (('robot configuration', w.q), ('robot velocity', w.v),
+                  ('target configuration', w.q_target), ('target velocity', w.v_target))
+        if not all(np.isfinite(values).all() for _, values in states):  # name what is not
+            bad = []
+            for body, values in states:
+                index = np.flatnonzero(~np.isfinite(values))
+                if index.size:
+                    bad.append(f'{body} (component {int(index[0])} = {values[index[0]]})')
             raise DivergenceError(f'step {self.step_index} (t = {t0:.4f} s): non-finite '
                                   + ', '.join(bad))
+        deepest = max((-sample.min_distance for sample in samples if sample.distances.size),
+                      default=-np.inf)
+        if deepest <= self.max_penetration:
+            return
         for i, sample in enumerate(samples):
             if sample.distances.size and -sample.distances.min() > self.max_penetration:
                 k = int(np.argmin(sample.distances))
