@@ -1,6 +1,7 @@
 """Estimator core: accuracy, consistency, honest uncertainty, constant memory."""
 
 import os
+from collections import deque
 from dataclasses import replace
 
 import numpy as np
@@ -70,27 +71,28 @@ def test_projection_returns_a_physical_body_and_keeps_physical_ones():
 
 @pytest.mark.slow
 @pytest.mark.parametrize('name', ['paper_cube', 'target_b', 'target_c'])
-@pytest.mark.parametrize('rows', ['all', 'contact_only'])
-def test_noise_free_estimate_meets_the_bounds(repo_root, name, rows):
-    """Exact without noise: each row source alone and both fused, every estimate physical."""
+def test_noise_free_estimate_meets_the_bounds(repo_root, name):
+    """Exact without noise: each row source alone and both fused, with every row and with
+    the contact rows only (all fed the same run: the rows an estimator keeps do not change
+    the loop, these scenarios release on no accuracy), every estimate physical."""
     scenario = replace(load_scenario(repo_root / f'config/scenarios/{name}.yaml'),
                        noise='none')
-    scenario = replace(scenario, estimator=replace(scenario.estimator, rows=rows))
+    assert scenario.estimator.accuracy is None
     robot = load_robot_model()
-    members = {name: MomentumEstimator(robot, estimator_config(replace(
-        scenario, estimator=replace(scenario.estimator, sources=sources))))
-        for name, sources in SOURCE_SETS.items()}
+    members = {(source, rows): MomentumEstimator(robot, estimator_config(replace(
+        scenario, estimator=replace(scenario.estimator, sources=sources, rows=rows))))
+        for rows in ('all', 'contact_only') for source, sources in SOURCE_SETS.items()}
     fanout = Fanout(members)
     result = run_closed_loop(scenario, robot, estimator=fanout, progress=False)
     truth = result.truth
-    for source, estimator in members.items():
+    for member, estimator in members.items():
         estimate = estimator.solve()
         errors = estimate_report(estimate, truth)['errors']
-        assert errors['mass_rel'] <= 5e-4, source
-        assert errors['com_m'] <= 5e-4, source
-        assert errors['inertia_rel_fro'] <= 2e-3, source
-        assert estimate.physical and estimate.converged, source
-        assert fanout.all_physical[source], source
+        assert errors['mass_rel'] <= 5e-4, member
+        assert errors['com_m'] <= 5e-4, member
+        assert errors['inertia_rel_fro'] <= 2e-3, member
+        assert estimate.physical and estimate.converged, member
+        assert fanout.all_physical[member], member
 
 
 # -------------------------------------------------------------- open-loop noise studies
@@ -217,15 +219,34 @@ def _rss_bytes() -> int:
         return int(f.read().split()[1]) * os.sysconf('SC_PAGE_SIZE')
 
 
-def _state_bytes(estimator: MomentumEstimator) -> int:
-    return estimator.state_nbytes()
+def _state_size(obj) -> tuple[int, int]:
+    """(array bytes, container entries) of what a state holds, walked through every dict,
+    sequence and object (what a snapshot keeps): growth of either is a leak."""
+    if isinstance(obj, np.ndarray):
+        return obj.nbytes, 0
+    if isinstance(obj, dict):
+        parts = [_state_size(v) for v in obj.values()]
+        entries = len(obj)
+    elif isinstance(obj, list | tuple | deque):
+        parts = [_state_size(v) for v in obj]
+        entries = len(obj)
+    elif hasattr(obj, '__dict__') or hasattr(type(obj), '__slots__'):
+        state = obj.__getstate__()
+        parts = [_state_size(p) for p in (state if isinstance(state, tuple) else (state,))
+                 if p is not None]
+        entries = 0
+    else:
+        return 0, 0
+    return sum(p[0] for p in parts), entries + sum(p[1] for p in parts)
 
 
 @pytest.mark.slow
-def test_an_hour_of_samples_takes_no_more_memory_than_a_minute():
+def test_ten_minutes_of_samples_take_no_more_memory_than_the_first():
     """Both row sources on: what the estimator holds (its window of blocks, the samples
     waiting for their block) never grows past what it held in the first minute, at every
-    phase of its blocks, and neither does the process."""
+    phase of its blocks, neither in array bytes nor in the entries of any container (a
+    list that gains one entry per block is ten minutes' 1,200 entries more), and neither
+    does the process. The window is 10 s: after the first minute the state only repeats."""
     robot = load_robot_model()
     estimator = MomentumEstimator(robot, preset_config('nominal', SOURCES))
     second, minute = 200, 60 * 200
@@ -234,15 +255,17 @@ def test_an_hour_of_samples_takes_no_more_memory_than_a_minute():
         estimator.ingest(_synthetic(k))
         # every second, and every sample of the last two seconds: every phase of the blocks
         if k % second == second - 1 or k >= minute - 2 * second:
-            first_minute.append(_state_bytes(estimator))
+            first_minute.append(_state_size(estimator))
     rss_minute = _rss_bytes()
     later = []
-    for k in range(minute, 60 * minute):
+    for k in range(minute, 10 * minute):
         estimator.ingest(_synthetic(k))
-        if k % minute == minute - 1:
-            later.append(_state_bytes(estimator))
-    assert estimator.rows + estimator.pending == 60 * minute  # every sample taken
-    assert max(later) <= max(first_minute)
+        if k % (10 * second) == 10 * second - 1:
+            later.append(_state_size(estimator))
+    assert estimator.rows + estimator.pending == 10 * minute  # every sample taken
+    assert max(b for b, _ in later) <= max(b for b, _ in first_minute)
+    assert max(e for _, e in later) <= max(e for _, e in first_minute)
+    assert estimator.state_nbytes() == later[-1][0]  # what the estimator says it holds
     assert _rss_bytes() - rss_minute < 2 * 1024 * 1024  # the process did not grow either
 
 
