@@ -3,7 +3,7 @@
 import json
 import subprocess
 import sys
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +14,9 @@ from space_id_bringup.experiments.stiffness import STIFFNESS, metrics
 from space_id_common.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
-TARGETS = ('paper_cube', 'target_a', 'target_b', 'target_c')
+# target_a is the paper cube under another name (held by the test below): its runs are the
+# paper cube's, step for step, so they are not run twice
+TARGETS = ('paper_cube', 'target_b', 'target_c')
 
 
 def _scenario(repo_root: Path, name: str, **changes):
@@ -37,6 +39,31 @@ def test_damping_law_makes_soft_contact_and_keeps_it(repo_root, name, noise):
     v = result.history['target_com_velocity']
     assert v[0, 0] < -0.05
     assert v[-1, 0] > 0.5 * v[0, 0]
+
+
+def test_target_a_is_the_paper_cube_under_another_name(repo_root):
+    """Every field of the two scenarios but the name is equal: a run of one is a run of the
+    other (the acceptance above covers both)."""
+    cube = _scenario(repo_root, 'paper_cube')
+    target_a = _scenario(repo_root, 'target_a')
+    assert target_a.name == 'target_a'
+    assert _same(asdict(replace(target_a, name=cube.name)), asdict(cube))
+    assert not _same(asdict(replace(_scenario(repo_root, 'target_b'), name=cube.name)),
+                     asdict(cube))
+
+
+def _same(a, b) -> bool:
+    """Equal nests of dicts, sequences, arrays and plain values (arrays element by
+    element, exactly)."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k])
+                                                                    for k in a)
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.array_equal(np.asarray(a), np.asarray(b))
+    if isinstance(a, list | tuple):
+        return isinstance(b, list | tuple) and len(a) == len(b) and all(
+            _same(x, y) for x, y in zip(a, b, strict=True))
+    return type(a) is type(b) and a == b
 
 
 @pytest.fixture(scope='module')
