@@ -24,7 +24,10 @@ def _case(seed: int, n: int, groups: int):
     """Spheres placed in the box frame (outside, touching, deep, on faces' planes), each
     carried by one of `groups` bodies at random placements and twists."""
     rng = np.random.default_rng(seed)
-    placements = [pin.SE3.Random() for _ in range(groups)]
+    quaternions = rng.normal(size=(groups, 4))
+    placements = [pin.SE3(pin.Quaternion(q / np.linalg.norm(q)).matrix(), t)
+                  for q, t in zip(quaternions, rng.uniform(-1.0, 1.0, (groups, 3)),
+                                  strict=True)]
     owner = rng.integers(0, groups, n)
     radius = rng.uniform(0.005, 0.03, n)
     centers = rng.uniform(-0.1, 1.1, (n, 3)) * SIZE
