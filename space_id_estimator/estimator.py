@@ -250,19 +250,23 @@ def is_converged(theta: np.ndarray, covariance: np.ndarray, rel_std: float) -> b
     return bool(np.all(moments > 0) and np.all(relative < rel_std))
 
 
-def _array_bytes(obj) -> int:
-    """Bytes of the numpy arrays inside a nest of dicts, sequences and plain objects."""
+def _state_size(obj) -> tuple[int, int]:
+    """(bytes of the numpy arrays, entries of the containers) inside a nest of dicts,
+    sequences and plain objects: growth of either is a leak."""
     if isinstance(obj, np.ndarray):
-        return obj.nbytes
+        return obj.nbytes, 0
     if isinstance(obj, dict):
-        return sum(_array_bytes(v) for v in obj.values())
-    if isinstance(obj, list | tuple | deque):
-        return sum(_array_bytes(v) for v in obj)
-    if hasattr(obj, '__dict__') or hasattr(type(obj), '__slots__'):
+        entries, parts = len(obj), obj.values()
+    elif isinstance(obj, list | tuple | deque):
+        entries, parts = len(obj), obj
+    elif hasattr(obj, '__dict__') or hasattr(type(obj), '__slots__'):
         state = obj.__getstate__()  # what a snapshot keeps (derived caches left out)
-        parts = state if isinstance(state, tuple) else (state,)
-        return sum(_array_bytes(part) for part in parts if part is not None)
-    return 0
+        entries = 0
+        parts = [p for p in (state if isinstance(state, tuple) else (state,)) if p is not None]
+    else:
+        return 0, 0
+    sizes = [_state_size(part) for part in parts]
+    return sum(n for n, _ in sizes), entries + sum(e for _, e in sizes)
 
 
 class MomentumEstimator:
@@ -336,9 +340,10 @@ class MomentumEstimator:
         an identical state (the tests compare them)."""
         return pickle.dumps({'version': SNAPSHOT_VERSION, 'estimator': self.__getstate__()})
 
-    def state_nbytes(self) -> int:
-        """Bytes of the arrays the estimator holds (constant memory: this does not grow)."""
-        return _array_bytes(self.__getstate__())
+    def state_size(self) -> tuple[int, int]:
+        """Bytes of the arrays and entries of the containers the estimator holds (constant
+        memory: neither grows once the window is full)."""
+        return _state_size(self.__getstate__())
 
     def save(self, path: str | Path) -> None:
         """Write a snapshot (atomically: a crash while saving keeps the previous one)."""

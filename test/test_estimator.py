@@ -1,7 +1,6 @@
 """Estimator core: accuracy, consistency, honest uncertainty, constant memory."""
 
 import os
-from collections import deque
 from dataclasses import replace
 
 import numpy as np
@@ -219,27 +218,6 @@ def _rss_bytes() -> int:
         return int(f.read().split()[1]) * os.sysconf('SC_PAGE_SIZE')
 
 
-def _state_size(obj) -> tuple[int, int]:
-    """(array bytes, container entries) of what a state holds, walked through every dict,
-    sequence and object (what a snapshot keeps): growth of either is a leak."""
-    if isinstance(obj, np.ndarray):
-        return obj.nbytes, 0
-    if isinstance(obj, dict):
-        parts = [_state_size(v) for v in obj.values()]
-        entries = len(obj)
-    elif isinstance(obj, list | tuple | deque):
-        parts = [_state_size(v) for v in obj]
-        entries = len(obj)
-    elif hasattr(obj, '__dict__') or hasattr(type(obj), '__slots__'):
-        state = obj.__getstate__()
-        parts = [_state_size(p) for p in (state if isinstance(state, tuple) else (state,))
-                 if p is not None]
-        entries = 0
-    else:
-        return 0, 0
-    return sum(p[0] for p in parts), entries + sum(p[1] for p in parts)
-
-
 @pytest.mark.slow
 def test_ten_minutes_of_samples_take_no_more_memory_than_the_first():
     """Both row sources on: what the estimator holds (its window of blocks, the samples
@@ -255,17 +233,16 @@ def test_ten_minutes_of_samples_take_no_more_memory_than_the_first():
         estimator.ingest(_synthetic(k))
         # every second, and every sample of the last two seconds: every phase of the blocks
         if k % second == second - 1 or k >= minute - 2 * second:
-            first_minute.append(_state_size(estimator))
+            first_minute.append(estimator.state_size())
     rss_minute = _rss_bytes()
     later = []
     for k in range(minute, 10 * minute):
         estimator.ingest(_synthetic(k))
         if k % (10 * second) == 10 * second - 1:
-            later.append(_state_size(estimator))
+            later.append(estimator.state_size())
     assert estimator.rows + estimator.pending == 10 * minute  # every sample taken
     assert max(b for b, _ in later) <= max(b for b, _ in first_minute)
     assert max(e for _, e in later) <= max(e for _, e in first_minute)
-    assert estimator.state_nbytes() == later[-1][0]  # what the estimator says it holds
     assert _rss_bytes() - rss_minute < 2 * 1024 * 1024  # the process did not grow either
 
 
