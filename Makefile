@@ -29,11 +29,11 @@ $(STAMP): $(VENV_INPUTS)
 
 # The inner loop: ruff and the unit tests (no DDS processes, no long runs), under a minute.
 check: venv
-	$(RUFF) check . && $(PY) -m pytest -q -n 2 -m 'not slow and not ros'
+	$(RUFF) check . && $(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m 'not slow and not ros'
 
 # Everything (what CI runs).
 test: venv
-	$(RUFF) check . && $(PY) -m pytest -q -n 2
+	$(RUFF) check . && $(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 # The main job: the paper cube on the node graph (separate processes over DDS, lockstep),
 # recorded to a bag, replayed offline; bag, results.json, plots and logs in runs/demo.

@@ -28,3 +28,16 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 def repo_root() -> Path:
     """Absolute path of the repository root (the directory holding package.xml)."""
     return REPO_ROOT
+
+
+def _module(item: pytest.Item) -> str:
+    return item.nodeid.split('::')[0]
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The modules with slow tests first, each module's tests kept together and in order:
+    `make test` hands whole modules to its two workers (`--dist loadfile`: a module's
+    fixtures, often a whole closed-loop or graph run, are made once) in this order, so that
+    the short modules fill the end instead of a long one starting last."""
+    slow = {_module(item) for item in items if item.get_closest_marker('slow') is not None}
+    items.sort(key=lambda item: _module(item) not in slow)
