@@ -19,6 +19,15 @@ _SPIN = np.zeros((3, 6, 6))
 _SPIN[:, :3, :3] = _SPIN[:, 3:, 3:] = _SKEW
 
 
+def skews(vectors: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) pinocchio's skew matrices of n 3-vectors, in one go."""
+    x, y, z = vectors[:, 0], vectors[:, 1], vectors[:, 2]
+    out = np.zeros((len(vectors), 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -z, y, -x
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = z, -y, x
+    return out
+
+
 def dual_actions(positions: np.ndarray, quaternions: np.ndarray) -> np.ndarray:
     """(n, 6, 6) pinocchio's dual action matrices of n placements [p, x y z w]."""
     placements = np.hstack([positions, quaternions])

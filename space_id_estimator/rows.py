@@ -35,16 +35,19 @@ import numpy as np
 import pinocchio as pin
 from scipy.signal import lfilter
 
-from space_id_common.measurements import Reading
+from space_id_common.measurements import FIELDS, Measurement, Reading
 from space_id_common.robot import RobotModel
 from space_id_common.scenario import ROW_SOURCES as SOURCES
-from space_id_estimator.regressor import dual_actions, momentum_regressors, noise_bases
+from space_id_common.timebase import to_ns, to_seconds
+from space_id_estimator.regressor import dual_actions, momentum_regressors, noise_bases, skews
 
 ROUGHNESS_GAIN = 0.02  # per sample, of the running mean square of a held input's change
 # below this smallest singular value of the arm's gripper Jacobian the contact wrench cannot
 # be resolved from the joint efforts (the controller stops the arm at 0.05)
 MIN_SINGULAR = 1e-3
 _POSITION, _TWIST = slice(0, 3), slice(7, 13)  # of a base sample [p, quat, twist]
+# the stream each sensor's messages go to, in the sensors' order
+_STREAM_OF = dict(zip(FIELDS, ('joints', 'base', 'wrench', 'navigation'), strict=True))
 
 
 @dataclass
@@ -98,10 +101,14 @@ class _Stream:
         self.values: list[np.ndarray] = []
         self.last: float | None = None  # the latest stamp ever pushed
 
-    def push(self, stamp: float, value: np.ndarray) -> None:
+    def check(self, stamp: float) -> None:
+        """ValueError unless `stamp` is after the latest sample."""
         if self.last is not None and not stamp > self.last:
             raise ValueError(f'{self.name}: time step {stamp - self.last:.9g} s <= 0 at stamp '
                              f'{stamp:.9f} s: sample refused')
+
+    def push(self, stamp: float, value: np.ndarray) -> None:
+        self.check(stamp)
         self.times.append(stamp)
         self.values.append(value)
         self.last = stamp
@@ -401,28 +408,41 @@ class RowBuilder:
     def add_reading(self, reading: Reading, in_contact: bool = True) -> None:
         """One sensor's message, on its own stream; ValueError (nothing changed) if it is
         not after the last of that stream. `in_contact` marks a navigation sample."""
-        v = reading.values
-        if reading.sensor == 'joint_states':
-            name, value = 'joints', (v['joint_position'], v['joint_velocity'],
-                                     v['joint_effort'])
-        elif reading.sensor == 'base_odom':
-            name, value = 'base', (v['base_position'], v['base_orientation'],
-                                   v['base_twist'])
-        elif reading.sensor == 'base_wrench':
-            name, value = 'wrench', v['base_wrench']
+        self._add(reading.sensor, reading.stamp, reading.values.__getitem__, in_contact)
+
+    def add_measurement(self, m: Measurement, in_contact: bool = True) -> float:
+        """Every sensor's sample of one measurement, as add_reading of each of its readings
+        (readings_of: the stamp taken to nanoseconds) without making them; ValueError
+        (nothing changed) unless it is after the last sample of every stream. Returns the
+        stamp."""
+        stamp = to_seconds(to_ns(m.stamp))
+        for name in _STREAM_OF.values():
+            self.streams[name].check(stamp)
+        get = m.__getattribute__
+        for sensor in _STREAM_OF:
+            self._add(sensor, stamp, get, in_contact)
+        return stamp
+
+    def _add(self, sensor: str, stamp: float, get, in_contact: bool) -> None:
+        """Push the sample of `sensor` (its fields read by `get`) on its stream."""
+        name = _STREAM_OF[sensor]
+        if name == 'joints':
+            value = get('joint_position'), get('joint_velocity'), get('joint_effort')
+        elif name == 'base':
+            value = get('base_position'), get('base_orientation'), get('base_twist')
+        elif name == 'wrench':
+            value = get('base_wrench')
         else:
-            name, value = 'navigation', (v['target_position'], v['target_orientation'],
-                                         v['target_twist'], v['target_pose_sigma'],
-                                         v['target_twist_sigma'],
-                                         (1.0 if in_contact else 0.0,))
+            value = (get('target_position'), get('target_orientation'), get('target_twist'),
+                     get('target_pose_sigma'), get('target_twist_sigma'),
+                     (1.0 if in_contact else 0.0,))
         stream = self.streams[name]
         last = stream.last
-        stream.push(reading.stamp, value)
-        if name != 'navigation' and last is not None and \
-                reading.stamp - last > self._args[2]:
-            self.holes.append((last, reading.stamp))
+        stream.push(stamp, value)
+        if name != 'navigation' and last is not None and stamp - last > self._args[2]:
+            self.holes.append((last, stamp))
         if name == 'navigation' and self.c0 is None:
-            self._set_reference(v['target_position'], reading.stamp)
+            self._set_reference(value[0], stamp)
 
     def pending(self) -> list[float]:
         """Navigation stamps waiting to become rows."""
@@ -454,16 +474,21 @@ class RowBuilder:
                 ag[i] = pin.computeCentroidalMap(model, data, q[i])
                 com[i] = data.com[0]
             return out
-        mass, coriolis, jacobian = np.empty((n, 6, model.nv)), np.empty((n, model.nv, 6)), \
-            np.empty((n, 6, 6))
-        index, world = self._mass_index, pin.WORLD
+        # whole matrices in the loop, the arm's rows and columns picked once after it
+        nv, world = model.nv, pin.WORLD
+        coriolis, mass, jacobian = np.empty((n, nv, nv)), np.empty((n, nv, nv)), \
+            np.empty((n, 6, nv))
         for i in range(n):
-            coriolis[i] = pin.computeCoriolisMatrix(model, data, q[i], v[i])[:, arm]
-            ag[i] = pin.ccrba(model, data, q[i], v[i])
+            qi, vi = q[i], v[i]
+            coriolis[i] = pin.computeCoriolisMatrix(model, data, qi, vi)
+            ag[i] = pin.ccrba(model, data, qi, vi)
             com[i] = data.com[0]
-            mass[i] = pin.crba(model, data, q[i])[index]  # the upper triangle, see index
+            mass[i] = pin.crba(model, data, qi)  # the upper triangle, see _mass_index
             # (crba leaves the joint Jacobians of q in data, test_rows.py checks it)
-            jacobian[i] = pin.getJointJacobian(model, data, joint, world)[:, arm]
+            jacobian[i] = pin.getJointJacobian(model, data, joint, world)
+        rows, cols = self._mass_index
+        coriolis, jacobian = np.take(coriolis, arm, axis=2), np.take(jacobian, arm, axis=2)
+        mass = np.ascontiguousarray(mass[:, rows, cols])  # (the layout einsum sums in)
         out.update(mass=mass, jacobian=jacobian,
                    coriolis=np.einsum('nja,nj->na', coriolis, v))  # (C^T v) arm rows
         return out
@@ -502,11 +527,11 @@ class RowBuilder:
         dyn = self.dynamics(q, v)
         # the robot's momentum about c0 at the joint samples, and how its noise enters
         shift = np.tile(np.eye(6), (len(q), 1, 1))
-        shift[:, 3:, :3] = np.array([pin.skew(c - self.c0) for c in dyn['com']])
+        shift[:, 3:, :3] = skews(dyn['com'] - self.c0)
         velocity_map = -shift @ dyn['ag']
         rest = np.einsum('nab,nb->na', velocity_map, v)
         position_map = np.zeros((len(q), 6, 3))
-        position_map[:, 3:] = np.array([pin.skew(-r[:3]) for r in rest])
+        position_map[:, 3:] = skews(-rest[:, :3])
         base_map = np.concatenate([position_map, velocity_map], axis=2)
         self._momentum = self._joined(self._momentum, (joints[0], rest, base_map))
         impulses, rests, walks, broken, maps = [], [], [], [], []
