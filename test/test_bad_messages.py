@@ -249,3 +249,24 @@ def test_a_reading_survives_the_round_trip_through_its_message_exactly():
         assert back.stamp_ns == 35_000_000
         for name, value in reading.values.items():
             np.testing.assert_allclose(back.values[name], value, rtol=0, atol=1e-15)
+
+
+def test_a_measurement_ingested_whole_equals_its_readings_one_by_one():
+    """`ingest` pushes a measurement's four samples in one go; the state must be the one
+    `ingest_reading` of its readings gives, and a stamp that does not advance every stream is
+    refused with nothing changed (not three streams taken and the fourth refused)."""
+    config = EstimatorConfig(sources=('base_wrench', 'joint_effort'), block=0.05)
+    whole, by_reading = MomentumEstimator(ROBOT, config), MomentumEstimator(ROBOT, config)
+    for step in range(1, 60):
+        whole.ingest(_measurement(step))
+        for reading in readings_of(_measurement(step)):
+            by_reading.ingest_reading(reading)
+    assert whole.blocks > 0
+    assert _same(_state(whole), _state(by_reading))
+    # the navigation stream ahead of the others: the next measurement is not after it
+    ahead = readings_of(_measurement(61))[3]
+    whole.ingest_reading(ahead)
+    before = _state(whole)
+    with pytest.raises(ValueError, match='navigation: time step'):
+        whole.ingest(_measurement(60))
+    assert _same(_state(whole), before)
