@@ -27,7 +27,7 @@ $(STAMP): $(VENV_INPUTS)
 	$(PY) -c 'import space_id_sim.narrow_phase'
 	touch $@
 
-# The inner loop: ruff and the unit tests (no DDS processes, no long runs), under a minute.
+# The inner loop: ruff and the unit tests (no DDS processes, no long runs), about two minutes.
 check: venv
 	$(RUFF) check . && $(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m 'not slow and not ros'
 
