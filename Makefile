@@ -5,6 +5,9 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 RUFF := $(VENV)/bin/ruff
+# two workers, each given whole test modules (a module's fixtures made once), in the order
+# test/conftest.py puts them: the modules with slow tests first
+PYTEST := $(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 # Re-run pip only when one of these changes.
 STAMP := $(VENV)/.stamp
 # (a new package folder re-runs the editable install, which maps packages by name)
@@ -29,11 +32,11 @@ $(STAMP): $(VENV_INPUTS)
 
 # The inner loop: ruff and the unit tests (no DDS processes, no long runs), about two minutes.
 check: venv
-	$(RUFF) check . && $(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m 'not slow and not ros'
+	$(RUFF) check . && $(PYTEST) -m 'not slow and not ros'
 
 # Everything (what CI runs).
 test: venv
-	$(RUFF) check . && $(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
+	$(RUFF) check . && $(PYTEST)
 
 # The main job: the paper cube on the node graph (separate processes over DDS, lockstep),
 # recorded to a bag, replayed offline; bag, results.json, plots and logs in runs/demo.
