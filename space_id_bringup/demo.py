@@ -37,8 +37,10 @@ AGREEMENT = 1e-9  # relative difference allowed between the live and the offline
 
 
 # wall s the controller holds a measurement for the estimator's report (its
-# identification_timeout, given below), and the sim a step for the controller's command
-IDENTIFICATION_WAIT = 5.0
+# identification_timeout, given below), and the sim a step for the controller's command:
+# long, since lockstep must stay exact on a busy machine (5 s was outlasted with another
+# graph run and a 10x message flood sharing the two cores)
+IDENTIFICATION_WAIT = 30.0
 
 
 def _difference(live: dict, estimate) -> float | None:

@@ -111,7 +111,9 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
                     next_sample += 10.0
                 time.sleep(0.001)
             published, wall = sent, time.monotonic() - start
-            answer = side.solve_until(published)
+            # (a backlog drains before ~/solve is answered: 60 s was outlasted beside a graph
+            # run on the two cores)
+            answer = side.solve_until(published, stall=180.0)
             behind = time.monotonic() - start - wall  # the estimator's backlog at the end
             rss.append(_rss_kib(pid))
             graph.check()
