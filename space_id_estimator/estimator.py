@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from space_id_common.measurements import Measurement, Reading
+from space_id_common.measurements import Measurement, Reading, readings_of
 from space_id_common.noise import PRESETS
 from space_id_common.parameters import (
     GROUP_INDEX,
@@ -372,13 +372,13 @@ class MomentumEstimator:
 
     # ------------------------------------------------------------------ ingest
     def ingest(self, m: Measurement, in_contact: bool = True) -> None:
-        """Add one sample of every sensor at one stamp: what ingest_reading of each of its
-        readings_of does, in one go; ValueError if it does not advance time on every stream
-        (nothing is changed then)."""
-        stamp = self.builder.add_measurement(m, in_contact)
-        self.samples += 1
-        self.stamp = max(self.stamp, stamp)
-        self._process()
+        """Add one sample of every sensor at one stamp (readings_of); ValueError if it does
+        not advance time on every stream (nothing is changed then, not even the streams it
+        would advance)."""
+        readings = readings_of(m)
+        self.builder.check(readings[0].stamp)
+        for reading in readings:
+            self.ingest_reading(reading, in_contact)
 
     def ingest_reading(self, reading: Reading, in_contact: bool = True) -> None:
         """Add one sensor's message (the streams in stamp order: merge.py); with rows =

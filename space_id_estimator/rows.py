@@ -35,10 +35,9 @@ import numpy as np
 import pinocchio as pin
 from scipy.signal import lfilter
 
-from space_id_common.measurements import FIELDS, Measurement, Reading
+from space_id_common.measurements import Reading
 from space_id_common.robot import RobotModel
 from space_id_common.scenario import ROW_SOURCES as SOURCES
-from space_id_common.timebase import to_ns, to_seconds
 from space_id_estimator.regressor import dual_actions, momentum_regressors, noise_bases, skews
 
 ROUGHNESS_GAIN = 0.02  # per sample, of the running mean square of a held input's change
@@ -46,8 +45,6 @@ ROUGHNESS_GAIN = 0.02  # per sample, of the running mean square of a held input'
 # be resolved from the joint efforts (the controller stops the arm at 0.05)
 MIN_SINGULAR = 1e-3
 _POSITION, _TWIST = slice(0, 3), slice(7, 13)  # of a base sample [p, quat, twist]
-# the stream each sensor's messages go to, in the sensors' order
-_STREAM_OF = dict(zip(FIELDS, ('joints', 'base', 'wrench', 'navigation'), strict=True))
 
 
 @dataclass
@@ -405,44 +402,36 @@ class RowBuilder:
         for name in self._needs():
             self.streams[name].drop_before(stamp)
 
+    def check(self, stamp: float) -> None:
+        """ValueError unless `stamp` is after the last sample of every stream."""
+        for stream in self.streams.values():
+            stream.check(stamp)
+
     def add_reading(self, reading: Reading, in_contact: bool = True) -> None:
         """One sensor's message, on its own stream; ValueError (nothing changed) if it is
         not after the last of that stream. `in_contact` marks a navigation sample."""
-        self._add(reading.sensor, reading.stamp, reading.values.__getitem__, in_contact)
-
-    def add_measurement(self, m: Measurement, in_contact: bool = True) -> float:
-        """Every sensor's sample of one measurement, as add_reading of each of its readings
-        (readings_of: the stamp taken to nanoseconds) without making them; ValueError
-        (nothing changed) unless it is after the last sample of every stream. Returns the
-        stamp."""
-        stamp = to_seconds(to_ns(m.stamp))
-        for name in _STREAM_OF.values():
-            self.streams[name].check(stamp)
-        get = m.__getattribute__
-        for sensor in _STREAM_OF:
-            self._add(sensor, stamp, get, in_contact)
-        return stamp
-
-    def _add(self, sensor: str, stamp: float, get, in_contact: bool) -> None:
-        """Push the sample of `sensor` (its fields read by `get`) on its stream."""
-        name = _STREAM_OF[sensor]
-        if name == 'joints':
-            value = get('joint_position'), get('joint_velocity'), get('joint_effort')
-        elif name == 'base':
-            value = get('base_position'), get('base_orientation'), get('base_twist')
-        elif name == 'wrench':
-            value = get('base_wrench')
+        v = reading.values
+        if reading.sensor == 'joint_states':
+            name, value = 'joints', (v['joint_position'], v['joint_velocity'],
+                                     v['joint_effort'])
+        elif reading.sensor == 'base_odom':
+            name, value = 'base', (v['base_position'], v['base_orientation'],
+                                   v['base_twist'])
+        elif reading.sensor == 'base_wrench':
+            name, value = 'wrench', v['base_wrench']
         else:
-            value = (get('target_position'), get('target_orientation'), get('target_twist'),
-                     get('target_pose_sigma'), get('target_twist_sigma'),
-                     (1.0 if in_contact else 0.0,))
+            name, value = 'navigation', (v['target_position'], v['target_orientation'],
+                                         v['target_twist'], v['target_pose_sigma'],
+                                         v['target_twist_sigma'],
+                                         (1.0 if in_contact else 0.0,))
         stream = self.streams[name]
         last = stream.last
-        stream.push(stamp, value)
-        if name != 'navigation' and last is not None and stamp - last > self._args[2]:
-            self.holes.append((last, stamp))
+        stream.push(reading.stamp, value)
+        if name != 'navigation' and last is not None and \
+                reading.stamp - last > self._args[2]:
+            self.holes.append((last, reading.stamp))
         if name == 'navigation' and self.c0 is None:
-            self._set_reference(value[0], stamp)
+            self._set_reference(v['target_position'], reading.stamp)
 
     def pending(self) -> list[float]:
         """Navigation stamps waiting to become rows."""
