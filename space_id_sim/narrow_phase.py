@@ -32,20 +32,10 @@ SIGNATURE = ('Tuple((int64, float64, float64[::1]))('
              'float64[:, ::1], float64[:, ::1])')
 
 
-@njit(SIGNATURE, cache=True, nogil=True)
-def evaluate(placements, twists, target_twist, local, radius, owner, tips, size, law,
-             distances, rows, wrenches):  # pragma: no cover - compiled
-    """Contact of the spheres `local` (centres in their body's frame, body `owner`) with the
-    box [0, size] in its own frame.
-
-    placements (g, 4, 4): each body's placement in the box frame; twists (g, 6): each body's
-    twist in its own frame, target_twist (6,): the box's body twist ([linear, angular]);
-    law: `law_constants`. Writes every sphere's signed distance to `distances`, one row per
-    penetrating sphere to `rows` (point and force on the robot in box axes, depth) and each
-    body's contact wrench in its own frame to `wrenches` (g, 6); returns the rows written,
-    the least distance of the spheres flagged in `tips` and the total wrench on the robot
-    about the box origin in box axes (6,).
-    """
+@njit(cache=True, nogil=True)
+def _evaluate(placements, twists, target_twist, local, radius, owner, tips, size, law,
+              distances, rows, wrenches):  # pragma: no cover - compiled
+    """The body of `evaluate` (array layouts left to the caller)."""
     stiffness, damping, exponent, friction, slip = law[0], law[1], law[2], law[3], law[4]
     sx, sy, sz = size[0], size[1], size[2]
     groups = placements.shape[0]
@@ -70,7 +60,7 @@ def evaluate(placements, twists, target_twist, local, radius, owner, tips, size,
     hits = 0
     tip_distance = np.inf
     for i in range(local.shape[0]):
-        k = owner[i]
+        k = int(owner[i])
         r = placements[k]
         cx, cy, cz = local[i, 0], local[i, 1], local[i, 2]
         x = r[0, 0] * cx + r[0, 1] * cy + r[0, 2] * cz + r[0, 3]
@@ -102,7 +92,7 @@ def evaluate(placements, twists, target_twist, local, radius, owner, tips, size,
             else:
                 nz, pz = sign, (0.0 if face < 3 else sz)
         distances[i] = d
-        if tips[i] and d < tip_distance:
+        if tips[i] != 0 and d < tip_distance:
             tip_distance = d
         if d >= 0.0:
             continue
@@ -146,3 +136,85 @@ def evaluate(placements, twists, target_twist, local, radius, owner, tips, size,
         wrenches[k, 4] = r[0, 1] * mx + r[1, 1] * my + r[2, 1] * mz
         wrenches[k, 5] = r[0, 2] * mx + r[1, 2] * my + r[2, 2] * mz
     return hits, tip_distance, robot
+
+
+@njit(SIGNATURE, cache=True, nogil=True)
+def evaluate(placements, twists, target_twist, local, radius, owner, tips, size, law,
+             distances, rows, wrenches):  # pragma: no cover - compiled
+    """Contact of the spheres `local` (centres in their body's frame, body `owner`) with the
+    box [0, size] in its own frame.
+
+    placements (g, 4, 4): each body's placement in the box frame; twists (g, 6): each body's
+    twist in its own frame, target_twist (6,): the box's body twist ([linear, angular]);
+    law: `law_constants`. Writes every sphere's signed distance to `distances`, one row per
+    penetrating sphere to `rows` (point and force on the robot in box axes, depth) and each
+    body's contact wrench in its own frame to `wrenches` (g, 6); returns the rows written,
+    the least distance of the spheres flagged in `tips` and the total wrench on the robot
+    about the box origin in box axes (6,).
+    """
+    return _evaluate(placements, twists, target_twist, local, radius, owner, tips, size, law,
+                     distances, rows, wrenches)
+
+
+def pack_spheres(local: np.ndarray, radius: np.ndarray, owner: np.ndarray,
+                 tips: np.ndarray) -> np.ndarray:
+    """(n, 6) sphere table of `evaluate_in_world`: centre, radius, owner, fingertip flag."""
+    return np.ascontiguousarray(np.column_stack([local, radius, owner, tips]), dtype=float)
+
+
+# The bodies in world coordinates as pinocchio's data holds them, one row per joint: a
+# placement (its rotation column by column, then its translation), a twist or a force
+# ([linear, angular], in the joint's frame).
+PLACEMENT = 12
+WORLD_SIGNATURE = ('Tuple((int64, float64))('
+                   'float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1], '
+                   'int64[::1], float64[::1], float64[::1], float64[:, ::1], float64[::1], '
+                   'float64[::1], float64[:, ::1])')
+
+
+@njit(WORLD_SIGNATURE, cache=True, nogil=True)
+def evaluate_in_world(placements, twists, forces, target_force, joints, target_q,
+                      target_twist, spheres, constants, distances,
+                      rows):  # pragma: no cover - compiled
+    """`evaluate` on the bodies `joints` read from world placements and twists (nj, 12 and
+    nj, 6), their wrenches written to `forces` (nj, 6) and the opposite of their total, the
+    target's (about its origin, its axes), to `target_force`; every one zero when no sphere
+    touches. target_q (7,): the box's position and unit quaternion (x, y, z, w); spheres:
+    `pack_spheres`; constants: the box size, then `law_constants`. Each body's placement in
+    the box frame is the box placement's inverse acting on the body's, the products in
+    pinocchio's order (its `XYZQUATToSE3` and `actInv` to the bit: test_narrow_phase.py).
+    One call with the inputs where pinocchio leaves them: each argument, array or not, costs
+    the call about 0.25 us. Returns the rows written and the fingertips' least distance."""
+    x, y, z, w = target_q[3], target_q[4], target_q[5], target_q[6]
+    tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z  # Eigen's quaternion-to-matrix, term by term
+    twx, twy, twz = tx * w, ty * w, tz * w
+    txx, txy, txz = tx * x, ty * x, tz * x
+    tyy, tyz, tzz = ty * y, tz * y, tz * z
+    r = np.empty((3, 3))
+    r[0, 0], r[0, 1], r[0, 2] = 1.0 - (tyy + tzz), txy - twz, txz + twy
+    r[1, 0], r[1, 1], r[1, 2] = txy + twz, 1.0 - (txx + tzz), tyz - twx
+    r[2, 0], r[2, 1], r[2, 2] = txz - twy, tyz + twx, 1.0 - (txx + tyy)
+    groups = joints.shape[0]
+    placed = np.zeros((groups, 4, 4))
+    body_twists = np.empty((groups, 6))
+    for k in range(groups):
+        b = placements[joints[k]]
+        d0, d1, d2 = b[9] - target_q[0], b[10] - target_q[1], b[11] - target_q[2]
+        for a in range(3):
+            for c in range(3):
+                placed[k, a, c] = r[0, a] * b[3 * c] + r[1, a] * b[3 * c + 1] + \
+                    r[2, a] * b[3 * c + 2]
+            placed[k, a, 3] = r[0, a] * d0 + r[1, a] * d1 + r[2, a] * d2
+        placed[k, 3, 3] = 1.0
+        body_twists[k] = twists[joints[k]]
+    wrenches = np.empty((groups, 6))
+    hits, tip_distance, robot = _evaluate(placed, body_twists, target_twist, spheres[:, :3],
+                                          spheres[:, 3], spheres[:, 4], spheres[:, 5],
+                                          constants[:3], constants[3:], distances, rows,
+                                          wrenches)
+    for k in range(groups):
+        for a in range(6):
+            forces[joints[k], a] = wrenches[k, a] if hits else 0.0
+    for a in range(6):
+        target_force[a] = -robot[a] if hits else 0.0
+    return hits, tip_distance

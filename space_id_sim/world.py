@@ -5,6 +5,7 @@ models coupled only through contact forces, applied equal and opposite at the sa
 that the pair conserves momentum up to the integrator's error.
 """
 
+import ctypes
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,7 +15,13 @@ from space_id_common.momentum import rigid_body_momentum, robot_momentum
 from space_id_common.robot import RobotModel
 from space_id_common.target import build_target_model
 from space_id_sim.contact import ContactLaw
-from space_id_sim.narrow_phase import ROW, evaluate, law_constants
+from space_id_sim.narrow_phase import (
+    PLACEMENT,
+    ROW,
+    evaluate_in_world,
+    law_constants,
+    pack_spheres,
+)
 
 # Link spheres farther than this from the target at the start of a control period are skipped
 # for that period (a body would need > 10 m/s to close it within 5 ms).
@@ -24,6 +31,27 @@ INTEGRATORS = ('midpoint', 'rk4')
 
 _NO_POINTS = np.zeros((0, 3))
 _NO_DEPTH = np.zeros(0)
+
+
+def vector_view(items, width: int) -> np.ndarray:
+    """(n, width) float64 array over the memory of a pinocchio std::vector of fixed-size
+    objects (placements: rotation column by column, then translation; motions and forces:
+    [linear, angular]), so that compiled code reads and writes them in place. The layout is
+    checked against each element's own view; the owner must outlive the array."""
+    def parts(item) -> tuple:
+        if isinstance(item, pin.SE3):
+            return (item.rotation, 0), (item.translation, 9)
+        return ((item.vector, 0),)
+
+    start = parts(items[0])[0][0].__array_interface__['data'][0]
+    for i, item in enumerate(items):
+        for part, offset in parts(item):
+            if part.__array_interface__['data'][0] != start + 8 * (i * width + offset) or \
+                    not part.flags.f_contiguous:
+                raise RuntimeError(f'pinocchio {type(item).__name__} vector: unexpected '
+                                   f'memory layout at element {i}')
+    buffer = (ctypes.c_double * (len(items) * width)).from_address(start)
+    return np.ctypeslib.as_array(buffer).reshape(len(items), width)
 
 
 def _moment(points: np.ndarray, forces: np.ndarray) -> np.ndarray:
@@ -103,7 +131,7 @@ class World:
         self.target_data = self.target_model.createData()
         self.size = np.array(target_size, float)
         self.law = law
-        self._law = law_constants(law)
+        self._constants = np.concatenate([self.size, law_constants(law)])
         self.integrator = integrator
         # where within a physics step the returned contact sample was evaluated
         self.sample_offset = 0.5 if integrator == 'midpoint' else 0.0
@@ -113,7 +141,6 @@ class World:
         self.v_target = np.zeros(6)
         self.time = 0.0
         spheres = robot.spheres
-        self._zero = pin.Force.Zero()
         self._zero_target_tau = np.zeros(6)
         self._at_rest = np.zeros(6)  # a twist
         self._fext = pin.StdVec_Force()
@@ -121,6 +148,14 @@ class World:
             self._fext.append(pin.Force.Zero())
         self._fext_target = pin.StdVec_Force()
         self._fext_target.extend([pin.Force.Zero(), pin.Force.Zero()])
+        # what the narrow phase reads and writes, in place: pinocchio's joint placements and
+        # twists (forward kinematics writes them) and the external forces aba takes
+        self._placements = vector_view(self.data.oMi, PLACEMENT)
+        self._twists = vector_view(self.data.v, 6)
+        self._forces = vector_view(self._fext, 6)
+        self._target_force = self._fext_target[1].vector
+        self._at_rest_views = (np.zeros_like(self._twists), np.zeros_like(self._forces),
+                               np.zeros(6))
         self._selections: dict[bytes, tuple] = {}
         self._all_spheres = np.arange(len(spheres.radius))
         self._select(np.flatnonzero(spheres.is_fingertip))
@@ -157,7 +192,7 @@ class World:
         cached = self._selections.get(key)
         if cached is None:
             cached = self._selections[key] = self._grouping(indices)
-        self._joints, self._order, self._kernel = cached
+        self._order, self._kernel = cached
 
     def _grouping(self, indices: np.ndarray) -> tuple:
         spheres = self.robot.spheres
@@ -165,69 +200,48 @@ class World:
         joints, starts = np.unique(spheres.joint[order], return_index=True)
         bounds = list(starts) + [len(order)]
         owner = np.repeat(np.arange(len(joints)), np.diff(bounds))
-        # the narrow phase's inputs and the buffers it writes (narrow_phase.evaluate)
-        n, g = len(order), len(joints)
-        kernel = (np.ascontiguousarray(spheres.center[order]), spheres.radius[order].copy(),
-                  owner.astype(np.int64), spheres.is_fingertip[order].copy(),
-                  np.zeros((g, 4, 4)), np.zeros((g, 6)), np.zeros(n), np.zeros((n, ROW)),
-                  np.zeros((g, 6)))
-        return joints.tolist(), order, kernel
+        # the narrow phase's inputs and the buffers it writes (narrow_phase.evaluate_in_world)
+        n = len(order)
+        spheres = pack_spheres(spheres.center[order], spheres.radius[order], owner,
+                               spheres.is_fingertip[order])
+        return order, (joints.astype(np.int64), spheres, np.zeros(n), np.zeros((n, ROW)))
 
     def _broadphase(self) -> None:
         """Keep the fingertips and every sphere within the margin of the target (the
-        narrow phase's distances of every sphere, at rest: only the distances are read)."""
+        narrow phase's distances of every sphere, at rest, its forces to scratch buffers:
+        only the distances are read)."""
         self._select(self._all_spheres)
         pin.forwardKinematics(self.model, self.data, self.q)
-        local, radius, owner, tips, placements, twists, distances, rows, wrenches = \
-            self._kernel
-        self._place(self.q_target, placements)
-        twists[:] = 0.0
-        evaluate(placements, twists, self._at_rest, local, radius, owner, tips,
-                 self.size, self._law, distances, rows, wrenches)
+        joints, spheres, distances, rows = self._kernel
+        rest, scratch, target_scratch = self._at_rest_views
+        evaluate_in_world(self._placements, rest, scratch, target_scratch, joints,
+                          self.q_target, self._at_rest, spheres, self._constants, distances,
+                          rows)
         near = self._order[distances < BROADPHASE_MARGIN]
         keep = self.robot.spheres.is_fingertip.copy()
         keep[near] = True
         self._select(np.flatnonzero(keep))
-
-    def _place(self, q_target: np.ndarray, placements: np.ndarray) -> pin.SE3:
-        """Each selected joint's placement in the target frame into `placements` (needs
-        forward kinematics); returns the target's placement."""
-        target = pin.XYZQUATToSE3(q_target)
-        oMi = self.data.oMi
-        for k, joint in enumerate(self._joints):
-            placements[k] = target.actInv(oMi[joint]).homogeneous
-        return target
 
     def _contact(self, q, v, q_target, v_target) -> ContactSample:
         """Contact forces at a state; leaves them in the external-force vectors for aba.
 
         Everything is computed in the target frame, about its origin: relative twist of each
         robot body, contact-point velocities, forces, and the net wrench on each side. The
-        bodies' placements and twists come from pinocchio, the rest from the compiled narrow
-        phase (narrow_phase.py; its cost measured in docs/benchmarks.md).
+        compiled narrow phase (narrow_phase.py; its cost measured in docs/benchmarks.md)
+        reads the bodies' placements and twists where forward kinematics leaves them and
+        writes the wrenches where aba takes them.
         """
         pin.forwardKinematics(self.model, self.data, q, v)
-        local, radius, owner, tips, placements, twists, distances, rows, wrenches = \
-            self._kernel
-        target = self._place(q_target, placements)
-        body_v = self.data.v
-        for k, joint in enumerate(self._joints):
-            twists[k] = body_v[joint].vector
-        hits, tip_distance, robot = evaluate(placements, twists, v_target, local, radius, owner,
-                                             tips, self.size, self._law, distances, rows,
-                                             wrenches)
-        distance = distances.copy()
+        joints, spheres, distances, rows = self._kernel
+        hits, tip_distance = evaluate_in_world(self._placements, self._twists, self._forces,
+                                               self._target_force, joints, q_target,
+                                               v_target, spheres, self._constants,
+                                               distances, rows)
         if not hits:
-            for joint in self._joints:
-                self._fext[joint] = self._zero
-            self._fext_target[1] = self._zero
-            return ContactSample.none(tip_distance, distance)
-        for k, joint in enumerate(self._joints):
-            self._fext[joint] = pin.Force(wrenches[k])
-        self._fext_target[1] = pin.Force(-robot)
+            return ContactSample.none(tip_distance, distances.copy())
         table = rows[:hits].copy()
-        return ContactSample(tip_distance, distance, table[:, :3], table[:, 3:6], table[:, 6],
-                             target)
+        return ContactSample(tip_distance, distances.copy(), table[:, :3], table[:, 3:6],
+                             table[:, 6], pin.XYZQUATToSE3(q_target))
 
     # -------------------------------------------------------------- dynamics
     def _accelerations(self, q, v, q_target, v_target, tau, keep: bool = True):

@@ -4,7 +4,9 @@
 (the law) and pinocchio's motion and force algebra (the bodies' twists relative to the box,
 each body's wrench in its own frame) give the expected values; the kernel must give the same
 for spheres outside, penetrating, with their centres inside the box (deep) and on the faces'
-planes (not edges), carried by several bodies moving in every direction.
+planes (not edges), carried by several bodies moving in every direction. The simulator's
+entry (`evaluate_in_world`) must give what `evaluate` gives on the placements pinocchio
+computes, to the bit, reading and writing pinocchio's own vectors in place.
 """
 
 import numpy as np
@@ -13,7 +15,14 @@ import pytest
 
 from space_id_common.geometry import sphere_box_proximity
 from space_id_sim.contact import ContactLaw
-from space_id_sim.narrow_phase import ROW, evaluate, law_constants
+from space_id_sim.narrow_phase import (
+    ROW,
+    evaluate,
+    evaluate_in_world,
+    law_constants,
+    pack_spheres,
+)
+from space_id_sim.world import vector_view
 
 SIZE = np.array([0.3, 0.4, 0.5])
 # damping high enough that a body receding at ~1 m/s separates (the force clipped to zero)
@@ -102,3 +111,84 @@ def test_no_touching_sphere_gives_no_wrench():
     assert hits == 0
     assert tip_distance > 4.0
     assert not np.any(wrenches) and not np.any(total)
+
+
+def _world_case(seed: int, n: int, joints: list[int], njoints: int = 7, shift: float = 0.0):
+    """A `_case` with its bodies at the given joints of pinocchio vectors, in world
+    coordinates: the box at a random placement, the joints at box placement * body's."""
+    placements, owner, radius, centers, local, twists, target_twist, tips = _case(
+        seed, n, len(joints))
+    rng = np.random.default_rng(seed + 100)
+    quaternion = rng.normal(size=4)
+    target_q = np.concatenate([rng.uniform(-2.0, 2.0, 3) + [shift, 0.0, 0.0],
+                               quaternion / np.linalg.norm(quaternion)])
+    target = pin.XYZQUATToSE3(target_q)
+    world = pin.StdVec_SE3()
+    world.extend([pin.SE3.Random() for _ in range(njoints)])
+    motions = pin.StdVec_Motion()
+    motions.extend([pin.Motion.Random() for _ in range(njoints)])
+    forces = pin.StdVec_Force()
+    forces.extend([pin.Force(np.ones(6)) for _ in range(njoints)])
+    for k, j in enumerate(joints):
+        world[j] = target * placements[k]
+        motions[j] = pin.Motion(twists[k])
+    return (target_q, world, motions, forces, owner, radius, local, target_twist, tips)
+
+
+@pytest.mark.parametrize(('seed', 'joints'), [(5, [6]), (6, [1, 3, 4]), (7, [0, 2, 5, 6])])
+def test_the_world_entry_gives_what_evaluate_gives_on_pinocchios_placements(seed, joints):
+    n = 200
+    target_q, world, motions, forces, owner, radius, local, target_twist, tips = \
+        _world_case(seed, n, joints)
+    # what the simulator did before: pinocchio's placements in the box frame, then evaluate
+    target = pin.XYZQUATToSE3(target_q)
+    placed = np.array([target.actInv(world[j]).homogeneous for j in joints])
+    body_twists = np.array([motions[j].vector for j in joints])
+    distances, rows, wrenches = np.zeros(n), np.zeros((n, ROW)), np.zeros((len(joints), 6))
+    hits, tip_distance, total = evaluate(placed, body_twists, target_twist, local, radius,
+                                         owner.astype(np.int64), tips, SIZE, law_constants(LAW),
+                                         distances, rows, wrenches)
+    assert hits > 0
+    out_distances, out_rows = np.zeros(n), np.zeros((n, ROW))
+    target_force = np.full(6, 7.0)
+    out_hits, out_tip = evaluate_in_world(
+        vector_view(world, 12), vector_view(motions, 6), vector_view(forces, 6), target_force,
+        np.array(joints, np.int64), target_q, target_twist,
+        pack_spheres(local, radius, owner, tips), np.concatenate([SIZE, law_constants(LAW)]),
+        out_distances, out_rows)
+    assert (out_hits, out_tip) == (hits, tip_distance)
+    assert np.array_equal(out_distances, distances)
+    assert np.array_equal(out_rows[:hits], rows[:hits])
+    for j in range(len(forces)):  # in place, where aba reads them; the other joints untouched
+        expected = wrenches[joints.index(j)] if j in joints else np.ones(6)
+        assert np.array_equal(forces[j].vector, expected), j
+    assert np.array_equal(target_force, -total)
+
+
+def test_the_world_entry_zeroes_the_forces_when_nothing_touches():
+    target_q, world, motions, forces, owner, radius, local, target_twist, tips = \
+        _world_case(8, 50, [2, 3])
+    for j in (2, 3):
+        world[j] = pin.SE3(world[j].rotation, world[j].translation + np.array([9.0, 0, 0]))
+    target_force = np.ones(6)
+    hits, tip_distance = evaluate_in_world(
+        vector_view(world, 12), vector_view(motions, 6), vector_view(forces, 6), target_force,
+        np.array([2, 3], np.int64), target_q, target_twist,
+        pack_spheres(local, radius, owner, tips), np.concatenate([SIZE, law_constants(LAW)]),
+        np.zeros(50), np.zeros((50, ROW)))
+    assert hits == 0 and tip_distance > 4.0
+    assert not np.any(forces[2].vector) and not np.any(forces[3].vector)
+    assert np.array_equal(forces[1].vector, np.ones(6)) and not np.any(target_force)
+
+
+def test_a_vector_view_is_pinocchios_memory():
+    world = pin.StdVec_SE3()
+    world.extend([pin.SE3.Random() for _ in range(4)])
+    view = vector_view(world, 12)
+    for i, m in enumerate(world):
+        assert np.array_equal(view[i, :9].reshape(3, 3, order='F'), m.rotation)
+        assert np.array_equal(view[i, 9:], m.translation)
+    forces = pin.StdVec_Force()
+    forces.extend([pin.Force.Zero() for _ in range(3)])
+    vector_view(forces, 6)[1] = np.arange(6.0)
+    assert np.array_equal(forces[1].vector, np.arange(6.0))
