@@ -29,7 +29,7 @@ from space_id_control.controller import ContactController, controller_config
 from space_id_control.inputs import ControllerInputs
 from space_id_control.kinematics import ArmLimitError
 from space_id_ros import contract
-from space_id_ros.conversions import command_messages
+from space_id_ros.conversions import CommandWires
 from space_id_ros.diagnostics import ERROR, OK, WARN, diagnostic_array, values_of
 from space_id_ros.measurement_stream import MeasurementStream
 from space_id_ros.node_tools import (
@@ -90,7 +90,8 @@ class ControllerNode(ManagedNode):
         self.stream = MeasurementStream(self, self.robot.joint_names,
                                         1.0 / self.scenario.sensor('joint_states').rate,
                                         self._on_reading, merge=False)
-        self._joint_msg, self._wrench_msg = JointState(), WrenchStamped()
+        # the two commands, serialised once and their numbers rewritten (wire.py)
+        self._wires = CommandWires(self.robot.joint_names, JointState(), WrenchStamped())
         self._next_diagnostics_ns = 0
         self._readers_matched = False
         self.ended = False
@@ -201,10 +202,9 @@ class ControllerNode(ManagedNode):
             return
         if not self._readers_matched:
             self._wait_for_readers()
-        command_messages(command, ns, self.robot.joint_names, self._joint_msg,
-                         self._wrench_msg)
-        publish_reliably(self.joint_pub, self._joint_msg)
-        publish_reliably(self.wrench_pub, self._wrench_msg)
+        joint, wrench = self._wires.serialized(command, ns)
+        publish_reliably(self.joint_pub, joint)
+        publish_reliably(self.wrench_pub, wrench)
         if ns >= self._next_diagnostics_ns:
             self._next_diagnostics_ns = ns + to_ns(self.params['diagnostics_period'])
             self._publish_diagnostics(ns)

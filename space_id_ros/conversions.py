@@ -18,6 +18,7 @@ import numpy as np
 from space_id_common.measurements import Command, Measurement, Reading, TargetTruth, readings_of
 from space_id_common.timebase import join, split
 from space_id_ros import contract
+from space_id_ros.wire import Wire
 
 QUATERNION_TOLERANCE = 1e-6
 
@@ -156,6 +157,61 @@ def reading_message(reading: Reading, joint_names, msg) -> None:
                       v['target_twist_sigma'])
 
 
+# a reading's numbers by the message field they start at (`Wire.view` with a count), and the
+# form the message carries them in
+_SENSOR_FIELDS = {
+    'joint_states': (('position', 'joint_position', 6), ('velocity', 'joint_velocity', 6),
+                     ('effort', 'joint_effort', 6)),
+    'base_odom': (('pose.pose.position.x', 'base_position', 3),
+                  ('pose.pose.orientation.x', 'base_orientation', 4),
+                  ('twist.twist.linear.x', 'base_twist', 6)),
+    'base_wrench': (('wrench.force.x', 'base_wrench', 6),),
+    'target_odom': (('pose.pose.position.x', 'target_position', 3),
+                    ('pose.pose.orientation.x', 'target_orientation', 4),
+                    ('twist.twist.linear.x', 'target_twist', 6),
+                    ('pose.covariance', 'target_pose_sigma', 36),
+                    ('twist.covariance', 'target_twist_sigma', 36)),
+}
+_SIGMAS = ('target_pose_sigma', 'target_twist_sigma')
+
+
+def _probe(n: int) -> np.ndarray:
+    """Distinct non-zero numbers, for a prototype whose layout is checked."""
+    return 1.0 + 0.25 * np.arange(n)
+
+
+class SensorWires:
+    """The four measurement messages kept serialised (wire.py): `serialized(reading)` is
+    what `reading_message` fills, as the bytes rclpy would publish for it."""
+
+    def __init__(self, joint_names, messages: dict) -> None:
+        """`messages`: an empty message of each measurement topic, by topic."""
+        n = len(joint_names)
+        probe = {'joint_states': Reading('joint_states', 1, {
+            'joint_position': _probe(n), 'joint_velocity': _probe(n) + 9,
+            'joint_effort': _probe(n) + 19})}
+        for prefix in ('base', 'target'):
+            probe[f'{prefix}_odom'] = Reading(f'{prefix}_odom', 1, {
+                f'{prefix}_position': _probe(3), f'{prefix}_orientation': np.array(
+                    [0.5, 0.5, 0.5, 0.5]), f'{prefix}_twist': _probe(6) + 3,
+                f'{prefix}_pose_sigma': _probe(6) + 9, f'{prefix}_twist_sigma': _probe(6) + 15})
+        probe['base_wrench'] = Reading('base_wrench', 1, {'base_wrench': _probe(6)})
+        self.wires, self.fields = {}, {}
+        for sensor, reading in probe.items():
+            msg = messages[contract.SENSOR_TOPICS[sensor]]
+            reading_message(reading, joint_names, msg)
+            wire = self.wires[sensor] = Wire(msg)
+            self.fields[sensor] = [(wire.view(path, count), key) for path, key, count in
+                                   _SENSOR_FIELDS[sensor]]
+
+    def serialized(self, reading: Reading) -> bytes:
+        wire, values = self.wires[reading.sensor], reading.values
+        wire.stamp(reading.stamp_ns)
+        for view, key in self.fields[reading.sensor]:
+            view[:] = _covariance(values[key]) if key in _SIGMAS else values[key]
+        return wire.data()
+
+
 def measurement_messages(m: Measurement, ns: int, joint_names, msgs: dict) -> dict:
     """Fill the four measurement messages (passed in `msgs` by topic) of a measurement of
     every sensor stamped `ns`."""
@@ -226,6 +282,41 @@ def command_messages(command: Command, ns: int, joint_names, joint_msg, wrench_m
     """Fill the two command messages, stamped with the measurement time they answer."""
     fill_joint_state(joint_msg, ns, joint_names, [], [], command.joint_torque)
     fill_wrench(wrench_msg, ns, contract.BASE_FRAME, command.base_wrench)
+
+
+class CommandWires:
+    """The two command messages kept serialised (wire.py): `serialized(command, ns)` gives
+    the bytes of what `command_messages` fills."""
+
+    def __init__(self, joint_names, joint_msg, wrench_msg) -> None:
+        """`joint_msg`, `wrench_msg`: an empty JointState and WrenchStamped."""
+        probe = Command(0, 0.0, _probe(len(joint_names)), _probe(6) + 9)
+        command_messages(probe, 1, joint_names, joint_msg, wrench_msg)
+        self.joint, self.wrench = Wire(joint_msg), Wire(wrench_msg)
+        self._torque = self.joint.view('effort')
+        self._wrench = self.wrench.view('wrench.force.x', 6)
+
+    def serialized(self, command: Command, ns: int) -> tuple[bytes, bytes]:
+        self.joint.stamp(ns)
+        self.wrench.stamp(ns)
+        self._torque[:] = command.joint_torque
+        self._wrench[:] = command.base_wrench
+        return self.joint.data(), self.wrench.data()
+
+
+class WrenchWire:
+    """A geometry_msgs/WrenchStamped in one frame kept serialised (wire.py): `serialized`
+    gives the bytes of what `fill_wrench` fills."""
+
+    def __init__(self, msg, frame: str) -> None:
+        fill_wrench(msg, 1, frame, _probe(6))
+        self.wire = Wire(msg)
+        self._wrench = self.wire.view('wrench.force.x', 6)
+
+    def serialized(self, ns: int, wrench) -> bytes:
+        self.wire.stamp(ns)
+        self._wrench[:] = wrench
+        return self.wire.data()
 
 
 def joint_command_from_message(msg, joint_names) -> tuple[int, np.ndarray]:

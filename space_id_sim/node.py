@@ -29,14 +29,14 @@ except ImportError:  # the PyPI stack has no tf2_msgs: the recorder makes /tf fo
 from space_id_common.exit_codes import ExitCode
 from space_id_common.measurements import Command
 from space_id_common.robot import load_robot_model, urdf_path
-from space_id_common.timebase import join, split, to_ns
+from space_id_common.timebase import join, to_ns
 from space_id_ros import contract
 from space_id_ros.conversions import (
     MessageError,
+    SensorWires,
+    WrenchWire,
     fill_inertia,
-    fill_wrench,
     joint_command_from_message,
-    reading_message,
     tf_message,
     wrench_command_from_message,
 )
@@ -52,6 +52,7 @@ from space_id_ros.node_tools import (
     scenario_from_parameter,
 )
 from space_id_ros.qos import profile
+from space_id_ros.wire import Wire
 from space_id_sim.lockstep import MODES, Lockstep, StepPolicy
 from space_id_sim.simulator import Simulator
 
@@ -130,6 +131,11 @@ class SimNode(Node):
         qos = profile(contract.MEASUREMENT_QOS)
         self.pubs = {topic: self.create_publisher(type(msg), topic, qos)
                      for topic, msg in self._msgs.items()}
+        # what the sim publishes every step, serialised once and its numbers rewritten
+        # (wire.py: rclpy publishes bytes as they are, a message it converts field by field)
+        self._sensor_wires = SensorWires(self.joint_names, self._msgs)
+        self._clock_wire = Wire(Clock(), stamp='clock')
+        self._contact_wire = WrenchWire(WrenchStamped(), contract.TOOL_FRAME)
         self.clock_pub = self.create_publisher(Clock, contract.CLOCK,
                                                profile(contract.CLOCK_QOS))
         self.contact_pub = self.create_publisher(WrenchStamped, contract.SIM_CONTACT, qos)
@@ -246,8 +252,7 @@ class SimNode(Node):
         """A period was integrated: its contact wrench, then the new step's messages."""
         sim = self.sim
         if self.stepper.state != 'diverged':
-            contact = WrenchStamped()
-            fill_wrench(contact, sim.time_ns, contract.TOOL_FRAME, sim.contact_wrench_tool())
+            contact = self._contact_wire.serialized(sim.time_ns, sim.contact_wrench_tool())
             self.backpressure += publish_reliably(self.contact_pub, contact)
         if readings is not None:
             self._publish_step(readings)
@@ -256,13 +261,12 @@ class SimNode(Node):
         """/clock of the step, then the sensor messages published at it (each stamped with
         the time it measured, by the scenario's sensor rates and latencies)."""
         ns = self.sim.time_ns
-        clock = Clock()
-        clock.clock.sec, clock.clock.nanosec = split(ns)
-        self.backpressure += publish_reliably(self.clock_pub, clock)
+        self._clock_wire.stamp(ns)
+        self.backpressure += publish_reliably(self.clock_pub, self._clock_wire.data())
         for reading in readings:
-            topic = contract.SENSOR_TOPICS[reading.sensor]
-            reading_message(reading, self.joint_names, self._msgs[topic])
-            self.backpressure += publish_reliably(self.pubs[topic], self._msgs[topic])
+            self.backpressure += publish_reliably(
+                self.pubs[contract.SENSOR_TOPICS[reading.sensor]],
+                self._sensor_wires.serialized(reading))
         tf = tf_message(readings, TFMessage) if self.tf_pub is not None else None
         if tf is not None:
             self.backpressure += publish_reliably(self.tf_pub, tf)
