@@ -8,6 +8,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_closed_loop  # noqa: E402
+import bench_dds  # noqa: E402
 import bench_estimator  # noqa: E402
 import bench_graph  # noqa: E402
 import bench_physics  # noqa: E402
@@ -19,6 +20,7 @@ BENCHMARKS = {
     'estimator': bench_estimator.main,
     'graph': bench_graph.main,
     'realtime': bench_realtime.main,
+    'dds': bench_dds.main,
 }
 
 
@@ -26,7 +28,7 @@ def summary(results: dict) -> dict:
     """The headline figure of each benchmark with its target (every figure a ratio or rate
     measured within this run), and each benchmark's own details."""
     physics, loop = results['physics'], results['closed_loop']
-    estimator, graph = results['estimator'], results['graph']
+    estimator, graph, dds = results['estimator'], results['graph'], results['dds']
     return {
         'physics': {'ratio': physics['ratio'], 'target': physics['target_ratio']},
         'closed_loop': {'real_time_factor': loop['closed_loop_rtf'],
@@ -38,6 +40,15 @@ def summary(results: dict) -> dict:
                      'target': results['realtime']['target_busy'],
                      'deadline_misses': results['realtime']['deadline_misses'],
                      'sim_over_wall': results['realtime']['sim_over_wall']},
+        # what the middleware alone takes here (bench_dds), and with it the floors under the
+        # graph's figures: the realtime sim's busy share cannot fall below its publishes
+        # plus its own in-process work; the lockstep graph cannot run faster than its
+        # step's publishes, one after another, plus the in-process loop's work
+        'dds': {'cpu_us_per_message': dds['cpu_us_per_message'],
+                'realtime_sim_busy_floor': dds['realtime_sim_busy_floor']
+                + 1.0 / loop['sim_only_rtf'],
+                'graph_rtf_ceiling': 1.0 / (1.0 / dds['graph_rtf_ceiling']
+                                            + 1.0 / loop['closed_loop_rtf'])},
         'details': results,
     }
 

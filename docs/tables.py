@@ -376,7 +376,19 @@ def bench_table() -> str | None:
         rows.append(['realtime graph, busiest node (CPU / wall time)',
                      f"{t['busy_share']:.2f} ({t['deadline_misses']} deadline misses, "
                      f"sim / wall {t['sim_over_wall']:.3f})", f"≤ {t['target']:g}"])
-    return _table(['benchmark', 'measured', 'target'], rows, command_of('bench'))
+    table = _table(['benchmark', 'measured', 'target'], rows, command_of('bench'))
+    if 'dds' not in r:
+        return table
+    d, per = r['dds'], r['dds']['cpu_us_per_message']
+    rows = [['one message (Odometry, serialised), writer CPU, no reader / 1 / 3 readers',
+             ' / '.join(f'{per[k]:.0f} µs' for k in ('0', '1', '3')), '–'],
+            ['floor: realtime sim busy share (its publishes + its in-process work)',
+             f"{d['realtime_sim_busy_floor']:.2f}", '≤ 0.5'],
+            ['ceiling: lockstep graph real-time factor (step publishes + in-process loop)',
+             f"{d['graph_rtf_ceiling']:.2f}", '≥ 3']]
+    floors = _table(['the middleware here (`bench_dds`, same run)', 'measured', 'target'],
+                    rows, command_of('bench'))
+    return f'{table}\n\n{floors}'
 
 
 def profile_table() -> str | None:
