@@ -157,11 +157,11 @@ def reading_message(reading: Reading, joint_names, msg) -> None:
                       v['target_twist_sigma'])
 
 
-# a reading's numbers by the message field they start at (`Wire.view` with a count), and the
-# form the message carries them in
+# a reading's numbers by the message field they start at and how many (`Wire.view`; None:
+# the whole sequence, one per joint)
 _SENSOR_FIELDS = {
-    'joint_states': (('position', 'joint_position', 6), ('velocity', 'joint_velocity', 6),
-                     ('effort', 'joint_effort', 6)),
+    'joint_states': (('position', 'joint_position', None),
+                     ('velocity', 'joint_velocity', None), ('effort', 'joint_effort', None)),
     'base_odom': (('pose.pose.position.x', 'base_position', 3),
                   ('pose.pose.orientation.x', 'base_orientation', 4),
                   ('twist.twist.linear.x', 'base_twist', 6)),
@@ -186,20 +186,17 @@ class SensorWires:
 
     def __init__(self, joint_names, messages: dict) -> None:
         """`messages`: an empty message of each measurement topic, by topic."""
-        n = len(joint_names)
-        probe = {'joint_states': Reading('joint_states', 1, {
-            'joint_position': _probe(n), 'joint_velocity': _probe(n) + 9,
-            'joint_effort': _probe(n) + 19})}
-        for prefix in ('base', 'target'):
-            probe[f'{prefix}_odom'] = Reading(f'{prefix}_odom', 1, {
-                f'{prefix}_position': _probe(3), f'{prefix}_orientation': np.array(
-                    [0.5, 0.5, 0.5, 0.5]), f'{prefix}_twist': _probe(6) + 3,
-                f'{prefix}_pose_sigma': _probe(6) + 9, f'{prefix}_twist_sigma': _probe(6) + 15})
-        probe['base_wrench'] = Reading('base_wrench', 1, {'base_wrench': _probe(6)})
         self.wires, self.fields = {}, {}
-        for sensor, reading in probe.items():
+        for sensor, fields in _SENSOR_FIELDS.items():
+            # a prototype with distinct numbers in every field (its layout is checked)
+            values = {key: _probe(len(joint_names) if count is None else
+                                  6 if key in _SIGMAS else count) + 10 * i
+                      for i, (_, key, count) in enumerate(fields)}
+            for key in values:
+                if key.endswith('orientation'):
+                    values[key] = np.array([0.5, 0.5, 0.5, 0.5])
             msg = messages[contract.SENSOR_TOPICS[sensor]]
-            reading_message(reading, joint_names, msg)
+            reading_message(Reading(sensor, 1, values), joint_names, msg)
             wire = self.wires[sensor] = Wire(msg)
             self.fields[sensor] = [(wire.view(path, count), key) for path, key, count in
                                    _SENSOR_FIELDS[sensor]]

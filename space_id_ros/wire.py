@@ -6,8 +6,9 @@ names and array lengths, only the numbers changing) can serialise it once and re
 its numbers in the bytes. A `Wire` is such a template: the CDR bytes of a prototype message
 (rclpy's own `serialize_message`) and where each numeric field lies in them, found by
 walking the message's fields with CDR's alignment rules and checked against the prototype
-at construction. The bytes it gives are those `serialize_message` gives for the message
-with those numbers (test_wire.py holds them equal).
+at construction. The bytes it gives read back as the message with those numbers, as long
+as `serialize_message` makes them (test_wire.py); they differ from its bytes only in the
+alignment padding, which a wire zeroes and rclpy leaves as it finds it in memory.
 """
 
 import numpy as np

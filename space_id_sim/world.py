@@ -37,7 +37,8 @@ def vector_view(items, width: int) -> np.ndarray:
     """(n, width) float64 array over the memory of a pinocchio std::vector of fixed-size
     objects (placements: rotation column by column, then translation; motions and forces:
     [linear, angular]), so that compiled code reads and writes them in place. The layout is
-    checked against each element's own view; the owner must outlive the array."""
+    checked against each element's own view; the vector must outlive the array and keep its
+    size (no element added or removed: that may move its memory)."""
     def parts(item) -> tuple:
         if isinstance(item, pin.SE3):
             return (item.rotation, 0), (item.translation, 9)
