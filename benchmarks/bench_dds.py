@@ -118,10 +118,15 @@ def measure(readers: int, env: dict) -> dict:
         out = subprocess.run([*command, '--writer', str(readers)], capture_output=True,
                              text=True, env=env, timeout=180, check=True)
         return json.loads(out.stdout.strip().splitlines()[-1])
-    finally:
+    finally:  # the readers leave when their stdin closes; one that does not is killed
         for proc in procs:
             proc.stdin.close()
-            proc.wait(timeout=30)
+        for proc in procs:
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
 
 
 def run() -> dict:
