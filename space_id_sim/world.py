@@ -143,7 +143,6 @@ class World:
         self.time = 0.0
         spheres = robot.spheres
         self._zero_target_tau = np.zeros(6)
-        self._at_rest = np.zeros(6)  # a twist
         self._fext = pin.StdVec_Force()
         for _ in range(self.model.njoints):
             self._fext.append(pin.Force.Zero())
@@ -155,8 +154,9 @@ class World:
         self._twists = vector_view(self.data.v, 6)
         self._forces = vector_view(self._fext, 6)
         self._target_force = self._fext_target[1].vector
-        self._at_rest_views = (np.zeros_like(self._twists), np.zeros_like(self._forces),
-                               np.zeros(6))
+        # the broadphase's: every body and the target at rest, the forces to scratch buffers
+        self._at_rest = (np.zeros_like(self._twists), np.zeros(6), np.zeros_like(self._forces),
+                         np.zeros(6))
         self._selections: dict[bytes, tuple] = {}
         self._all_spheres = np.arange(len(spheres.radius))
         self._select(np.flatnonzero(spheres.is_fingertip))
@@ -214,9 +214,9 @@ class World:
         self._select(self._all_spheres)
         pin.forwardKinematics(self.model, self.data, self.q)
         joints, spheres, distances, rows = self._kernel
-        rest, scratch, target_scratch = self._at_rest_views
-        evaluate_in_world(self._placements, rest, scratch, target_scratch, joints,
-                          self.q_target, self._at_rest, spheres, self._constants, distances,
+        twists, target_twist, forces, target_force = self._at_rest
+        evaluate_in_world(self._placements, twists, forces, target_force, joints,
+                          self.q_target, target_twist, spheres, self._constants, distances,
                           rows)
         near = self._order[distances < BROADPHASE_MARGIN]
         keep = self.robot.spheres.is_fingertip.copy()
