@@ -110,15 +110,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from space_id_bringup.demo import run_demo
-    from space_id_bringup.graph import GraphError
+    from space_id_bringup.graph import GraphError, graph_domain
 
     _load(args.scenario)  # validated before any process starts
     if args.domain is not None and not 0 <= args.domain <= 232:
         raise CliError(f'--domain: must be a ROS domain id 0-232 (got {args.domain})')
     try:
+        domain = graph_domain(args.domain)
+    except ValueError as exc:  # a bad $SPACE_ID_DOMAINS
+        raise CliError(str(exc)) from None
+    try:
         report = run_demo(args.scenario, Path(args.out) if args.out else None, args.storage,
-                          args.mode, args.namespace, progress=not args.json,
-                          domain=args.domain)
+                          args.mode, args.namespace, progress=not args.json, domain=domain)
     except GraphError as exc:
         raise CliError(str(exc)) from None
     if args.json:

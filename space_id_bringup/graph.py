@@ -28,9 +28,28 @@ class GraphError(Exception):
     """A process of the graph failed; the message names it."""
 
 
+DOMAINS = (1, 101)  # ids Fast DDS maps to free ports
+DOMAINS_VARIABLE = 'SPACE_ID_DOMAINS'
+
+
+def domain_range() -> tuple[int, int]:
+    """The ids random domains come from: $SPACE_ID_DOMAINS as `LO-HI` within 1-101, else all
+    of 1-101. Concurrent users of one host (two test workers) give each other disjoint
+    ranges, so their private graphs never meet by chance."""
+    value = os.environ.get(DOMAINS_VARIABLE, '').strip()
+    if not value:
+        return DOMAINS
+    lo, sep, hi = value.partition('-')
+    if not (sep and lo.strip().isdigit() and hi.strip().isdigit()
+            and DOMAINS[0] <= int(lo) <= int(hi) <= DOMAINS[1]):
+        raise ValueError(f'{DOMAINS_VARIABLE}={value!r}: expected LO-HI with '
+                         f'{DOMAINS[0]} <= LO <= HI <= {DOMAINS[1]}')
+    return int(lo), int(hi)
+
+
 def random_domain() -> int:
-    """A ROS domain id for a private graph (1-101: ids Fast DDS maps to free ports)."""
-    return random.SystemRandom().randint(1, 101)
+    """A ROS domain id for a private graph, drawn from `domain_range()`."""
+    return random.SystemRandom().randint(*domain_range())
 
 
 def graph_domain(domain: int | None = None) -> int:

@@ -2,8 +2,9 @@
 
 DDS isolation happens at import time, before any test module imports rclpy: every pytest
 session gets its own random ROS domain and discovery limited to this host, so concurrent
-test runs (or a developer's live graph) never see each other. Set SPACE_ID_KEEP_DOMAIN to
-keep the caller's ROS_DOMAIN_ID.
+test runs (or a developer's live graph) never see each other, and each xdist worker draws
+its private graphs' domains from a range of its own. Set SPACE_ID_KEEP_DOMAIN to keep the
+caller's ROS_DOMAIN_ID.
 """
 
 import os
@@ -11,8 +12,24 @@ from pathlib import Path
 
 import pytest
 
-from space_id_bringup.graph import random_domain
+from space_id_bringup.graph import DOMAINS, DOMAINS_VARIABLE, random_domain
 
+
+def _worker_domains() -> str | None:
+    """Worker k of n (pytest-xdist) draws its domains from the k-th of n disjoint ranges:
+    with one shared range, two workers' private graphs met by chance (one worker's test read
+    the other's estimator diagnostics)."""
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1'))
+    if not worker.startswith('gw') or count < 2:
+        return None
+    width = (DOMAINS[1] - DOMAINS[0] + 1) // count
+    lo = DOMAINS[0] + int(worker[2:]) * width
+    return f'{lo}-{lo + width - 1}'
+
+
+if (domains := _worker_domains()) is not None:
+    os.environ[DOMAINS_VARIABLE] = domains
 if not os.environ.get('SPACE_ID_KEEP_DOMAIN'):
     os.environ['ROS_DOMAIN_ID'] = str(random_domain())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -7,6 +7,7 @@ the loader and by `space-id validate` (non-zero exit, one line on stderr, no tra
 import copy
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -16,6 +17,7 @@ import pytest
 import yaml
 
 from space_id_bringup import cli
+from space_id_bringup.graph import domain_range, random_domain
 from space_id_common.placement import initial_target_state
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import ScenarioError, load_scenario, parse_scenario
@@ -650,3 +652,34 @@ def test_cli_demo_refuses_a_domain_out_of_range_in_one_line(repo_root):
     assert run.returncode == 2
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and '--domain' in lines[0] and '999' in lines[0]
+
+
+@pytest.mark.parametrize('value', ['40', '60-50', '0-10', '90-120', 'a-b'])
+def test_cli_demo_refuses_a_bad_domain_range_in_one_line(repo_root, value):
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    env['SPACE_ID_DOMAINS'] = value
+    run = subprocess.run([sys.executable, '-m', 'space_id_bringup.cli', 'demo', 'paper_cube'],
+                         capture_output=True, text=True, timeout=60, cwd=repo_root, env=env)
+    assert run.returncode == 2
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'SPACE_ID_DOMAINS' in lines[0] and repr(value) in lines[0]
+
+
+def test_random_domains_come_from_the_range_given(monkeypatch):
+    monkeypatch.setenv('SPACE_ID_DOMAINS', '51-53')
+    assert {random_domain() for _ in range(200)} == {51, 52, 53}
+    monkeypatch.delenv('SPACE_ID_DOMAINS')
+    assert domain_range() == (1, 101)
+
+
+def test_test_workers_draw_domains_from_disjoint_ranges(monkeypatch):
+    import conftest
+
+    ranges = []
+    for worker in ('gw0', 'gw1', 'gw2'):
+        monkeypatch.setenv('PYTEST_XDIST_WORKER', worker)
+        monkeypatch.setenv('PYTEST_XDIST_WORKER_COUNT', '3')
+        monkeypatch.setenv('SPACE_ID_DOMAINS', conftest._worker_domains())
+        ranges.append(set(range(domain_range()[0], domain_range()[1] + 1)))
+    assert [len(r) for r in ranges] == [33, 33, 33]
+    assert len(set.union(*ranges)) == 99  # disjoint
