@@ -479,7 +479,13 @@ class MomentumEstimator:
         cov = row_covariance(block.basis, block.sigma, theta, block.state_map,
                              self._state_sigma, self._floor, block.per_sample_walk(),
                              self._prior, self.layout)
-        weight = np.linalg.inv(cov)
+        try:
+            weight = np.linalg.inv(cov)
+        except np.linalg.LinAlgError:
+            # a wild early estimate (a body kilometres away, from data no body explains)
+            # swamps the floor: its noise is the same in every sample, the covariance is
+            # singular to the last bit; regularised as the projection's metric is
+            weight = np.linalg.inv(cov + 1e-12 * np.trace(cov) * np.eye(len(cov)))
         block.weight = 0.5 * (weight + weight.T)
         block.contribution = block_information(block, block.weight, self.layout)
 

@@ -5,6 +5,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from geometry_msgs.msg import WrenchStamped
 from hypothesis import HealthCheck, given, settings
@@ -270,3 +271,21 @@ def test_a_measurement_ingested_whole_equals_its_readings_one_by_one():
     with pytest.raises(ValueError, match='navigation: time step'):
         whole.ingest(_measurement(60))
     assert _same(_state(whole), before)
+
+
+@pytest.mark.parametrize('far', [1e3, 1e5, 1e6])
+def test_weights_at_a_body_kilometres_away_are_finite(far):
+    """Data that no body explains give a wild early estimate (a first run on a CPU whose
+    rounding differs met one 2.6 km away); its row covariance is singular to the last bit,
+    and the estimator must weigh on rather than raise out of a node's callback."""
+    estimator = MomentumEstimator(ROBOT, EstimatorConfig(sources=('base_wrench',
+                                                                  'joint_effort'), block=0.05))
+    for step in range(1, 30):
+        estimator.ingest(_measurement(step))
+    estimator.hold_weights(pin.Inertia(1.0, np.array([far, 0.0, 0.0]),
+                                       np.eye(3)).toDynamicParameters())
+    assert all(np.all(np.isfinite(block.weight)) for block in estimator.window)
+    for step in range(30, 40):
+        estimator.ingest(_measurement(step))
+    estimate = estimator.solve()
+    assert estimate is None or np.all(np.isfinite(estimate.theta))
