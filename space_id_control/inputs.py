@@ -11,10 +11,13 @@ nothing to hold it, the actuation noise alone would set the tip moving, and that
 would read as the first contact).
 """
 
+import bisect
+
 import numpy as np
 import pinocchio as pin
 
 from space_id_common.measurements import FIELDS, Measurement, Reading
+from space_id_common.schedule import SensorSchedule
 from space_id_common.timebase import to_seconds
 
 NEEDED = ('joint_states', 'base_odom')  # the law needs these; the target and the wrench not
@@ -86,4 +89,28 @@ class ControllerInputs:
             base_wrench=wrench.base_wrench if wrench is not None else np.zeros(6), **fields)
 
 
-__all__ = ['NEEDED', 'ControllerInputs']
+class IdentificationReports:
+    """The estimator's reports (stamp, reached), each handed to the controller at the step
+    the in-process loop hands it over: the first after the one at which it can exist
+    (`SensorSchedule.report_ns`). On the graph a report can come while the controller has
+    yet to answer that step (the estimator ahead of it); applied at once, it would release
+    a step earlier than in-process."""
+
+    def __init__(self, schedule: SensorSchedule) -> None:
+        self.schedule = schedule
+        self._pending: list[tuple[int, bool]] = []  # in stamp order
+
+    def add(self, stamp_ns: int, reached: bool) -> None:
+        bisect.insort(self._pending, (int(stamp_ns), bool(reached)))
+
+    def due(self, step_ns: int) -> list[tuple[int, bool]]:
+        """The reports the controller has at the step stamped `step_ns` (taken off)."""
+        count = 0
+        while count < len(self._pending) and \
+                step_ns > self.schedule.report_ns(self._pending[count][0]):
+            count += 1
+        due, self._pending = self._pending[:count], self._pending[count:]
+        return due
+
+
+__all__ = ['NEEDED', 'ControllerInputs', 'IdentificationReports']

@@ -26,7 +26,7 @@ from space_id_common.robot import load_robot_model
 from space_id_common.schedule import SensorSchedule
 from space_id_common.timebase import join, to_ns
 from space_id_control.controller import ContactController, controller_config
-from space_id_control.inputs import ControllerInputs
+from space_id_control.inputs import ControllerInputs, IdentificationReports
 from space_id_control.kinematics import ArmLimitError
 from space_id_ros import contract
 from space_id_ros.conversions import CommandWires
@@ -86,6 +86,7 @@ class ControllerNode(ManagedNode):
                                                 profile(contract.LATCHED_QOS))
         self.schedule = SensorSchedule(self.scenario)
         self.inputs = ControllerInputs()
+        self.reports = IdentificationReports(self.schedule)
         self._next_step = 0  # the step to answer next
         self.stream = MeasurementStream(self, self.robot.joint_names,
                                         1.0 / self.scenario.sensor('joint_states').rate,
@@ -125,8 +126,8 @@ class ControllerNode(ManagedNode):
         values = values_of(msg, '')
         if values is None or 'reached' not in values:
             return
-        ns = join(msg.header.stamp.sec, msg.header.stamp.nanosec)
-        self.controller.report_identification(ns / 1e9, values['reached'] == 'True')
+        self.reports.add(join(msg.header.stamp.sec, msg.header.stamp.nanosec),
+                         values['reached'] == 'True')
         if values.get('next_ns', '').isdigit():
             self._report_due_ns = int(values['next_ns'])
         self._drain()
@@ -154,6 +155,8 @@ class ControllerNode(ManagedNode):
                     self._waiting_since = time.monotonic()
                 return
             self._waiting_since = None
+            for stamp, reached in self.reports.due(ns):
+                self.controller.report_identification(stamp / 1e9, reached)
             self._command(self._next_step, ns)
             self._next_step += 1
 

@@ -26,7 +26,7 @@ from space_id_common.scenario import (
     with_overrides,
 )
 from space_id_common.schedule import SensorSchedule
-from space_id_control.inputs import ControllerInputs
+from space_id_control.inputs import ControllerInputs, IdentificationReports
 from space_id_sim.simulator import Simulator
 
 REALISTIC = {'joint_states': {'rate': 500.0}, 'base_odom': {'rate': 100.0},
@@ -99,6 +99,24 @@ def test_the_schedule_says_when_a_stamp_is_published_and_what_a_step_has():
     assert s.complete_until('target_odom', None) == 100 * ms
     # the estimate of 1 s is solved at its navigation sample, published 0.102 s later
     assert s.report_ns(1_000 * ms) == 1_105 * ms
+
+
+def test_a_report_reaches_the_controller_at_the_step_after_the_one_it_can_exist_at():
+    """As in-process: the estimate of 1 s exists at the 1.105 s step, the controller has it
+    from the 1.110 s step on, however early it came; in stamp order."""
+    scenario = parse_scenario({'target': {'mass': 100.0, 'com': [0.5, 0.5, 0.5],
+                                          'inertia': [[10, 0, 0], [0, 10, 0], [0, 0, 10]]},
+                               'sensors': {**REALISTIC, 'target_odom': {
+                                   'rate': 10.0, 'latency': 0.102}}})
+    reports = IdentificationReports(SensorSchedule(scenario))
+    ms = 1_000_000
+    reports.add(1_100 * ms, True)  # came first, though later
+    reports.add(1_000 * ms, False)
+    assert reports.due(1_000 * ms) == []
+    assert reports.due(1_105 * ms) == []
+    assert reports.due(1_110 * ms) == [(1_000 * ms, False)]
+    assert reports.due(1_110 * ms) == []  # taken off
+    assert reports.due(1_210 * ms) == [(1_100 * ms, True)]
 
 
 # ------------------------------------------------------------------ the sim
