@@ -30,6 +30,9 @@ class SensorSchedule:
         self.streams = {name: Stream(to_ns(1.0 / scenario.sensor(name).rate),
                                      to_ns(scenario.sensor(name).latency))
                         for name in SENSORS}
+        # every sensor samples at every control step (the default streams): the simulator
+        # asks at every step which do, and the answer is then always the same
+        self._every_step = all(s.period_ns == self.control_ns for s in self.streams.values())
 
     @property
     def is_lockstep_default(self) -> bool:
@@ -46,7 +49,17 @@ class SensorSchedule:
 
     def samples_at(self, stamp_ns: int) -> tuple[str, ...]:
         """The sensors that sample at `stamp_ns` (in SENSORS order)."""
+        if self._every_step and stamp_ns % self.control_ns == 0:
+            return SENSORS
         return tuple(name for name, s in self.streams.items() if stamp_ns % s.period_ns == 0)
+
+    def instants_between(self, start_ns: int, end_ns: int) -> list[int]:
+        """The stamps in (start_ns, end_ns] at which some sensor samples, in order."""
+        if self._every_step and end_ns - start_ns == self.control_ns and \
+                end_ns % self.control_ns == 0:
+            return [end_ns]
+        return sorted({stamp for name in self.streams
+                       for stamp in self.samples_between(name, start_ns, end_ns)})
 
     def publish_ns(self, sensor: str, stamp_ns: int) -> int:
         """The control step at which the sample stamped `stamp_ns` is published."""

@@ -1,6 +1,7 @@
 """The simulator core: scenario in, measurements out, commands applied with zero-order hold."""
 
 import heapq
+import math
 from collections import deque
 from dataclasses import dataclass, field, replace
 
@@ -240,8 +241,7 @@ class Simulator:
         dt = self.scenario.physics_dt
         t0, start_ns = self.time, self.time_ns
         end_ns = start_ns + self.period_ns
-        instants = sorted({stamp for name in self.schedule.streams
-                           for stamp in self.schedule.samples_between(name, start_ns, end_ns)})
+        instants = self.schedule.instants_between(start_ns, end_ns)
         physics_ns = self.schedule.physics_ns
         inside = {(stamp - start_ns) // physics_ns for stamp in instants if stamp < end_ns}
         samples = self.world.advance(tau, dt, self.scenario.substeps, inside)
@@ -268,7 +268,11 @@ class Simulator:
         w = self.world
         states = (('robot configuration', w.q), ('robot velocity', w.v),
                   ('target configuration', w.q_target), ('target velocity', w.v_target))
-        if not all(np.isfinite(values).all() for _, values in states):  # name what is not
+        # a non-finite component makes its vector's square non-finite (so may a finite one
+        # beyond 1e154, which the exact test below then clears): one test for the four
+        squares = sum(float(values @ values) for _, values in states)
+        if not math.isfinite(squares) and \
+                not all(np.isfinite(values).all() for _, values in states):  # name what is not
             bad = []
             for body, values in states:
                 index = np.flatnonzero(~np.isfinite(values))
@@ -276,9 +280,8 @@ class Simulator:
                     bad.append(f'{body} (component {int(index[0])} = {values[index[0]]})')
             raise DivergenceError(f'step {self.step_index} (t = {t0:.4f} s): non-finite '
                                   + ', '.join(bad))
-        deepest = max((-sample.min_distance for sample in samples if sample.distances.size),
-                      default=-np.inf)
-        if deepest <= self.max_penetration:
+        distances = np.concatenate([sample.distances for sample in samples])
+        if not distances.size or -distances.min() <= self.max_penetration:
             return
         for i, sample in enumerate(samples):
             if sample.distances.size and -sample.distances.min() > self.max_penetration:

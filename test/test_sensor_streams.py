@@ -101,6 +101,19 @@ def test_the_schedule_says_when_a_stamp_is_published_and_what_a_step_has():
     assert s.report_ns(1_000 * ms) == 1_105 * ms
 
 
+@pytest.mark.parametrize('sensors', [{}, REALISTIC])
+def test_the_sampling_instants_of_a_period_are_every_sensors_stamps_in_it(paper_cube, sensors):
+    """The default streams' answer (every sensor at every step) is the general one's."""
+    s = SensorSchedule(_scenario(paper_cube, sensors))
+    for start in range(0, 400 * s.control_ns, s.control_ns):
+        end = start + s.control_ns
+        stamps = {t for name in s.streams for t in s.samples_between(name, start, end)}
+        assert s.instants_between(start, end) == sorted(stamps)
+        for stamp in stamps:
+            assert s.samples_at(stamp) == tuple(name for name, stream in s.streams.items()
+                                                if stamp % stream.period_ns == 0)
+
+
 def test_a_report_reaches_the_controller_at_the_step_after_the_one_it_can_exist_at():
     """As in-process: the estimate of 1 s exists at the 1.105 s step, the controller has it
     from the 1.110 s step on, however early it came; in stamp order."""
