@@ -38,8 +38,7 @@ class SensorSchedule:
     def is_lockstep_default(self) -> bool:
         """Every sensor samples at every control step and publishes at once (every topic
         then shares every stamp)."""
-        return all(s.period_ns == self.control_ns and s.latency_ns == 0
-                   for s in self.streams.values())
+        return self._every_step and all(s.latency_ns == 0 for s in self.streams.values())
 
     def samples_between(self, sensor: str, start_ns: int, end_ns: int) -> range:
         """The sample stamps of `sensor` in (start_ns, end_ns]."""
