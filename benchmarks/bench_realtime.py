@@ -4,7 +4,9 @@ paced by the wall clock, and how busy each node is.
 A node's busy share is the CPU time its process took over the wall time of the run (from
 /proc, between the first and the last /clock an outside node sees): 0.5 means the node
 could run twice as fast as it must, the headroom a real stack wants. With it, the sim's
-deadline misses and how far simulated time slipped from wall time.
+deadline misses, how far simulated time slipped from wall time, and the round trip the sim
+times from a step's measurements going out to both its command parts coming in (median and
+90th percentile, against the control period).
 Target: every node's busy share <= 0.5, no deadline miss, simulated time within 1 %.
 """
 
@@ -23,6 +25,7 @@ from rosgraph import SideNode, short_scenario  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from space_id_bringup.graph import Graph, private_environment, random_domain  # noqa: E402
+from space_id_common.scenario import load_scenario  # noqa: E402
 from space_id_ros.diagnostics import values_of  # noqa: E402
 
 TARGET_BUSY = 0.5
@@ -39,6 +42,7 @@ def run(duration: float = 10.0, scenario_name: str = 'paper_cube') -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         scenario = short_scenario(tmp, duration, base=scenario_name)
+        period = load_scenario(scenario).control_dt
         domain = random_domain()
         side = SideNode('bench_realtime', domain)
         lock = threading.Lock()
@@ -83,6 +87,9 @@ def run(duration: float = 10.0, scenario_name: str = 'paper_cube') -> dict:
     return {'busy_share': max(busy.values()), 'busy_by_node': busy,
             'sim_over_wall': (t1 - t0) / (c1 - c0),
             'deadline_misses': int(final.get('deadline_misses', -1)),
+            'round_trip_ms': {k: float(final[f'round_trip_{k}_ms']) for k in ('p50', 'p90')
+                              if f'round_trip_{k}_ms' in final},
+            'control_period_ms': 1e3 * period,
             'target_busy': TARGET_BUSY, 'scenario': scenario_name, 'sim_seconds': duration}
 
 
@@ -93,7 +100,9 @@ def main() -> dict:
     print(f"realtime graph, {r['scenario']} {r['sim_seconds']:.0f} s: busiest node "
           f"{r['busy_share']:.2f} of the wall time (target <= {TARGET_BUSY}: {verdict}; "
           f"{shares}); simulated / wall time {r['sim_over_wall']:.3f}, "
-          f"{r['deadline_misses']} deadline misses")
+          f"{r['deadline_misses']} deadline misses; round trip "
+          + ' / '.join(f'{k} {v:.1f} ms' for k, v in r['round_trip_ms'].items())
+          + f" against the {r['control_period_ms']:g} ms period")
     return r
 
 

@@ -39,7 +39,9 @@ def summary(results: dict) -> dict:
         'realtime': {'busy_share': results['realtime']['busy_share'],
                      'target': results['realtime']['target_busy'],
                      'deadline_misses': results['realtime']['deadline_misses'],
-                     'sim_over_wall': results['realtime']['sim_over_wall']},
+                     'sim_over_wall': results['realtime']['sim_over_wall'],
+                     'round_trip_ms': results['realtime']['round_trip_ms'],
+                     'control_period_ms': results['realtime']['control_period_ms']},
         # what the middleware alone takes here (bench_dds), and with it the floors under the
         # graph's figures: the realtime sim's busy share cannot fall below its publishes
         # plus its own in-process work; the lockstep graph cannot run faster than its

@@ -376,6 +376,11 @@ def bench_table() -> str | None:
         rows.append(['realtime graph, busiest node (CPU / wall time)',
                      f"{t['busy_share']:.2f} ({t['deadline_misses']} deadline misses, "
                      f"sim / wall {t['sim_over_wall']:.3f})", f"≤ {t['target']:g}"])
+        if t.get('round_trip_ms'):  # measurements out to both command parts in, at the sim
+            trip = t['round_trip_ms']
+            rows.append(['realtime graph, round trip, median / 90th percentile',
+                         f"{trip['p50']:.1f} ms / {trip['p90']:.1f} ms",
+                         f"< {t['control_period_ms']:g} ms (the control period)"])
     table = _table(['benchmark', 'measured', 'target'], rows, command_of('bench'))
     if 'dds' not in r:
         return table

@@ -20,7 +20,7 @@ tested in-process with a fake clock.
 """
 
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -57,6 +57,7 @@ class StepPolicy:
 
 
 StepCallback = Callable[[Command, list | None], None]
+ROUND_TRIPS = 2000  # the latest round trips the statistics are taken over
 
 
 class Lockstep:
@@ -87,6 +88,10 @@ class Lockstep:
         self._held_ns = -1  # the stamp of the held command
         self._published_at = 0.0
         self._started_at = 0.0
+        # wall time each step's measurements went out, until its command is complete; the
+        # round trips (measurements out to both command parts in), wall s
+        self._sent_at: dict[int, float] = {}
+        self.round_trips: deque[float] = deque(maxlen=ROUND_TRIPS)
         self._end_ns: int | None = None  # the controller is done from this step on
 
     # ------------------------------------------------------------------ state
@@ -110,6 +115,7 @@ class Lockstep:
         self.state = 'running'
         self._started_at = self._published_at = self.clock()
         self.readings = self.sim.readings()
+        self._sent(self.sim.time_ns)
         return self.readings
 
     def end_at(self, stamp_ns: int) -> None:
@@ -136,6 +142,8 @@ class Lockstep:
             self.rejected['duplicate'] += 1
             return 'duplicate'
         entry[part] = np.asarray(value, float)
+        if len(entry) == len(PARTS) and stamp_ns in self._sent_at:
+            self.round_trips.append(self.clock() - self._sent_at.pop(stamp_ns))
         if len(self._commands) > self.policy.max_pending:  # steps that never come: bounded
             del self._commands[min(self._commands)]
         if (self.state == 'running' and self.policy.mode == 'lockstep'
@@ -254,7 +262,24 @@ class Lockstep:
             return
         self.readings = sim.readings()
         self._published_at = self.clock()
+        self._sent(sim.time_ns)
         self._notify(command, self.readings)
+
+    def _sent(self, stamp_ns: int) -> None:
+        """The measurements of the step stamped `stamp_ns` go out now (at most
+        `max_pending` steps are waited on for their round trip)."""
+        self._sent_at[stamp_ns] = self._published_at
+        if len(self._sent_at) > self.policy.max_pending:
+            del self._sent_at[next(iter(self._sent_at))]
+
+    def round_trip_ms(self) -> dict[str, float]:
+        """Median, 90th percentile and largest of the latest round trips, ms (empty before
+        the first): how long the controller's answer took, the middleware included."""
+        if not self.round_trips:
+            return {}
+        p50, p90 = np.quantile(self.round_trips, [0.5, 0.9])
+        return {'p50': 1e3 * float(p50), 'p90': 1e3 * float(p90),
+                'max': 1e3 * max(self.round_trips)}
 
     def _notify(self, command: Command, readings: list | None) -> None:
         if self.on_step is not None:

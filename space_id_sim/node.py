@@ -318,6 +318,7 @@ class SimNode(Node):
                 'noise': self.scenario.noise, 'scenario': self.scenario.name,
                 'sim_time': sim.time, 'step': sim.step_index, 'steps': self.scenario.steps,
                 'deadline_misses': stepper.deadline_misses, 'overruns': stepper.overruns,
+                **{f'round_trip_{k}_ms': v for k, v in stepper.round_trip_ms().items()},
                 'backpressure_retries': self.backpressure,
                 'real_time_factor': sim.time / wall if wall > 0 else 0.0,
                 'impacts': sim.monitor.impacts, 'separations': sim.monitor.separations,
