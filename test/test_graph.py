@@ -239,6 +239,9 @@ def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path):
     if rate < 0.9:  # behind: the sim saw polls come later than a period
         assert int(final['overruns']) >= 1, final
     assert 'deadline_misses' in final
+    # the controller answered: its round trips are timed, in order of size
+    trip = [float(final[f'round_trip_{k}_ms']) for k in ('p50', 'p90', 'max')]
+    assert 0.0 < trip[0] <= trip[1] <= trip[2], trip
     stamps = [t for _, t in clocks]
     assert stamps == sorted(stamps) and stamps[-1] >= last_step, stamps[-3:]
 
