@@ -22,13 +22,16 @@ from space_id_bringup.graph import Graph, private_environment, random_domain  # 
 TARGET_RTF = 3.0
 
 
-def start_nodes(graph: Graph, scenario: Path, bag: Path, **sim) -> None:
+def start_nodes(graph: Graph, scenario: Path, bag: Path, priority: int = 0, **sim) -> None:
     """The benchmarked graph: controller, estimator, recorder, then the sim (its extra
-    parameters `sim`) once the three are there."""
-    graph.start('contact_controller', {'scenario': str(scenario)})
+    parameters `sim`) once the three are there; the loop's two nodes at the realtime
+    `priority` (0: normal scheduling)."""
+    graph.start('contact_controller', {'scenario': str(scenario),
+                                       'realtime_priority': priority})
     graph.start('estimator', {})
     graph.start('bag_recorder', {'output': str(bag)})
-    graph.start('sim', {'scenario': str(scenario), 'wait_for_subscribers': 3, **sim})
+    graph.start('sim', {'scenario': str(scenario), 'wait_for_subscribers': 3,
+                        'realtime_priority': priority, **sim})
     graph.expected_exit.add('sim')
 
 

@@ -7,6 +7,9 @@ could run twice as fast as it must, the headroom a real stack wants. With it, th
 deadline misses, how far simulated time slipped from wall time, and the round trip the sim
 times from a step's measurements going out to both its command parts coming in (median and
 90th percentile, against the control period).
+The sim and the controller run at the realtime priority `REALTIME_PRIORITY` (SCHED_FIFO,
+space_id_ros/realtime.py), what `space-id demo --mode realtime` gives them; the figures
+say whether they got it.
 Target: every node's busy share <= 0.5, no deadline miss, simulated time within 1 %.
 """
 
@@ -24,7 +27,12 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph import SideNode, short_scenario  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
-from space_id_bringup.graph import Graph, private_environment, random_domain  # noqa: E402
+from space_id_bringup.graph import (  # noqa: E402
+    REALTIME_PRIORITY,
+    Graph,
+    private_environment,
+    random_domain,
+)
 from space_id_common.scenario import load_scenario  # noqa: E402
 from space_id_ros.diagnostics import values_of  # noqa: E402
 
@@ -38,7 +46,8 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def run(duration: float = 10.0, scenario_name: str = 'paper_cube') -> dict:
+def run(duration: float = 10.0, scenario_name: str = 'paper_cube',
+        priority: int = REALTIME_PRIORITY) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         scenario = short_scenario(tmp, duration, base=scenario_name)
@@ -62,7 +71,7 @@ def run(duration: float = 10.0, scenario_name: str = 'paper_cube') -> dict:
         side.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
         try:
             with Graph(private_environment(domain), tmp / 'logs') as graph:
-                start_nodes(graph, scenario, tmp / 'bag', mode='realtime')
+                start_nodes(graph, scenario, tmp / 'bag', priority, mode='realtime')
                 pids = {name: graph.procs[name][0].pid for name in NODES}
                 # CPU time from the first /clock on (start-up and discovery left out)
                 side.wait_for(lambda: bool(clocks), 120)
@@ -87,10 +96,43 @@ def run(duration: float = 10.0, scenario_name: str = 'paper_cube') -> dict:
     return {'busy_share': max(busy.values()), 'busy_by_node': busy,
             'sim_over_wall': (t1 - t0) / (c1 - c0),
             'deadline_misses': int(final.get('deadline_misses', -1)),
-            'round_trip_ms': {k: float(final[f'round_trip_{k}_ms']) for k in ('p50', 'p90')
-                              if f'round_trip_{k}_ms' in final},
+            'round_trip_ms': {k: float(final[f'round_trip_{k}_ms'])
+                              for k in ('p50', 'p90', 'max') if f'round_trip_{k}_ms' in final},
+            'scheduling': final.get('scheduling', ''),
+            'impacts': int(final.get('impacts', -1)),
+            'separations': int(final.get('separations', -1)),
             'control_period_ms': 1e3 * period,
             'target_busy': TARGET_BUSY, 'scenario': scenario_name, 'sim_seconds': duration}
+
+
+SOAK = ('paper_cube', 'target_a', 'target_b', 'target_c')
+
+
+def soak(duration: float = 60.0, names: tuple[str, ...] = SOAK) -> list[dict]:
+    """Each scenario `duration` s in realtime, beside the contact the in-process lockstep
+    loop makes on the same scenario (the figures realtime must keep: impacts, separations)."""
+    from space_id_bringup.closed_loop import run_closed_loop
+    from space_id_common.robot import load_robot_model
+
+    robot, rows = load_robot_model(), []
+    for name in names:
+        r = run(duration, name)
+        with tempfile.TemporaryDirectory() as tmp:
+            loop = run_closed_loop(load_scenario(short_scenario(Path(tmp), duration,
+                                                                base=name)),
+                                   robot, progress=False)
+        r['lockstep'] = {k: loop.contact[k] for k in ('impacts', 'separations')}
+        r['contact_kept'] = (r['impacts'], r['separations']) == (
+            loop.contact['impacts'], loop.contact['separations'])
+        rows.append(r)
+        print(f"{name} {duration:g} s: {r['deadline_misses']} deadline misses of "
+              f"{round(duration / (r['control_period_ms'] / 1e3))} steps, "
+              f"{r['impacts']} impact(s) / {r['separations']} separation(s) (lockstep "
+              f"{loop.contact['impacts']} / {loop.contact['separations']}), simulated / wall "
+              f"{r['sim_over_wall']:.4f}, busiest node {r['busy_share']:.2f}, round trip "
+              + ' / '.join(f'{k} {v:.1f}' for k, v in r['round_trip_ms'].items()) + ' ms',
+              flush=True)
+    return rows
 
 
 def main() -> dict:
@@ -100,11 +142,24 @@ def main() -> dict:
     print(f"realtime graph, {r['scenario']} {r['sim_seconds']:.0f} s: busiest node "
           f"{r['busy_share']:.2f} of the wall time (target <= {TARGET_BUSY}: {verdict}; "
           f"{shares}); simulated / wall time {r['sim_over_wall']:.3f}, "
-          f"{r['deadline_misses']} deadline misses; round trip "
+          f"{r['deadline_misses']} deadline misses ({r['impacts']} impact(s), "
+          f"{r['separations']} separation(s)); sim scheduling {r['scheduling']}; round trip "
           + ' / '.join(f'{k} {v:.1f} ms' for k, v in r['round_trip_ms'].items())
           + f" against the {r['control_period_ms']:g} ms period")
     return r
 
 
 if __name__ == '__main__':
-    main()
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--soak', action='store_true',
+                        help='the paper cube and targets A, B, C in turn, each beside the '
+                        "lockstep loop's contact")
+    parser.add_argument('--duration', type=float, default=60.0, help='s per soak scenario')
+    parser.add_argument('--json', action='store_true', help='print the figures as JSON')
+    args = parser.parse_args()
+    result = soak(args.duration) if args.soak else main()
+    if args.json:
+        print(json.dumps(result, indent=2))

@@ -19,6 +19,7 @@
     brake_damping: 2000.0    # N m s/rad, arm joint brakes in the safe state
     exit_when_done: true
     max_penetration: 0.01    # m; a deeper contact stops the run as diverged
+    realtime_priority: 0     # realtime mode: SCHED_FIFO 1-99 for its threads; 0: normal
 
 /**/contact_controller:
   ros__parameters:
@@ -30,6 +31,7 @@
     identification_period: 1.0   # simulated s between the estimator's reports (its
                                  # publish_period); release_when_identified waits for each
     identification_timeout: 5.0  # wall s a measurement waits for a report; 0: no wait
+    realtime_priority: 0     # SCHED_FIFO 1-99 for its threads; 0: normal scheduling
     autostart: true          # to active by itself; false: the lifecycle transitions are driven
 
 /**/estimator:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from space_id_bringup.graph import (
+    REALTIME_PRIORITY,
     Graph,
     GraphError,
     activate,
@@ -89,8 +90,10 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
     try:
         with Graph(env, out / 'logs') as graph:
             common = {'use_sim_time': True}
+            # realtime: the control loop's two nodes ahead of the rest of the machine
+            loop = {'realtime_priority': REALTIME_PRIORITY if mode == 'realtime' else 0}
             # the managed nodes wait for their transitions, driven below
-            graph.start('contact_controller', {**common, 'scenario': str(path),
+            graph.start('contact_controller', {**common, **loop, 'scenario': str(path),
                                                'wait_for_command_readers': 2,
                                                'identification_timeout': IDENTIFICATION_WAIT,
                                                'autostart': False}, namespace)
@@ -103,8 +106,8 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
             activate(node, graph)
             graph.start('bag_recorder', {**common, 'output': str(bag), 'storage': storage},
                         namespace)
-            sim_params = {'scenario': str(path), 'mode': mode, 'wait_for_subscribers': 3,
-                          'wait_for_all_readers': 1}
+            sim_params = {**loop, 'scenario': str(path), 'mode': mode,
+                          'wait_for_subscribers': 3, 'wait_for_all_readers': 1}
             if scenario.controller.release_when_identified:
                 # the controller holds a measurement until the estimator's report of the step
                 # before: the sim waits longer than that for the command before it counts a
@@ -142,6 +145,7 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
     status = offline.sim_status or {}
     report = {'scenario': scenario.name, **estimate_report(offline.estimate, offline.truth),
               'contact': {'impacts': int(status.get('impacts', 0)),
+                          'separations': int(status.get('separations', 0)),
                           'separations_after_settle': int(status.get(
                               'separations_after_settle', 0)),
                           'min_distance': float(status.get('min_distance', 'nan'))},
@@ -151,6 +155,9 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
                          'wall_s': wall,
                          'real_time_factor': float(status.get('sim_time', scenario.duration))
                          / wall,
+                         # the sim's own, from its first step (start-up left out): the
+                         # lockstep graph's speed, 1 in realtime mode
+                         'sim_real_time_factor': float(status.get('real_time_factor', 0.0)),
                          'deadline_misses': int(status.get('deadline_misses', 0))},
               'bag': str(bag), 'domain': domain, 'live_samples': live['samples'],
               'offline_samples': offline.samples,

@@ -41,6 +41,7 @@ from space_id_ros.node_tools import (
     scenario_from_parameter,
 )
 from space_id_ros.qos import profile
+from space_id_ros.realtime import PRIORITY_MAX, log_scheduling, use_realtime
 
 PARAMS = (
     Param('scenario', 'paper_cube', 'scenario YAML whose controller section gives the gains'),
@@ -54,6 +55,9 @@ PARAMS = (
     Param('identification_timeout', 5.0, 'wall seconds a measurement waits for the '
           "estimator's next report before the controller goes on without it; 0: no wait",
           low=0.0, dynamic=True),
+    Param('realtime_priority', 0, 'SCHED_FIFO priority of every thread of the controller '
+          '(1-99; 0: normal scheduling); needs root, CAP_SYS_NICE or an rtprio limit',
+          low=0, high=PRIORITY_MAX),
 )
 
 
@@ -106,6 +110,9 @@ class ControllerNode(ManagedNode):
                                  self._on_identification, profile(contract.MEASUREMENT_QOS))
         if self._waits:
             self.create_timer(0.05, self._check_wait, clock=STEADY)
+        # on the control loop: its threads ahead of the rest of the machine (realtime.py)
+        self.scheduling = use_realtime(self.params['realtime_priority'])
+        log_scheduling(self, self.scheduling)
         self.get_logger().info(f'controller for {self.scenario.name} ready')
 
     def _wait_for_readers(self) -> None:
@@ -222,7 +229,8 @@ class ControllerNode(ManagedNode):
                   'release_reason': status.release_reason or '',
                   'identified_at': status.identified_at if status.identified_at is not None
                   else '', 'identification_timeouts': self.identification_timeouts,
-                  'active': self.active, 'inactive_measurements': self.inactive_inputs}
+                  'active': self.active, 'inactive_measurements': self.inactive_inputs,
+                  'scheduling': str(self.scheduling)}
         if self.failure:
             level, message = ERROR, self.failure
         elif status.saturated or self.stream.input.overloaded or any(

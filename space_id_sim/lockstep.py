@@ -58,6 +58,10 @@ class StepPolicy:
 
 StepCallback = Callable[[Command, list | None], None]
 ROUND_TRIPS = 2000  # the latest round trips the statistics are taken over
+# realtime: a step is taken by the first poll within this fraction of a period before its
+# boundary: the polls on the boundaries (a timer's ticks, from the tick the run started on)
+# then take their step even when the start tick was read a few microseconds late
+REALTIME_LEAD = 0.02
 
 
 class Lockstep:
@@ -108,12 +112,18 @@ class Lockstep:
         """Steps with command parts waiting (at most `policy.max_pending`)."""
         return len(self._commands)
 
-    def start(self) -> list:
-        """Step 0: the first readings (the graph is ready, the controller listens)."""
+    def start(self, at: float | None = None) -> list:
+        """Step 0: the first readings (the graph is ready, the controller listens). `at`:
+        the wall time step 0 began, if not now; realtime: the tick of the polling timer
+        whose callback starts the run, so that the later ticks fall on the step boundaries
+        however late each callback runs (timed from the callback, a late start would put
+        them just before the boundaries, and each step would wait half a period for the
+        next poll, half a period the controller's next answer no longer has)."""
         if self.state != 'waiting':
             raise RuntimeError(f'the stepper has already started (state {self.state})')
         self.state = 'running'
-        self._started_at = self._published_at = self.clock()
+        self._published_at = self.clock()
+        self._started_at = self._published_at if at is None else at
         self.readings = self.sim.readings()
         self._sent(self.sim.time_ns)
         return self.readings
@@ -182,7 +192,7 @@ class Lockstep:
 
     def _realtime(self, now: float) -> None:
         """Advance to the step wall-clock time has reached, holding the latest command."""
-        due = int((now - self._started_at) / self.sim.scenario.control_dt)
+        due = int((now - self._started_at) / self.sim.scenario.control_dt + REALTIME_LEAD)
         if due > self.sim.step_index + 1:
             self.overruns += 1
         for _ in range(min(due - self.sim.step_index, self.policy.catch_up)):

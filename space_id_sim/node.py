@@ -52,6 +52,7 @@ from space_id_ros.node_tools import (
     scenario_from_parameter,
 )
 from space_id_ros.qos import profile
+from space_id_ros.realtime import PRIORITY_MAX, log_scheduling, use_realtime
 from space_id_ros.wire import Wire
 from space_id_sim.lockstep import MODES, Lockstep, StepPolicy
 from space_id_sim.simulator import Simulator
@@ -85,6 +86,9 @@ PARAMS = (
           dynamic=True),
     Param('max_penetration', 0.01, 'm: a deeper contact stops the simulation as diverged',
           low=1e-6),
+    Param('realtime_priority', 0, 'realtime mode: SCHED_FIFO priority of every thread of the '
+          'sim (1-99; 0: normal scheduling); needs root, CAP_SYS_NICE or an rtprio limit',
+          low=0, high=PRIORITY_MAX),
 )
 EXIT = {'diverged': ExitCode.DIVERGED, 'no_controller': ExitCode.NO_PEER}
 
@@ -110,9 +114,6 @@ class SimNode(Node):
                                  start_timeout=p['start_timeout'],
                                  brake_damping=p['brake_damping'], catch_up=REALTIME_CATCH_UP)
         self.stepper = Lockstep(self.sim, self.policy, on_step=self._on_step)
-        # realtime: the stepping timer overruns on a busy machine, and the commands that came
-        # in meanwhile must still get their turn before it runs again (node_tools._executor)
-        self.fair_turns = self.policy.mode == 'realtime'
         self.joint_names = self.robot.joint_names
         self.exit_code = ExitCode.OK
         self.finished = False
@@ -164,6 +165,14 @@ class SimNode(Node):
         period = (self.scenario.control_dt / REALTIME_CATCH_UP if self.policy.mode == 'realtime'
                   else self.policy.poll_period)
         self.timer = self.create_timer(period, self._on_timer, clock=STEADY)
+        # realtime: the loop's threads ahead of the rest of the machine (realtime.py). Without
+        # that the stepping timer overruns on a busy machine, and the commands that came in
+        # meanwhile must still get their turn before it runs again: the fair-turn executor
+        # (node_tools._executor); with it, the events executor's cheaper turns
+        realtime = self.policy.mode == 'realtime'
+        self.scheduling = use_realtime(p['realtime_priority'] if realtime else 0)
+        self.fair_turns = realtime and not self.scheduling.applied
+        log_scheduling(self, self.scheduling)
         self.get_logger().info(
             f'scenario {self.scenario.name}: {self.scenario.duration} s, '
             f'{self.policy.mode} mode, waiting for the graph')
@@ -204,7 +213,11 @@ class SimNode(Node):
         if now - self._discovered < self.params['start_delay']:
             return
         self._wall_start = now
-        self._publish_step(self.stepper.start())
+        # step 0 began at this callback's tick (the timer's ticks are the step boundaries
+        # and the half periods): the tick is the next one less the period
+        tick = time.monotonic() - (self.timer.timer_period_ns
+                                   - self.timer.time_until_next_call()) / 1e9
+        self._publish_step(self.stepper.start(at=min(tick, time.monotonic())))
 
     # ------------------------------------------------------------------ commands
     def _reject(self, reason: str, detail: str) -> None:
@@ -320,6 +333,7 @@ class SimNode(Node):
                 'deadline_misses': stepper.deadline_misses, 'overruns': stepper.overruns,
                 **{f'round_trip_{k}_ms': v for k, v in stepper.round_trip_ms().items()},
                 'backpressure_retries': self.backpressure,
+                'scheduling': str(self.scheduling),
                 'real_time_factor': sim.time / wall if wall > 0 else 0.0,
                 'impacts': sim.monitor.impacts, 'separations': sim.monitor.separations,
                 'separations_after_settle': sim.monitor.separations_after_settle(

@@ -21,11 +21,13 @@ from visualization_msgs.msg import MarkerArray
 
 from space_id_bringup.closed_loop import run_closed_loop
 from space_id_bringup.demo import run_demo
-from space_id_bringup.graph import Graph, private_environment, random_domain
+from space_id_bringup.graph import REALTIME_PRIORITY, Graph, private_environment, random_domain
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_estimator.estimator import MomentumEstimator, estimator_config
 from space_id_ros.diagnostics import values_of
+from space_id_ros.realtime import realtime_allowed
+from space_id_sim.lockstep import REALTIME_LEAD
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 NAMESPACE = '/servicer'
@@ -192,7 +194,8 @@ def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path):
     """The sim node in `realtime` mode paces by the wall clock (the pacing itself, catch-up
     and holds included, is tested in-process with a fake clock in test_lockstep.py): here
     only that the node is wired to it, to the end of the scenario. What holds on a machine
-    of any speed or load: simulated time never runs ahead of the sim's wall clock, a sim
+    of any speed or load: simulated time never runs ahead of the sim's wall clock by more
+    than the stepper's lead (a tenth of a period, lockstep.REALTIME_LEAD), a sim
     that fell behind it counted the polls that came late, /clock carries the simulated time
     to the end. How close to 1 the rate comes is the machine's (measured by the realtime
     benchmark, not asserted). The target starts 2 m away without spin and the sensors are
@@ -221,9 +224,10 @@ def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path):
     _sim_diagnostics(side, diagnostics)
     try:
         with Graph(private_environment(domain), tmp_path / 'logs') as graph:
-            graph.start('contact_controller', {'scenario': str(scenario)})
+            loop = {'realtime_priority': REALTIME_PRIORITY}  # as the realtime demo
+            graph.start('contact_controller', {'scenario': str(scenario), **loop})
             graph.start('sim', {'scenario': str(scenario), 'mode': 'realtime',
-                                'wait_for_all_readers': 1})
+                                'wait_for_all_readers': 1, **loop})
             graph.expected_exit.add('sim')
             assert graph.wait('sim', timeout=90) == 0, graph.tail('sim')
         side.wait_for(lambda: bool(diagnostics) and diagnostics[-1][3]['state'] == 'done'
@@ -233,9 +237,16 @@ def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path):
     final = diagnostics[-1][3]
     assert final['ending'] == 'duration', final['ending_reason']
     assert final['mode'] == 'realtime'
-    # simulated time over the sim's own wall time since its first step: never ahead
-    rate = float(final['real_time_factor'])
-    assert 0.0 < rate <= 1.0 + 1e-6, rate
+    # the loop's threads at the realtime priority, where this user may have it
+    if realtime_allowed(REALTIME_PRIORITY):
+        assert final['scheduling'] == f'SCHED_FIFO {REALTIME_PRIORITY}'
+    else:
+        assert final['scheduling'].startswith(f'normal (SCHED_FIFO {REALTIME_PRIORITY} '
+                                              'refused')
+    # simulated time over the sim's own wall time since its first step: never ahead by
+    # more than the lead
+    rate, sim_time = float(final['real_time_factor']), float(final['sim_time'])
+    assert 0.0 < rate and sim_time - sim_time / rate <= REALTIME_LEAD * 0.005 + 1e-6, rate
     if rate < 0.9:  # behind: the sim saw polls come later than a period
         assert int(final['overruns']) >= 1, final
     assert 'deadline_misses' in final

@@ -205,6 +205,43 @@ def test_realtime_steps_at_wall_clock_rate_and_catches_up_when_late():
     assert sim.step_index == 106
 
 
+def _realtime_run(answer_after: float, anchored: bool = True, steps: int = 400,
+                  seed: int = 3) -> Lockstep:
+    """Realtime polls at twice the control rate on the ticks of a timer, each up to 0.4 ms
+    late, the run started by a poll 0.3 ms late (`anchored`: from its tick); the controller
+    answers each step's measurements `answer_after` s after they went out."""
+    sim, clock = FakeSim(), FakeClock()
+    stepper = Lockstep(sim, StepPolicy(mode='realtime', hold_timeout=10.0), clock)
+    tick0 = clock.now - 0.3e-3
+    stepper.start(at=tick0 if anchored else None)
+    rng = np.random.default_rng(seed)
+    half = PERIOD_NS / 2e9
+    sent = {0: clock.now}  # step -> wall time its measurements went out
+    for n in range(1, 2 * steps):
+        poll = tick0 + n * half + rng.uniform(0.0, 0.4e-3)
+        for step in sorted(s for s, t in sent.items() if t + answer_after <= poll):
+            clock.now = sent.pop(step) + answer_after
+            stepper.offer_command(_command(step), stepper.sim.time_ns
+                                  if step == sim.step_index else step * PERIOD_NS)
+        clock.now = poll
+        before = sim.step_index
+        stepper.poll()
+        sent.update({s: poll for s in range(before + 1, sim.step_index + 1)})
+    return stepper
+
+
+def test_realtime_polls_on_the_step_boundaries_take_each_step_whatever_their_jitter():
+    """Timed from the tick the run started on, the polls on the boundaries take their step
+    however late each runs. Timed from the late start, an on-time poll came just before the
+    boundary and its step waited for the next poll, half a period later: half the period the
+    controller had for its next answer (with 3 ms answers, misses)."""
+    stepper = _realtime_run(answer_after=3e-3)
+    assert stepper.sim.step_index >= 398
+    assert stepper.deadline_misses == 0 and stepper.overruns == 0
+    assert _realtime_run(answer_after=3e-3, anchored=False).deadline_misses > 20
+    assert _realtime_run(answer_after=5.5e-3).deadline_misses > 300  # slower than the period
+
+
 def test_realtime_holds_the_latest_answer_even_when_it_comes_late():
     """A controller that answers every step one period late is late, not silent: its
     newest answer drives the steps (a zero-order hold of what it last said), and the robot
