@@ -2,7 +2,9 @@
 the in-process closed loop on the same scenario, same run.
 
 The graph's real-time factor is taken from simulated time over the wall time between the
-first and the last /clock seen by an outside node (start-up and discovery excluded).
+first and the last /clock seen by an outside node (start-up and discovery excluded), with
+the sim and the controller at the realtime priority `space-id demo` gives them (SCHED_FIFO
+`REALTIME_PRIORITY`, space_id_ros/realtime.py) and, in the same run, at normal scheduling.
 Target: lockstep graph >= 3x real time at the default 5 ms control period.
 """
 
@@ -17,7 +19,13 @@ from loop import run_paper_cube  # noqa: E402
 from rosgraph import SideNode, short_scenario  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
-from space_id_bringup.graph import Graph, private_environment, random_domain  # noqa: E402
+from space_id_bringup.graph import (  # noqa: E402
+    REALTIME_PRIORITY,
+    Graph,
+    private_environment,
+    random_domain,
+)
+from space_id_ros.realtime import realtime_allowed  # noqa: E402
 
 TARGET_RTF = 3.0
 
@@ -35,9 +43,9 @@ def start_nodes(graph: Graph, scenario: Path, bag: Path, priority: int = 0, **si
     graph.expected_exit.add('sim')
 
 
-def run(duration: float = 10.0) -> dict:
-    loop = run_paper_cube(duration)
-    in_process = duration / loop.seconds
+def graph_rtf(duration: float, priority: int) -> float:
+    """The lockstep graph's real-time factor on `duration` s of the paper cube, the loop's
+    two nodes at `priority` (0: normal scheduling)."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         scenario = short_scenario(tmp, duration)
@@ -49,20 +57,30 @@ def run(duration: float = 10.0) -> dict:
                                                       + m.clock.nanosec * 1e-9)), 100)
         try:
             with Graph(private_environment(domain), tmp / 'logs') as graph:
-                start_nodes(graph, scenario, tmp / 'bag')
+                start_nodes(graph, scenario, tmp / 'bag', priority)
                 graph.wait('sim', timeout=600)
         finally:
             side.close()
     (w0, t0), (w1, t1) = clocks[0], clocks[-1]
-    return {'graph_rtf': (t1 - t0) / (w1 - w0), 'in_process_rtf': in_process,
-            'target_rtf': TARGET_RTF, 'sim_seconds': duration}
+    return (t1 - t0) / (w1 - w0)
+
+
+def run(duration: float = 10.0) -> dict:
+    loop = run_paper_cube(duration)
+    return {'graph_rtf': graph_rtf(duration, REALTIME_PRIORITY),
+            'graph_rtf_normal': graph_rtf(duration, 0),
+            'priority': REALTIME_PRIORITY if realtime_allowed(REALTIME_PRIORITY) else 0,
+            'in_process_rtf': duration / loop.seconds, 'target_rtf': TARGET_RTF,
+            'sim_seconds': duration}
 
 
 def main() -> dict:
     r = run()
     verdict = 'met' if r['graph_rtf'] >= TARGET_RTF else 'MISSED'
+    loop = f"SCHED_FIFO {r['priority']}" if r['priority'] else 'normal scheduling (refused)'
     print(f"lockstep graph (4 processes over DDS), paper_cube {r['sim_seconds']:.0f} s: "
-          f"real-time factor {r['graph_rtf']:.2f} (target >= {TARGET_RTF:.0f}: {verdict}); "
+          f"real-time factor {r['graph_rtf']:.2f} with the loop at {loop} (target >= "
+          f"{TARGET_RTF:.0f}: {verdict}), {r['graph_rtf_normal']:.2f} at normal scheduling; "
           f"in-process closed loop {r['in_process_rtf']:.2f}, ratio "
           f"{r['graph_rtf'] / r['in_process_rtf']:.2f}")
     return r

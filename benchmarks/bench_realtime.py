@@ -131,7 +131,7 @@ def soak(duration: float = 60.0, names: tuple[str, ...] = SOAK) -> list[dict]:
               f"{loop.contact['impacts']} / {loop.contact['separations']}), simulated / wall "
               f"{r['sim_over_wall']:.4f}, busiest node {r['busy_share']:.2f}, round trip "
               + ' / '.join(f'{k} {v:.1f}' for k, v in r['round_trip_ms'].items()) + ' ms',
-              flush=True)
+              file=sys.stderr, flush=True)  # as it goes; --json prints the figures
     return rows
 
 

@@ -33,7 +33,9 @@ def summary(results: dict) -> dict:
         'physics': {'ratio': physics['ratio'], 'target': physics['target_ratio']},
         'closed_loop': {'real_time_factor': loop['closed_loop_rtf'],
                         'target': loop['target_rtf']},
-        'graph': {'real_time_factor': graph['graph_rtf'], 'target': graph['target_rtf']},
+        'graph': {'real_time_factor': graph['graph_rtf'], 'target': graph['target_rtf'],
+                  'priority': graph['priority'],
+                  'real_time_factor_normal_scheduling': graph['graph_rtf_normal']},
         'estimator': {'samples_per_s': estimator['ingest_samples_per_s'],
                       'solve_ms': estimator['solve_ms']},
         'realtime': {'busy_share': results['realtime']['busy_share'],
@@ -41,6 +43,7 @@ def summary(results: dict) -> dict:
                      'deadline_misses': results['realtime']['deadline_misses'],
                      'sim_over_wall': results['realtime']['sim_over_wall'],
                      'round_trip_ms': results['realtime']['round_trip_ms'],
+                     'scheduling': results['realtime']['scheduling'],
                      'control_period_ms': results['realtime']['control_period_ms']},
         # what the middleware alone takes here (bench_dds), and with it the floors under the
         # graph's figures: the realtime sim's busy share cannot fall below its publishes

@@ -19,7 +19,7 @@
     brake_damping: 2000.0    # N m s/rad, arm joint brakes in the safe state
     exit_when_done: true
     max_penetration: 0.01    # m; a deeper contact stops the run as diverged
-    realtime_priority: 0     # realtime mode: SCHED_FIFO 1-99 for its threads; 0: normal
+    realtime_priority: 0     # SCHED_FIFO 1-99 for its threads; 0: normal scheduling
 
 /**/contact_controller:
   ros__parameters:

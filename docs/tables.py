@@ -49,6 +49,7 @@ MEASUREMENTS: dict[str, list[str]] = {
     'step_size': [sys.executable, 'benchmarks/step_size.py', '--json', '--plot',
                   'docs/step_size.png'],
     'bench': [sys.executable, 'benchmarks/run_all.py', '--json'],
+    'realtime_soak': [sys.executable, 'benchmarks/bench_realtime.py', '--soak', '--json'],
 }
 
 
@@ -365,8 +366,10 @@ def bench_table() -> str | None:
         ['physics step / bare `aba` + `integrate`', f"{p['ratio']:.1f}×", f"≤ {p['target']:g}×"],
         ['closed loop (sim + controller), real-time factor', f"{c['real_time_factor']:.2f}",
          f"≥ {c['target']:g}"],
-        ['lockstep graph (4 processes), real-time factor', f"{g['real_time_factor']:.2f}",
-         f"≥ {g['target']:g}"],
+        ['lockstep graph (4 processes), real-time factor', f"{g['real_time_factor']:.2f}"
+         + (f" (the loop at SCHED_FIFO {g['priority']}; "
+            f"{g['real_time_factor_normal_scheduling']:.2f} at normal scheduling)"
+            if 'real_time_factor_normal_scheduling' in g else ''), f"≥ {g['target']:g}"],
         ['estimator ingest, both row sources', f"{e['samples_per_s']:,.0f} samples/s",
          '≥ 20,000'],
         ['estimator solve', f"{e['solve_ms']:.1f} ms", '≤ 50 ms'],
@@ -375,7 +378,9 @@ def bench_table() -> str | None:
         t = r['realtime']
         rows.append(['realtime graph, busiest node (CPU / wall time)',
                      f"{t['busy_share']:.2f} ({t['deadline_misses']} deadline misses, "
-                     f"sim / wall {t['sim_over_wall']:.3f})", f"≤ {t['target']:g}"])
+                     f"sim / wall {t['sim_over_wall']:.3f}"
+                     + (f", sim {t['scheduling']}" if t.get('scheduling') else '') + ')',
+                     f"≤ {t['target']:g}"])
         if t.get('round_trip_ms'):  # measurements out to both command parts in, at the sim
             trip = t['round_trip_ms']
             rows.append(['realtime graph, round trip, median / 90th percentile',
@@ -411,6 +416,28 @@ def profile_table() -> str | None:
     costs = _table(['one call', 'measured (no profiler)', 'in bare `aba` of the robot',
                     'target'], rows, command_of('profile'))
     return f'{shares}\n\n{costs}'
+
+
+def realtime_soak_table() -> str | None:
+    """Each scenario's realtime run beside the contact of the lockstep loop."""
+    r = load('realtime_soak')
+    if r is None:
+        return None
+    names = {'paper_cube': 'paper cube', 'target_a': 'A', 'target_b': 'B', 'target_c': 'C'}
+    rows = []
+    for x in r:
+        steps = round(x['sim_seconds'] / (x['control_period_ms'] / 1e3))
+        trip = x['round_trip_ms']
+        rows.append([names.get(x['scenario'], x['scenario']),
+                     f"{x['deadline_misses']:,} of {steps:,}",
+                     f"{x['impacts']} / {x['separations']}",
+                     f"{x['lockstep']['impacts']} / {x['lockstep']['separations']}",
+                     f"{x['sim_over_wall']:.4f}", f"{x['busy_share']:.2f}",
+                     f"{trip['p50']:.1f} / {trip['p90']:.1f} ms"])
+    header = [f"{r[0]['sim_seconds']:g} s realtime", 'deadline misses',
+              'impacts / separations', 'lockstep', 'simulated / wall', 'busiest node',
+              'round trip median / 90th pct. (last 2,000 steps)']
+    return _table(header, rows, command_of('realtime_soak'))
 
 
 def step_size_table() -> str | None:
@@ -459,6 +486,7 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'navigation': navigation_table,
     'accuracy': accuracy_table,
     'bench': bench_table,
+    'realtime_soak': realtime_soak_table,
     'step_size': step_size_table,
     'profile': profile_table,
 }

@@ -4,6 +4,9 @@
     ros2 launch space_id space_id.launch.py scenario:=target_b namespace:=/servicer \
         bag:=bags/target_b storage:=mcap mode:=lockstep record:=true
 
+The sim and the controller run at `realtime_priority` (SCHED_FIFO, default 50; 0: normal
+scheduling), as `space-id demo` runs them.
+
 The estimator's noise preset, measurement period and accuracy come from the scenario file;
 the controller and the estimator are managed nodes, configured then activated here; when
 the sim ends its run, everything is shut down.
@@ -28,6 +31,7 @@ from launch_ros.event_handlers import OnStateTransition
 from launch_ros.events.lifecycle import ChangeState
 from lifecycle_msgs.msg import Transition
 
+from space_id_bringup.graph import REALTIME_PRIORITY
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import load_scenario
 
@@ -50,11 +54,12 @@ def _graph(context) -> list:
     scenario = load_scenario(scenario_path(name))
     accuracy = scenario.estimator.accuracy
     sim_time = {'use_sim_time': True}
+    loop = {'realtime_priority': int(LaunchConfiguration('realtime_priority').perform(context))}
     controller = LifecycleNode(
         package='space_id', executable='contact_controller_node', name='contact_controller',
         namespace=namespace,
-        parameters=[params, sim_time, {'scenario': name, 'wait_for_command_readers': 2,
-                                       'autostart': False}])
+        parameters=[params, sim_time, loop, {'scenario': name, 'wait_for_command_readers': 2,
+                                             'autostart': False}])
     estimator = LifecycleNode(
         package='space_id', executable='estimator_node', name='estimator',
         namespace=namespace,
@@ -71,9 +76,9 @@ def _graph(context) -> list:
     readers = 3 if LaunchConfiguration('record').perform(context).lower() == 'true' else 2
     sim = Node(
         package='space_id', executable='sim_node', name='sim', namespace=namespace,
-        parameters=[params, {'scenario': name, 'mode': LaunchConfiguration('mode'),
-                             'wait_for_subscribers': readers,
-                             'wait_for_all_readers': 1 if readers == 3 else 0}])
+        parameters=[params, loop, {'scenario': name, 'mode': LaunchConfiguration('mode'),
+                                   'wait_for_subscribers': readers,
+                                   'wait_for_all_readers': 1 if readers == 3 else 0}])
     shutdown = RegisterEventHandler(OnProcessExit(
         target_action=sim, on_exit=[EmitEvent(event=Shutdown(reason='the sim ended'))]))
     return [*_managed(controller), *_managed(estimator), recorder, sim, shutdown]
@@ -91,5 +96,8 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('storage', default_value='mcap', description='mcap | sqlite3'),
         DeclareLaunchArgument('mode', default_value='lockstep',
                               description='lockstep | realtime'),
+        DeclareLaunchArgument('realtime_priority', default_value=str(REALTIME_PRIORITY),
+                              description='SCHED_FIFO priority of the sim and the '
+                              'controller (1-99); 0: normal scheduling'),
     ]
     return LaunchDescription([*arguments, OpaqueFunction(function=_graph)])

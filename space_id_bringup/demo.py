@@ -90,8 +90,8 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
     try:
         with Graph(env, out / 'logs') as graph:
             common = {'use_sim_time': True}
-            # realtime: the control loop's two nodes ahead of the rest of the machine
-            loop = {'realtime_priority': REALTIME_PRIORITY if mode == 'realtime' else 0}
+            # the control loop's two nodes ahead of the rest of the machine (graph.md)
+            loop = {'realtime_priority': REALTIME_PRIORITY}
             # the managed nodes wait for their transitions, driven below
             graph.start('contact_controller', {**common, **loop, 'scenario': str(path),
                                                'wait_for_command_readers': 2,

@@ -86,9 +86,9 @@ PARAMS = (
           dynamic=True),
     Param('max_penetration', 0.01, 'm: a deeper contact stops the simulation as diverged',
           low=1e-6),
-    Param('realtime_priority', 0, 'realtime mode: SCHED_FIFO priority of every thread of the '
-          'sim (1-99; 0: normal scheduling); needs root, CAP_SYS_NICE or an rtprio limit',
-          low=0, high=PRIORITY_MAX),
+    Param('realtime_priority', 0, 'SCHED_FIFO priority of every thread of the sim (1-99; 0: '
+          'normal scheduling); needs root, CAP_SYS_NICE or an rtprio limit', low=0,
+          high=PRIORITY_MAX),
 )
 EXIT = {'diverged': ExitCode.DIVERGED, 'no_controller': ExitCode.NO_PEER}
 
@@ -165,13 +165,12 @@ class SimNode(Node):
         period = (self.scenario.control_dt / REALTIME_CATCH_UP if self.policy.mode == 'realtime'
                   else self.policy.poll_period)
         self.timer = self.create_timer(period, self._on_timer, clock=STEADY)
-        # realtime: the loop's threads ahead of the rest of the machine (realtime.py). Without
-        # that the stepping timer overruns on a busy machine, and the commands that came in
-        # meanwhile must still get their turn before it runs again: the fair-turn executor
+        # the loop's threads ahead of the rest of the machine (realtime.py). Without that a
+        # realtime sim's stepping timer overruns on a busy machine, and the commands that came
+        # in meanwhile must still get their turn before it runs again: the fair-turn executor
         # (node_tools._executor); with it, the events executor's cheaper turns
-        realtime = self.policy.mode == 'realtime'
-        self.scheduling = use_realtime(p['realtime_priority'] if realtime else 0)
-        self.fair_turns = realtime and not self.scheduling.applied
+        self.scheduling = use_realtime(p['realtime_priority'])
+        self.fair_turns = self.policy.mode == 'realtime' and not self.scheduling.applied
         log_scheduling(self, self.scheduling)
         self.get_logger().info(
             f'scenario {self.scenario.name}: {self.scenario.duration} s, '
