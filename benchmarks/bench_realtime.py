@@ -8,8 +8,8 @@ deadline misses, how far simulated time slipped from wall time, and the round tr
 times from a step's measurements going out to both its command parts coming in (median and
 90th percentile, against the control period).
 The sim and the controller run at the realtime priority `REALTIME_PRIORITY` (SCHED_FIFO,
-space_id_ros/realtime.py), what `space-id demo --mode realtime` gives them; the figures
-say whether they got it.
+space_id_ros/realtime.py), as `space-id demo` runs them; the figures say whether they got
+it.
 Target: every node's busy share <= 0.5, no deadline miss, simulated time within 1 %.
 """
 

@@ -28,8 +28,9 @@ class GraphError(Exception):
     """A process of the graph failed; the message names it."""
 
 
-# SCHED_FIFO priority of the control loop's nodes (sim, controller) in realtime mode, as
-# ros2_control's controller manager's default (space_id_ros/realtime.py)
+# SCHED_FIFO priority of the control loop's nodes (sim, controller) in the demo, the launch
+# file and the graph benchmarks: ros2_control's controller manager's default
+# (space_id_ros/realtime.py)
 REALTIME_PRIORITY = 50
 DOMAINS = (1, 101)  # ids Fast DDS maps to free ports
 DOMAINS_VARIABLE = 'SPACE_ID_DOMAINS'

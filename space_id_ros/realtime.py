@@ -1,4 +1,4 @@
-"""Realtime scheduling for the nodes on the control loop (the realtime sim, the controller).
+"""Realtime scheduling for the two nodes on the control loop: the sim and the controller.
 
 A loop that must answer within its control period on a shared machine cannot wait for the
 kernel's fair share of the CPU: every thread of the process (the middleware's receive and

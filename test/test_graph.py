@@ -190,7 +190,8 @@ def _sim_diagnostics(side: SideNode, store: list) -> None:
     side.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
 
 
-def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path):
+@pytest.mark.parametrize('priority', [0, REALTIME_PRIORITY])
+def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path, priority):
     """The sim node in `realtime` mode paces by the wall clock (the pacing itself, catch-up
     and holds included, is tested in-process with a fake clock in test_lockstep.py): here
     only that the node is wired to it, to the end of the scenario. What holds on a machine
@@ -224,7 +225,8 @@ def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path):
     _sim_diagnostics(side, diagnostics)
     try:
         with Graph(private_environment(domain), tmp_path / 'logs') as graph:
-            loop = {'realtime_priority': REALTIME_PRIORITY}  # as the realtime demo
+            # at normal scheduling (the fair-turn executor) and at the demo's priority
+            loop = {'realtime_priority': priority}
             graph.start('contact_controller', {'scenario': str(scenario), **loop})
             graph.start('sim', {'scenario': str(scenario), 'mode': 'realtime',
                                 'wait_for_all_readers': 1, **loop})
@@ -237,12 +239,13 @@ def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path):
     final = diagnostics[-1][3]
     assert final['ending'] == 'duration', final['ending_reason']
     assert final['mode'] == 'realtime'
-    # the loop's threads at the realtime priority, where this user may have it
-    if realtime_allowed(REALTIME_PRIORITY):
-        assert final['scheduling'] == f'SCHED_FIFO {REALTIME_PRIORITY}'
+    # the loop's threads at the realtime priority asked for, where this user may have it
+    if not priority:
+        assert final['scheduling'] == 'normal (realtime_priority 0)'
+    elif realtime_allowed(priority):
+        assert final['scheduling'] == f'SCHED_FIFO {priority}'
     else:
-        assert final['scheduling'].startswith(f'normal (SCHED_FIFO {REALTIME_PRIORITY} '
-                                              'refused')
+        assert final['scheduling'].startswith(f'normal (SCHED_FIFO {priority} refused')
     # simulated time over the sim's own wall time since its first step: never ahead by
     # more than the lead
     rate, sim_time = float(final['real_time_factor']), float(final['sim_time'])
