@@ -14,18 +14,17 @@ from space_id_common.paths import config_dir
 
 def short_scenario(tmp: Path, duration: float, noise: str = 'nominal',
                    base: str = 'paper_cube', seed: int = 1) -> Path:
-    """A copy of a shipped scenario with another duration, noise and seed."""
+    """A copy of a shipped scenario with another duration, noise and seed (given whether or
+    not the file sets them: targets A, B and C leave all three to the defaults)."""
     text = (config_dir() / 'scenarios' / f'{base}.yaml').read_text()
+    wanted = {'duration': duration, 'noise': noise, 'seed': seed}
     lines = []
     for line in text.splitlines():
         key = line.split(':', 1)[0]
-        if key == 'duration':
-            line = f'duration: {duration}'
-        elif key == 'noise':
-            line = f'noise: {noise}'
-        elif key == 'seed':
-            line = f'seed: {seed}'
+        if key in wanted:
+            line = f'{key}: {wanted.pop(key)}'
         lines.append(line)
+    lines += [f'{key}: {value}' for key, value in wanted.items()]
     path = tmp / f'{base}_{duration:g}s_{noise}.yaml'
     path.write_text('\n'.join(lines) + '\n')
     return path
