@@ -211,12 +211,12 @@ class SimNode(Node):
             self._discovered = now
         if now - self._discovered < self.params['start_delay']:
             return
-        self._wall_start = now
-        # step 0 began at this callback's tick (the timer's ticks are the step boundaries
-        # and the half periods): the tick is the next one less the period
-        tick = time.monotonic() - (self.timer.timer_period_ns
-                                   - self.timer.time_until_next_call()) / 1e9
-        self._publish_step(self.stepper.start(at=min(tick, time.monotonic())))
+        # step 0 began at this callback's tick, however late the callback runs (the timer's
+        # ticks are the step boundaries and the half periods): the next tick less the period
+        now = time.monotonic()
+        self._wall_start = min(now, now - (self.timer.timer_period_ns
+                                           - self.timer.time_until_next_call()) / 1e9)
+        self._publish_step(self.stepper.start(at=self._wall_start))
 
     # ------------------------------------------------------------------ commands
     def _reject(self, reason: str, detail: str) -> None:
