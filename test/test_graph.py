@@ -196,7 +196,7 @@ def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path, priority):
     and holds included, is tested in-process with a fake clock in test_lockstep.py): here
     only that the node is wired to it, to the end of the scenario. What holds on a machine
     of any speed or load: simulated time never runs ahead of the sim's wall clock by more
-    than the stepper's lead (a tenth of a period, lockstep.REALTIME_LEAD), a sim
+    than the stepper's lead (lockstep.REALTIME_LEAD of a period), a sim
     that fell behind it counted the polls that came late, /clock carries the simulated time
     to the end. How close to 1 the rate comes is the machine's (measured by the realtime
     benchmark, not asserted). The target starts 2 m away without spin and the sensors are
