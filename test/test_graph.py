@@ -314,7 +314,8 @@ def _released_in_process(tmp_path, extra: str = '') -> tuple:
     """Target A released once identified (with `extra` scenario keys): the scenario's
     path, and the in-process run's estimator and result."""
     path = tmp_path / 'release.yaml'
-    path.write_text((short_scenario(tmp_path, 10.0, base='target_a')).read_text() + extra
+    # 60 s, the scenario's own: the release ends it (later with realistic sensors than 10 s)
+    path.write_text((short_scenario(tmp_path, 60.0, base='target_a')).read_text() + extra
                     + 'controller: {release_when_identified: true}\n'
                     'estimator: {accuracy: {mass: 0.05, com: 0.05, inertia: 0.5}}\n')
     scenario = load_scenario(path)
