@@ -221,8 +221,7 @@ def _realtime_run(answer_after: float, anchored: bool = True, steps: int = 400,
         poll = tick0 + n * half + rng.uniform(0.0, 0.4e-3)
         for step in sorted(s for s, t in sent.items() if t + answer_after <= poll):
             clock.now = sent.pop(step) + answer_after
-            stepper.offer_command(_command(step), stepper.sim.time_ns
-                                  if step == sim.step_index else step * PERIOD_NS)
+            stepper.offer_command(_command(step), step * PERIOD_NS)
         clock.now = poll
         before = sim.step_index
         stepper.poll()

@@ -1,5 +1,5 @@
 """Realtime scheduling of the control loop's nodes (space_id_ros/realtime.py): every thread
-or none, a clear refusal without the privilege, and the nodes' parameter."""
+or none, and a clear refusal without the privilege (the nodes' parameter: test_graph.py)."""
 
 import errno
 import os
@@ -13,8 +13,8 @@ from space_id_ros.realtime import realtime_allowed, use_realtime
 
 # run in a child process: the test process itself is never made realtime
 CHILD = """
-import gc, os, threading, time
-from space_id_ros.realtime import realtime_allowed, use_realtime
+import gc, os, threading
+from space_id_ros.realtime import use_realtime
 stop = threading.Event()
 worker = threading.Thread(target=stop.wait)  # a thread made before (as the middleware's)
 worker.start()
