@@ -4,6 +4,7 @@ import time
 from dataclasses import dataclass, replace
 
 from space_id_bringup.closed_loop import controller_config
+from space_id_common.heap import frozen_heap
 from space_id_common.measurements import Command, Measurement
 from space_id_common.paths import config_dir
 from space_id_common.robot import RobotModel, load_robot_model
@@ -29,12 +30,14 @@ def run_paper_cube(duration: float) -> LoopRun:
     sim = Simulator(scenario, robot)
     controller = ContactController(robot, controller_config(scenario), scenario.control_dt)
     measurements, commands = [], []
-    start = time.perf_counter()
-    while not sim.done:
-        measurement = sim.measure()
-        command = controller.update(measurement)
-        measurements.append(measurement)
-        commands.append(command)
-        sim.apply(command)
-        sim.advance()
-    return LoopRun(scenario, robot, measurements, commands, time.perf_counter() - start)
+    with frozen_heap():  # as run_closed_loop's
+        start = time.perf_counter()
+        while not sim.done:
+            measurement = sim.measure()
+            command = controller.update(measurement)
+            measurements.append(measurement)
+            commands.append(command)
+            sim.apply(command)
+            sim.advance()
+        seconds = time.perf_counter() - start
+    return LoopRun(scenario, robot, measurements, commands, seconds)

@@ -12,6 +12,7 @@ import pinocchio as pin
 
 from space_id_bringup.progress import Progress
 from space_id_bringup.reports import estimate_report
+from space_id_common.heap import frozen_heap
 from space_id_common.measurements import TargetTruth
 from space_id_common.merge import ReadingMerger
 from space_id_common.robot import RobotModel, load_robot_model
@@ -145,44 +146,45 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
     start = time.perf_counter()
     accuracy = scenario.estimator.accuracy
     ending = {'ending': 'duration', 'reason': f'ran the {scenario.duration} s of the scenario'}
-    try:
-        while stepper.running:
-            items = stepper.readings
-            published = [item[0] for item in items] if bound is not None else items
-            for reading in published:
-                inputs.add(reading)
-            try:
-                command = controller.command_at(inputs, sim.step_index, sim.time_ns)
-            except ArmLimitError as exc:  # the last guard: a failure, not an ending
-                command, ending = None, {'ending': 'stopped', 'reason': str(exc)}
-            in_contact = controller.status.phase == 'maintain'
-            if bound is not None:
-                for _, truth in items:
-                    for reading in truth_merger.add(truth):
-                        bound.ingest_reading(reading, in_contact)
-            if estimator is not None:
-                for reading in (r for p in published for r in merger.add(p)):
-                    estimator.ingest_reading(reading, in_contact)
-                    # estimates change at navigation samples (rows are made at them)
-                    if reading.sensor != 'target_odom' or \
-                            reading.stamp < next_estimate - 1e-9:
-                        continue
-                    next_estimate += ESTIMATE_PERIOD
-                    est = estimator.solve()
-                    reached = identification(est, accuracy)['reached']
-                    controller.report_identification(reading.stamp, reached)
-                    if est is not None:
-                        estimates.append((est.stamp, est.theta, est.std, est.physical,
-                                          est.converged, est.parameters, est.parameters_std))
-            if controller.status.ending == 'released':
-                ending = {'ending': 'released', 'reason': controller.status.release_reason}
-            if command is None or controller.status.ending:
-                stepper.end_at(sim.time_ns)  # nothing is sent for this step
-                break
-            stepper.offer_command(command)
-    finally:
-        if bar:
-            bar.close()
+    with frozen_heap():  # the loop's collections walk only what it makes
+        try:
+            while stepper.running:
+                items = stepper.readings
+                published = [item[0] for item in items] if bound is not None else items
+                for reading in published:
+                    inputs.add(reading)
+                try:
+                    command = controller.command_at(inputs, sim.step_index, sim.time_ns)
+                except ArmLimitError as exc:  # the last guard: a failure, not an ending
+                    command, ending = None, {'ending': 'stopped', 'reason': str(exc)}
+                in_contact = controller.status.phase == 'maintain'
+                if bound is not None:
+                    for _, truth in items:
+                        for reading in truth_merger.add(truth):
+                            bound.ingest_reading(reading, in_contact)
+                if estimator is not None:
+                    for reading in (r for p in published for r in merger.add(p)):
+                        estimator.ingest_reading(reading, in_contact)
+                        # estimates change at navigation samples (rows are made at them)
+                        if reading.sensor != 'target_odom' or \
+                                reading.stamp < next_estimate - 1e-9:
+                            continue
+                        next_estimate += ESTIMATE_PERIOD
+                        est = estimator.solve()
+                        reached = identification(est, accuracy)['reached']
+                        controller.report_identification(reading.stamp, reached)
+                        if est is not None:
+                            estimates.append((est.stamp, est.theta, est.std, est.physical,
+                                              est.converged, est.parameters, est.parameters_std))
+                if controller.status.ending == 'released':
+                    ending = {'ending': 'released', 'reason': controller.status.release_reason}
+                if command is None or controller.status.ending:
+                    stepper.end_at(sim.time_ns)  # nothing is sent for this step
+                    break
+                stepper.offer_command(command)
+        finally:
+            if bar:
+                bar.close()
     if stepper.state == 'diverged':
         raise DivergenceError(stepper.failure)
     wall = time.perf_counter() - start

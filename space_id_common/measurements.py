@@ -5,7 +5,6 @@ standard messages of DESIGN.md, so both paths carry exactly the same numbers.
 """
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -13,6 +12,23 @@ import pinocchio as pin
 from space_id_common.parameters import physical_vector, theta_of
 from space_id_common.scenario import SENSORS
 from space_id_common.timebase import to_ns, to_seconds
+
+
+class _once:  # noqa: N801 - used as a decorator, like the functools one it replaces
+    """functools.cached_property without its lock (Python 3.11 takes one on every first
+    access, which here is every access: each measurement's properties are read once or
+    twice, by one thread)."""
+
+    def __init__(self, function) -> None:
+        self.function = function
+        self.name = function.__name__
+        self.__doc__ = function.__doc__
+
+    def __get__(self, instance, owner=None):
+        if instance is None:
+            return self
+        value = instance.__dict__[self.name] = self.function(instance)
+        return value
 
 
 @dataclass(frozen=True)
@@ -35,22 +51,22 @@ class Measurement:
     target_pose_sigma: np.ndarray | None  # (6,) position m, attitude rad (covariance sqrt)
     target_twist_sigma: np.ndarray | None  # (6,)
 
-    @cached_property
+    @_once
     def robot_q(self) -> np.ndarray:
         """The robot's configuration [base p, base quaternion, arm joints] (pinocchio's)."""
         return np.concatenate([self.base_position, self.base_orientation, self.joint_position])
 
-    @cached_property
+    @_once
     def robot_v(self) -> np.ndarray:
         """The robot's velocity [base body twist, arm joint rates] (pinocchio's)."""
         return np.concatenate([self.base_twist, self.joint_velocity])
 
-    @cached_property
+    @_once
     def base_pose(self) -> pin.SE3:
         """The measured base placement in `world`."""
         return pin.XYZQUATToSE3(np.concatenate([self.base_position, self.base_orientation]))
 
-    @cached_property
+    @_once
     def target_pose(self) -> pin.SE3:
         """The measured target frame placement in `world`."""
         return pin.XYZQUATToSE3(np.concatenate([self.target_position,

@@ -23,6 +23,7 @@ from space_id_control.gap import FaceGap
 from space_id_control.inputs import ControllerInputs
 from space_id_control.kinematics import (
     ArmLimitError,
+    as_slice,
     check_arm,
     damped_pseudo_inverse,
     norm3,
@@ -139,6 +140,8 @@ class ContactController:
         limits = config.joint_torque_limit
         self.torque_limit = (self.model.effortLimit[robot.arm_v_index] if limits is None
                              else np.asarray(limits, float))
+        # the arm's entries of q and v, indexed every step
+        self._arm_q, self._arm_v = as_slice(robot.arm_q_index), as_slice(robot.arm_v_index)
         self.lower = self.model.lowerPositionLimit[robot.arm_q_index]
         self.upper = self.model.upperPositionLimit[robot.arm_q_index]
         self.status = ControllerStatus()
@@ -305,7 +308,7 @@ class ContactController:
         tool = data.oMf[robot.tool_frame].copy()
         twist = pin.getFrameVelocity(model, data, robot.tool_frame, pin.LOCAL).vector
         jacobian = pin.computeFrameJacobian(model, data, q, robot.tool_frame, pin.LOCAL)
-        arm_jacobian = jacobian[:, robot.arm_v_index]
+        arm_jacobian = jacobian[:, self._arm_v]
         inverse, singular = damped_pseudo_inverse(arm_jacobian)
         smallest = float(singular[-1])
         self.status.smallest_singular = smallest
@@ -346,18 +349,18 @@ class ContactController:
             # the arm moves the tip as asked, less what the moving base reference carries
             carried = jacobian[:, :6] @ base_twist
             step = pin.log6(tool.actInv(tip.pose)).vector - carried * self.period
-            q_des[robot.arm_q_index] = m.joint_position + inverse @ step
-            v_des[robot.arm_v_index] = inverse @ (tip.twist - carried)
+            q_des[self._arm_q] = m.joint_position + inverse @ step
+            v_des[self._arm_v] = inverse @ (tip.twist - carried)
             pin.forwardKinematics(model, self._drift_data, q, v_des, self._zero_v)
             drift = pin.getFrameAcceleration(model, self._drift_data, robot.tool_frame,
                                              pin.LOCAL).vector
-            a_des[robot.arm_v_index] = inverse @ (tip.acceleration - drift)
+            a_des[self._arm_v] = inverse @ (tip.acceleration - drift)
             self._predicted_twist = tip.twist
         else:
             self._predicted_twist = np.zeros(6)
         tau = computed_torque(model, data, q, v, q_des, v_des, a_des, cfg.kp, cfg.kd)
         tau = self._saturate(tau)
-        return Command(m.step, m.stamp, tau[robot.arm_v_index].copy(), tau[:6].copy())
+        return Command(m.step, m.stamp, tau[self._arm_v].copy(), tau[:6].copy())
 
 
 __all__ = ['ArmLimitError', 'ContactController', 'ControllerConfig', 'ControllerStatus',

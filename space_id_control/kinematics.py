@@ -25,6 +25,16 @@ def damped_pseudo_inverse(jacobian: np.ndarray, threshold: float = 0.05,
     return inverse, s
 
 
+def as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """The same entries as a slice when `index` is a run of consecutive integers (a slice
+    reads or writes a short vector in a fraction of an index array's time), else `index`."""
+    index = np.asarray(index)
+    if index.ndim == 1 and index.size and np.array_equal(index, np.arange(index[0],
+                                                                          index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
+
+
 def norm3(vector: np.ndarray) -> float:
     """Euclidean norm of a short vector (np.linalg.norm costs 2.5x more on 3-vectors, and
     the controller takes several per step)."""

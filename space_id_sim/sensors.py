@@ -15,9 +15,14 @@ def perturb_attitude(quaternion_xyzw: np.ndarray, rotation_noise: np.ndarray) ->
     """Rotate a unit quaternion by a small rotation vector given in the body frame."""
     if not rotation_noise.any():
         return quaternion_xyzw.copy()
+    return _rotated(quaternion_xyzw, rotation_noise)
+
+
+def _rotated(quaternion_xyzw: np.ndarray, rotation_noise: np.ndarray) -> np.ndarray:
+    """`perturb_attitude` without its test for no rotation (the sensor model knows which
+    attitudes get noise)."""
     rotation = pin.Quaternion(quaternion_xyzw).matrix() @ pin.exp3(rotation_noise)
-    quaternion = pin.Quaternion(rotation).normalized()
-    return quaternion.coeffs().copy()
+    return pin.Quaternion(rotation).normalized().coeffs().copy()
 
 
 class ActuationModel:
@@ -59,6 +64,8 @@ class SensorModel:
                                              (21, 24), (24, 30), (30, 30 + joints))]
         self.target_pose_sigma = p.target_pose_sigma
         self.target_twist_sigma = p.target_twist_sigma
+        # which attitudes get noise (a preset without it: the true attitudes, copied)
+        self._turned = tuple(bool(self._sigma[self._slices[k]].any()) for k in (3, 7))
 
     def measure(
         self,
@@ -78,6 +85,7 @@ class SensorModel:
         e = self.rng.standard_normal(self._sigma.size) * self._sigma
         (position, velocity, base_p, base_r, base_v, wrench_e, target_p, target_r,
          target_v, effort_e) = (e[s] for s in self._slices)
+        base_turned, target_turned = self._turned
         wrench = (1.0 + self.preset.wrench_scale_bias) * base_wrench + wrench_e
         effort = (1.0 + self.preset.effort_scale_bias) * arm_torque + effort_e
         return Measurement(
@@ -87,11 +95,12 @@ class SensorModel:
             joint_velocity=v[arm_v_index] + velocity,
             joint_effort=effort,
             base_position=q[:3] + base_p,
-            base_orientation=perturb_attitude(q[3:7], base_r),
+            base_orientation=_rotated(q[3:7], base_r) if base_turned else q[3:7].copy(),
             base_twist=v[:6] + base_v,
             base_wrench=wrench,
             target_position=q_target[:3] + target_p,
-            target_orientation=perturb_attitude(q_target[3:7], target_r),
+            target_orientation=(_rotated(q_target[3:7], target_r) if target_turned
+                                else q_target[3:7].copy()),
             target_twist=v_target + target_v,
             target_pose_sigma=self.target_pose_sigma,
             target_twist_sigma=self.target_twist_sigma,

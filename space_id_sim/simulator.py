@@ -194,6 +194,8 @@ class Simulator:
         """What acted (joint torques: 2, base wrench: 3) averaged over the period ending at
         `stamp_ns` (zero before the start)."""
         start = stamp_ns - period_ns
+        if self._acting and self._acting[-1][:2] == (start, stamp_ns):
+            return self._acting[-1][index]  # one control period, held (the default streams)
         parts = [(min(end, stamp_ns) - max(begin, start), piece[index])
                  for piece in self._acting for begin, end in (piece[:2],)
                  if min(end, stamp_ns) > max(begin, start)]
@@ -270,7 +272,8 @@ class Simulator:
                   ('target configuration', w.q_target), ('target velocity', w.v_target))
         # a non-finite component makes its vector's square non-finite (so may a finite one
         # beyond 1e154, which the exact test below then clears): one test for the four
-        squares = sum(float(values @ values) for _, values in states)
+        squares = (float(w.q @ w.q) + float(w.v @ w.v) + float(w.q_target @ w.q_target)
+                   + float(w.v_target @ w.v_target))
         if not math.isfinite(squares) and \
                 not all(np.isfinite(values).all() for _, values in states):  # name what is not
             bad = []

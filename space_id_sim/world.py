@@ -15,6 +15,7 @@ from space_id_common.momentum import rigid_body_momentum, robot_momentum
 from space_id_common.robot import RobotModel
 from space_id_common.target import build_target_model
 from space_id_sim.contact import ContactLaw
+from space_id_sim.midpoint import full_stage, half_stage
 from space_id_sim.narrow_phase import (
     PLACEMENT,
     ROW,
@@ -71,21 +72,29 @@ class ContactSample:
     local_points: np.ndarray  # (k, 3) contact points, target frame
     local_forces: np.ndarray  # (k, 3) force on the robot at each point, target axes
     depths: np.ndarray  # (k,) penetration at each contact
-    target: pin.SE3 | None = None  # target placement at the evaluation
+    # the target's configuration at the evaluation (an array no one writes to)
+    target_q: np.ndarray | None = None
+
+    @property
+    def target(self) -> pin.SE3 | None:
+        """Target placement at the evaluation (made when asked: few samples are)."""
+        return None if self.target_q is None else pin.XYZQUATToSE3(self.target_q)
 
     @property
     def points(self) -> np.ndarray:
         """Contact points, world."""
-        if self.target is None:
+        target = self.target
+        if target is None:
             return _NO_POINTS
-        return self.local_points @ self.target.rotation.T + self.target.translation
+        return self.local_points @ target.rotation.T + target.translation
 
     @property
     def forces(self) -> np.ndarray:
         """Force on the robot at each contact point, world axes."""
-        if self.target is None:
+        target = self.target
+        if target is None:
             return _NO_POINTS
-        return self.local_forces @ self.target.rotation.T
+        return self.local_forces @ target.rotation.T
 
     @property
     def active(self) -> int:
@@ -242,7 +251,7 @@ class World:
             return ContactSample.none(tip_distance, distances.copy())
         table = rows[:hits].copy()
         return ContactSample(tip_distance, distances.copy(), table[:, :3], table[:, 3:6],
-                             table[:, 6], pin.XYZQUATToSE3(q_target))
+                             table[:, 6], q_target)
 
     # -------------------------------------------------------------- dynamics
     def _accelerations(self, q, v, q_target, v_target, tau, keep: bool = True):
@@ -272,12 +281,14 @@ class World:
             a1 = pin.aba(self.model, self.data, q, v, tau, self._fext)
             at1 = pin.aba(self.target_model, self.target_data, qt, vt, self._zero_target_tau,
                           self._fext_target)
-            v2, vt2 = v + 0.5 * dt * a1, vt + 0.5 * dt * at1
-            q2, qt2 = self._advance(q, qt, v, vt, 0.5 * dt)
+            v2, vt2, dq, dqt = half_stage(v, a1, vt, at1, 0.5 * dt)
+            q2 = pin.integrate(self.model, q, dq)
+            qt2 = pin.integrate(self.target_model, qt, dqt)
             # (used before the next aba: no copies)
             a2, at2, sample = self._accelerations(q2, v2, qt2, vt2, tau, keep=False)
-            self.q, self.q_target = self._advance(q, qt, v2, vt2, dt)
-            self.v, self.v_target = v + dt * a2, vt + dt * at2
+            dq, dqt, self.v, self.v_target = full_stage(v, a2, vt, at2, v2, vt2, dt)
+            self.q = pin.integrate(self.model, q, dq)
+            self.q_target = pin.integrate(self.target_model, qt, dqt)
         else:
             a1, at1, sample = self._accelerations(q, v, qt, vt, tau)
             v2, vt2 = v + 0.5 * dt * a1, vt + 0.5 * dt * at1

@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 from space_id_common.robot import load_robot_model
 from space_id_control.admittance import AdmittanceLaw
 from space_id_control.computed_torque import computed_torque
-from space_id_control.kinematics import ArmLimitError, check_arm, damped_pseudo_inverse
+from space_id_control.kinematics import ArmLimitError, as_slice, check_arm, damped_pseudo_inverse
 
 
 def test_pure_damper_decays_the_twist_exponentially():
@@ -87,3 +87,16 @@ def test_computed_torque_realises_the_commanded_acceleration():
                           np.zeros(model.nv), kp=100.0, kd=20.0)
     accel = pin.aba(model, model.createData(), q, np.zeros(model.nv), tau)
     np.testing.assert_allclose(accel, 100.0 * 0.01 * np.ones(model.nv), atol=1e-9)
+
+
+@pytest.mark.parametrize('index', [[6, 7, 8, 9, 10, 11], [0], [3, 4, 6], [7, 6], [], [[1, 2]]])
+def test_an_index_array_as_a_slice_reads_and_writes_the_same_entries(index):
+    index = np.array(index, dtype=int)
+    taken = as_slice(index)
+    consecutive = index.ndim == 1 and index.size > 0 and bool(np.all(np.diff(index) == 1))
+    assert isinstance(taken, slice) == consecutive
+    values = np.arange(13.0)
+    np.testing.assert_array_equal(values[taken], values[index])
+    written, expected = values.copy(), values.copy()
+    written[taken], expected[index] = -1.0, -1.0
+    np.testing.assert_array_equal(written, expected)

@@ -99,6 +99,10 @@ def test_preset_none_returns_the_true_state_exactly(state):
     np.testing.assert_array_equal(m.target_twist_sigma, np.zeros(6))
     np.testing.assert_array_equal(m.robot_q, q)
     np.testing.assert_array_equal(m.robot_v, v)
+    # copies, not views of the state (which the world goes on to replace), made once each
+    assert not np.shares_memory(m.base_orientation, q)
+    assert not np.shares_memory(m.target_orientation, state['q_target'])
+    assert m.robot_q is m.robot_q and m.target_pose is m.target_pose
 
 
 def test_the_same_seed_gives_bit_identical_measurements_and_another_seed_does_not(state):
