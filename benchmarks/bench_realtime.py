@@ -6,7 +6,8 @@ A node's busy share is the CPU time its process took over the wall time of the r
 could run twice as fast as it must, the headroom a real stack wants. With it, the sim's
 deadline misses, how far simulated time slipped from wall time, and the round trip the sim
 times from a step's measurements going out to both its command parts coming in (median and
-90th percentile, against the control period).
+90th percentile, against the control period), and the sim's own lag: how long after its
+boundary each step's measurements went out (the controller's period starts then).
 The sim and the controller run at the realtime priority `REALTIME_PRIORITY` (SCHED_FIFO,
 space_id_ros/realtime.py), as `space-id demo` runs them; the figures say whether they got
 it.
@@ -22,10 +23,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 
+import stalls  # noqa: E402
 from bench_graph import start_nodes  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph import SideNode, short_scenario  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
+from stalls import StallProbe  # noqa: E402
 
 from space_id_bringup.graph import (  # noqa: E402
     REALTIME_PRIORITY,
@@ -69,6 +72,7 @@ def run(duration: float = 10.0, scenario_name: str = 'paper_cube',
 
         side.node.create_subscription(Clock, '/clock', on_clock, 100)
         side.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+        probe = StallProbe().start()
         try:
             with Graph(private_environment(domain), tmp / 'logs') as graph:
                 start_nodes(graph, scenario, tmp / 'bag', priority, mode='realtime')
@@ -89,20 +93,36 @@ def run(duration: float = 10.0, scenario_name: str = 'paper_cube',
                           5)
         finally:
             side.close()
+            probe.stop()
     (w0, cpu0), (w1, cpu1) = marks['start'], marks['end']
     busy = {name: (cpu1[name] - cpu0[name]) / (w1 - w0) for name in NODES}
     (c0, t0), (c1, t1) = clocks[0], clocks[-1]
     final = diagnostics[-1] if diagnostics else {}
+    misses = [float(t) for t in str(final.get('miss_times', '')).split(',') if t]
     return {'busy_share': max(busy.values()), 'busy_by_node': busy,
             'sim_over_wall': (t1 - t0) / (c1 - c0),
             'deadline_misses': int(final.get('deadline_misses', -1)),
             'round_trip_ms': {k: float(final[f'round_trip_{k}_ms'])
                               for k in ('p50', 'p90', 'max') if f'round_trip_{k}_ms' in final},
+            'lag_ms': {k: float(final[f'lag_{k}_ms'])
+                       for k in ('p50', 'p90', 'max') if f'lag_{k}_ms' in final},
             'scheduling': final.get('scheduling', ''),
             'impacts': int(final.get('impacts', -1)),
             'separations': int(final.get('separations', -1)),
+            'host_stalls': {'count': len(probe.stalls),
+                            'longest_ms': 1e3 * max((x.late for x in probe.stalls), default=0.0),
+                            'misses_timed': len(misses),
+                            'misses_unexplained': len(probe.unexplained(misses, period)),
+                            'probe_fifo': probe.fifo},
             'control_period_ms': 1e3 * period,
             'target_busy': TARGET_BUSY, 'scenario': scenario_name, 'sim_seconds': duration}
+
+
+def _stalls(r: dict) -> str:
+    h = r['host_stalls']
+    return (f"{h['count']} stalls over {stalls.STALL * 1e3:g} ms (longest "
+            f"{h['longest_ms']:.1f} ms); of the latest {h['misses_timed']} misses, "
+            f"{h['misses_unexplained']} without a stall before")
 
 
 SOAK = ('paper_cube', 'target_a', 'target_b', 'target_c')
@@ -130,7 +150,9 @@ def soak(duration: float = 60.0, names: tuple[str, ...] = SOAK) -> list[dict]:
               f"{r['impacts']} impact(s) / {r['separations']} separation(s) (lockstep "
               f"{loop.contact['impacts']} / {loop.contact['separations']}), simulated / wall "
               f"{r['sim_over_wall']:.4f}, busiest node {r['busy_share']:.2f}, round trip "
-              + ' / '.join(f'{k} {v:.1f}' for k, v in r['round_trip_ms'].items()) + ' ms',
+              + ' / '.join(f'{k} {v:.1f}' for k, v in r['round_trip_ms'].items()) + ' ms, '
+              'sim lag ' + ' / '.join(f'{k} {v:.1f}' for k, v in r['lag_ms'].items())
+              + f' ms; host: {_stalls(r)}',
               file=sys.stderr, flush=True)  # as it goes; --json prints the figures
     return rows
 
@@ -145,7 +167,9 @@ def main() -> dict:
           f"{r['deadline_misses']} deadline misses ({r['impacts']} impact(s), "
           f"{r['separations']} separation(s)); sim scheduling {r['scheduling']}; round trip "
           + ' / '.join(f'{k} {v:.1f} ms' for k, v in r['round_trip_ms'].items())
-          + f" against the {r['control_period_ms']:g} ms period")
+          + f" against the {r['control_period_ms']:g} ms period; the sim's own lag "
+          + ' / '.join(f'{k} {v:.1f} ms' for k, v in r['lag_ms'].items())
+          + f'; host: {_stalls(r)}')
     return r
 
 

@@ -427,16 +427,21 @@ def realtime_soak_table() -> str | None:
     rows = []
     for x in r:
         steps = round(x['sim_seconds'] / (x['control_period_ms'] / 1e3))
-        trip = x['round_trip_ms']
+        trip, lag, host = x['round_trip_ms'], x['lag_ms'], x['host_stalls']
         rows.append([names.get(x['scenario'], x['scenario']),
                      f"{x['deadline_misses']:,} of {steps:,}",
+                     f"{host['misses_unexplained']} of {host['misses_timed']}",
+                     f"{host['count']} ({host['longest_ms']:.1f} ms)",
                      f"{x['impacts']} / {x['separations']}",
                      f"{x['lockstep']['impacts']} / {x['lockstep']['separations']}",
                      f"{x['sim_over_wall']:.4f}", f"{x['busy_share']:.2f}",
-                     f"{trip['p50']:.1f} / {trip['p90']:.1f} ms"])
+                     f"{trip['p50']:.1f} / {trip['p90']:.1f} / {trip['max']:.1f} ms",
+                     f"{lag['p50']:.1f} / {lag['max']:.1f} ms"])
     header = [f"{r[0]['sim_seconds']:g} s realtime", 'deadline misses',
+              'of them, with no host stall before', 'host stalls > 0.25 ms (longest)',
               'impacts / separations', 'lockstep', 'simulated / wall', 'busiest node',
-              'round trip median / 90th pct. (last 2,000 steps)']
+              'round trip median / 90th pct. / max (latest 2,000 steps)',
+              'sim lag median / max (latest 2,000 steps)']
     return _table(header, rows, command_of('realtime_soak'))
 
 

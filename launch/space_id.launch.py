@@ -31,7 +31,7 @@ from launch_ros.event_handlers import OnStateTransition
 from launch_ros.events.lifecycle import ChangeState
 from lifecycle_msgs.msg import Transition
 
-from space_id_bringup.graph import REALTIME_PRIORITY
+from space_id_bringup.graph import BLAS_THREADS, REALTIME_PRIORITY
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import load_scenario
 
@@ -55,14 +55,18 @@ def _graph(context) -> list:
     accuracy = scenario.estimator.accuracy
     sim_time = {'use_sim_time': True}
     loop = {'realtime_priority': int(LaunchConfiguration('realtime_priority').perform(context))}
+    # one BLAS thread per node, as `space-id demo` (graph.BLAS_THREADS); a value set outside wins
+    env = {name: os.environ.get(name, '1') for name in BLAS_THREADS}
     controller = LifecycleNode(
         package='space_id', executable='contact_controller_node', name='contact_controller',
         namespace=namespace,
+        additional_env=env,
         parameters=[params, sim_time, loop, {'scenario': name, 'wait_for_command_readers': 2,
                                              'autostart': False}])
     estimator = LifecycleNode(
         package='space_id', executable='estimator_node', name='estimator',
         namespace=namespace,
+        additional_env=env,
         parameters=[params, sim_time, {
             'noise': scenario.noise, 'control_dt': scenario.control_dt,
             'sources': list(scenario.estimator.sources), 'autostart': False,
@@ -71,11 +75,13 @@ def _graph(context) -> list:
     recorder = Node(
         package='space_id', executable='bag_recorder_node', name='bag_recorder',
         namespace=namespace, condition=IfCondition(LaunchConfiguration('record')),
+        additional_env=env,
         parameters=[params, sim_time, {'output': LaunchConfiguration('bag'),
                                        'storage': LaunchConfiguration('storage')}])
     readers = 3 if LaunchConfiguration('record').perform(context).lower() == 'true' else 2
     sim = Node(
         package='space_id', executable='sim_node', name='sim', namespace=namespace,
+        additional_env=env,
         parameters=[params, loop, {'scenario': name, 'mode': LaunchConfiguration('mode'),
                                    'wait_for_subscribers': readers,
                                    'wait_for_all_readers': 1 if readers == 3 else 0}])

@@ -158,7 +158,10 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
                          # the sim's own, from its first step (start-up left out): the
                          # lockstep graph's speed, 1 in realtime mode
                          'sim_real_time_factor': float(status.get('real_time_factor', 0.0)),
-                         'deadline_misses': int(status.get('deadline_misses', 0))},
+                         'deadline_misses': int(status.get('deadline_misses', 0)),
+                         # when the latest misses came (the host's monotonic clock, s)
+                         'miss_times': [float(t) for t in
+                                        str(status.get('miss_times', '')).split(',') if t]},
               'bag': str(bag), 'domain': domain, 'live_samples': live['samples'],
               'offline_samples': offline.samples,
               'live_offline_relative_difference': difference,

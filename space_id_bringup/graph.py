@@ -24,6 +24,12 @@ NODES = {  # process name -> module with main()
 }
 
 
+# the nodes' numerical libraries on one thread each (a value set outside is kept): each node
+# is one loop, and an idle BLAS worker spinning on the other core takes it from the control
+# loop (graph.md, realtime mode)
+BLAS_THREADS = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
+
+
 class GraphError(Exception):
     """A process of the graph failed; the message names it."""
 
@@ -70,6 +76,8 @@ def private_environment(domain: int | None = None) -> dict[str, str]:
     env['ROS_DOMAIN_ID'] = str(domain if domain is not None else random_domain())
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.setdefault('PYTHONUNBUFFERED', '1')
+    for name in BLAS_THREADS:
+        env.setdefault(name, '1')
     use_dds_profile(env)
     return env
 

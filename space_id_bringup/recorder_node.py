@@ -2,15 +2,17 @@
 
 Subscriptions take the serialized messages (raw) with the QoS each topic is published with
 (keep-all reliable for measurements and commands, transient-local for the truth, the robot
-description and the latest estimate), and write them unchanged. A message's log time is its
-own stamp (the header, or the clock of /clock) read straight from the CDR bytes, else the
-latest stamp seen: a bag replays in simulated time whatever the order of arrival. The bag
-is closed, so complete and readable, on SIGINT, SIGTERM and when the node is destroyed; on a
-signal it first takes what the middleware already holds (until 0.2 s pass without a message).
+description and the latest estimate), each read keep-all, and write them unchanged. A
+message's log time is its own stamp (the header, or the clock of /clock) read straight from
+the CDR bytes, else the latest stamp seen: a bag replays in simulated time whatever the
+order of arrival. The bag is closed, so complete and readable, on SIGINT, SIGTERM and when
+the node is destroyed; on a signal it first takes what the middleware already holds (until
+0.2 s pass without a message).
 """
 
 import importlib.util
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -62,8 +64,11 @@ class RecorderNode(Node):
             kind = contract.message_class(topic.msgtype)
             stamped = topic.msgtype in STAMPED_FIRST
             tf = (not live_tf and topic.name in (contract.BASE_ODOM, contract.TARGET_ODOM))
+            # every message kept until taken, the latched ones too (their writers keep the
+            # latest only: a reader of depth 1 that fell behind lost estimates)
             self.create_subscription(kind, topic.name, self._writer_for(name, stamped, tf),
-                                     profile(topic.qos), raw=True)
+                                     profile(replace(topic.qos, history='keep_all')),
+                                     raw=True)
         if not live_tf:
             self.writer.add_topic(TopicSpec(contract.TF_TOPIC.name, TF_TYPE,
                                             contract.TF_TOPIC.qos.as_dict()))

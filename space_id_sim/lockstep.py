@@ -8,11 +8,17 @@ is missed the held command runs at the poll's pace until an answer comes back. T
 controller's first answer completes the start handshake instead: it is awaited for up to
 `start_timeout`, not `command_timeout`. `realtime`: steps at wall-clock rate with a
 zero-order hold of the latest command, late ones included (an answer for a step already
-integrated is the newest the controller has said, and drives the steps until the next); a
-late poll takes the steps it missed (up to `catch_up`), so simulated time keeps to wall
-time. In both modes a controller silent for `hold_timeout` seconds of simulated time puts
-the robot in its safe state: arm joints braked (viscous, implicit over the period, within
-the torque limits), base thrusters off.
+integrated is the newest the controller has said, and drives the steps until the next),
+after the same start handshake (the steps begin at the first boundary after the
+controller's first answer). The controller has one period from the moment a step's
+measurements went out: a step whose boundary has come is taken when its answer arrives,
+or, once that period is over without it, with the command held (a deadline miss). So a sim
+that published a step late (its own poll came late) does not charge the controller with
+it; it only delays that one step, and a sim more than a period behind wall time takes the
+steps it missed at once (up to `catch_up` per poll, their answers missed), so simulated
+time keeps to wall time. In both modes a controller silent for `hold_timeout` seconds of
+simulated time puts the robot in its safe state: arm joints braked (viscous, implicit over
+the period, within the torque limits), base thrusters off.
 
 No ROS: the sim node drives it from its timer and command subscriptions, the in-process
 loop from the controller core directly; the wall clock is injected, so the fault paths are
@@ -57,10 +63,13 @@ class StepPolicy:
 
 
 StepCallback = Callable[[Command, list | None], None]
-ROUND_TRIPS = 2000  # the latest round trips the statistics are taken over
+ROUND_TRIPS = 2000  # the latest round trips (and realtime lags) the statistics are taken over
+MISS_TIMES = 100  # the latest deadline misses whose wall times are kept
 # realtime: a step is taken by the first poll within this fraction of a period before its
 # boundary: the polls on the boundaries (a timer's ticks, from the tick the run started on)
-# then take their step even when the start tick was read a few microseconds late
+# then take their step even when the start tick was read a few microseconds late; and a
+# step's answer is missed at a poll within as much before its deadline (the poll a period
+# after the one that published the step, a little earlier in its tick)
 REALTIME_LEAD = 0.02
 
 
@@ -96,6 +105,10 @@ class Lockstep:
         # round trips (measurements out to both command parts in), wall s
         self._sent_at: dict[int, float] = {}
         self.round_trips: deque[float] = deque(maxlen=ROUND_TRIPS)
+        # realtime: how long after its boundary each step's measurements went out, wall s
+        self.lags: deque[float] = deque(maxlen=ROUND_TRIPS)
+        # the clock's time of each of the latest deadline misses (when the stepper saw it)
+        self.miss_times: deque[float] = deque(maxlen=MISS_TIMES)
         self._end_ns: int | None = None  # the controller is done from this step on
 
     # ------------------------------------------------------------------ state
@@ -106,6 +119,12 @@ class Lockstep:
     @property
     def ended(self) -> bool:
         return self.state in ENDED
+
+    @property
+    def started_at(self) -> float:
+        """The wall time step 0 began (realtime: moved on, period by period, until the
+        controller's first answer)."""
+        return self._started_at
 
     @property
     def pending(self) -> int:
@@ -156,9 +175,19 @@ class Lockstep:
             self.round_trips.append(self.clock() - self._sent_at.pop(stamp_ns))
         if len(self._commands) > self.policy.max_pending:  # steps that never come: bounded
             del self._commands[min(self._commands)]
-        if (self.state == 'running' and self.policy.mode == 'lockstep'
-                and stamp_ns == self.sim.time_ns and len(entry) == len(PARTS)):
-            self._apply_answer()
+        if self.state == 'running' and stamp_ns == self.sim.time_ns and \
+                len(entry) == len(PARTS):
+            if self.policy.mode == 'lockstep':
+                self._apply_answer()
+            else:  # realtime: taken on arrival once its boundary is past
+                now = self.clock()
+                if self._held is None:  # the first: the steps begin at the next boundary
+                    self._postpone_start(now)
+                if self._due(now) > self.sim.step_index:
+                    if now > self._deadline():  # after its period, before the poll: late
+                        self.deadline_misses += 1
+                        self.miss_times.append(now)
+                    self._apply_answer()
         return None
 
     def offer_command(self, command: Command, stamp_ns: int | None = None) -> None:
@@ -186,13 +215,42 @@ class Lockstep:
                     self.policy.start_timeout:
                 # the start handshake: no command to hold yet, so a slow first answer is
                 # waited for (not a miss) until start_timeout
-                self.state = 'no_controller'
-                self.failure = (f'no command from the controller within '
-                                f'{self.policy.start_timeout} s of the first measurements')
+                self._no_controller()
+
+    def _no_controller(self) -> None:
+        self.state = 'no_controller'
+        self.failure = (f'no command from the controller within '
+                        f'{self.policy.start_timeout} s of the first measurements')
+
+    def _due(self, now: float) -> int:
+        """Realtime: the step wall-clock time has reached (its boundary within
+        `REALTIME_LEAD` of a period)."""
+        return int((now - self._started_at) / self.sim.scenario.control_dt + REALTIME_LEAD)
+
+    def _deadline(self) -> float:
+        """Realtime: the wall time by which the current step's answer is due, one period
+        after its measurements went out (less `REALTIME_LEAD` of it: the polls' jitter)."""
+        return self._published_at + (1.0 - REALTIME_LEAD) * self.sim.scenario.control_dt
+
+    def _postpone_start(self, now: float) -> None:
+        """Realtime start handshake: step 0 began the boundaries that have passed later
+        (the same phase of the polling timer), so that none is due yet."""
+        self._started_at += self._due(now) * self.sim.scenario.control_dt
 
     def _realtime(self, now: float) -> None:
-        """Advance to the step wall-clock time has reached, holding the latest command."""
-        due = int((now - self._started_at) / self.sim.scenario.control_dt + REALTIME_LEAD)
+        """Advance to the step wall-clock time has reached, holding the latest command
+        for a step whose answer did not come within a period of its measurements."""
+        if self._held is None and self.state == 'running' and \
+                len(self._commands.get(self.sim.time_ns, {})) < len(PARTS):
+            # the start handshake: the first answer is awaited, not missed (its controller
+            # may still be warming up), up to start_timeout from step 0's measurements
+            if self.policy.start_timeout and \
+                    now - self._published_at > self.policy.start_timeout:
+                self._no_controller()
+            else:
+                self._postpone_start(now)
+            return
+        due = self._due(now)
         if due > self.sim.step_index + 1:
             self.overruns += 1
         for _ in range(min(due - self.sim.step_index, self.policy.catch_up)):
@@ -200,6 +258,8 @@ class Lockstep:
                 self._advance(self.brake_command())
             elif len(self._commands.get(self.sim.time_ns, {})) == len(PARTS):
                 self._apply_answer()
+            elif due == self.sim.step_index + 1 and now < self._deadline():
+                return  # published late: its answer may still come within its period
             else:
                 self._take_late()
                 self._miss()
@@ -237,6 +297,7 @@ class Lockstep:
     def _miss(self) -> None:
         """No answer in time: hold the last command, or brake once held too long."""
         self.deadline_misses += 1
+        self.miss_times.append(self.clock())
         if self._held_since_ns is None:
             self._held_since_ns = self.sim.time_ns
         held = (self.sim.time_ns - self._held_since_ns) / 1e9
@@ -272,6 +333,9 @@ class Lockstep:
             return
         self.readings = sim.readings()
         self._published_at = self.clock()
+        if self.policy.mode == 'realtime':
+            self.lags.append(self._published_at - self._started_at
+                             - sim.step_index * sim.scenario.control_dt)
         self._sent(sim.time_ns)
         self._notify(command, self.readings)
 
@@ -290,6 +354,15 @@ class Lockstep:
         p50, p90 = np.quantile(self.round_trips, [0.5, 0.9])
         return {'p50': 1e3 * float(p50), 'p90': 1e3 * float(p90),
                 'max': 1e3 * max(self.round_trips)}
+
+    def lag_ms(self) -> dict[str, float]:
+        """Realtime: median, 90th percentile and largest of how late the latest steps'
+        measurements went out after their boundaries, ms (empty before the first): the sim's
+        own lateness, which the controller's period starts after."""
+        if not self.lags:
+            return {}
+        p50, p90 = np.quantile(self.lags, [0.5, 0.9])
+        return {'p50': 1e3 * float(p50), 'p90': 1e3 * float(p90), 'max': 1e3 * max(self.lags)}
 
     def _notify(self, command: Command, readings: list | None) -> None:
         if self.on_step is not None:

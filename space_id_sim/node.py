@@ -322,7 +322,8 @@ class SimNode(Node):
 
     def status(self) -> dict:
         sim, stepper = self.sim, self.stepper
-        wall = time.monotonic() - self._wall_start if self._wall_start else 0.0
+        # from step 0 (realtime: the boundary before the first steps, after the handshake)
+        wall = time.monotonic() - self.stepper.started_at if self._wall_start else 0.0
         rejected = dict(stepper.rejected)
         for reason, count in self.message_rejected.items():
             rejected[reason] = rejected.get(reason, 0) + count
@@ -330,7 +331,10 @@ class SimNode(Node):
                 'noise': self.scenario.noise, 'scenario': self.scenario.name,
                 'sim_time': sim.time, 'step': sim.step_index, 'steps': self.scenario.steps,
                 'deadline_misses': stepper.deadline_misses, 'overruns': stepper.overruns,
+                # CLOCK_MONOTONIC of this host, s: to set beside the host's own records
+                'miss_times': ','.join(f'{t:.6f}' for t in stepper.miss_times),
                 **{f'round_trip_{k}_ms': v for k, v in stepper.round_trip_ms().items()},
+                **{f'lag_{k}_ms': v for k, v in stepper.lag_ms().items()},
                 'backpressure_retries': self.backpressure,
                 'scheduling': str(self.scheduling),
                 'real_time_factor': sim.time / wall if wall > 0 else 0.0,

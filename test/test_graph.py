@@ -256,6 +256,9 @@ def test_realtime_mode_is_wired_to_the_wall_clock(tmp_path, priority):
     # the controller answered: its round trips are timed, in order of size
     trip = [float(final[f'round_trip_{k}_ms']) for k in ('p50', 'p90', 'max')]
     assert 0.0 < trip[0] <= trip[1] <= trip[2], trip
+    # and how late the sim itself published its steps after their boundaries
+    lag = [float(final[f'lag_{k}_ms']) for k in ('p50', 'p90', 'max')]
+    assert 0.0 < lag[0] <= lag[1] <= lag[2], lag
     stamps = [t for _, t in clocks]
     assert stamps == sorted(stamps) and stamps[-1] >= last_step, stamps[-3:]
 

@@ -191,54 +191,137 @@ def test_realtime_steps_at_wall_clock_rate_and_catches_up_when_late():
     stepper.poll()
     assert sim.step_index == 1 and stepper.deadline_misses == 0 and stepper.overruns == 0
     np.testing.assert_array_equal(sim.applied[0].joint_torque, np.ones(6))
-    clock.now += 0.0251  # five periods late: the steps missed are taken, the command held
-    stepper.poll()
-    assert sim.step_index == 6 and stepper.overruns == 1 and stepper.deadline_misses == 5
+    clock.now += 0.0251  # five periods late: the steps missed are taken, the command held,
+    stepper.poll()  # but the last: its measurements just went out, its answer has a period
+    assert sim.step_index == 5 and stepper.overruns == 1 and stepper.deadline_misses == 4
     np.testing.assert_array_equal(sim.applied[-1].joint_torque, np.ones(6))
     clock.now += 0.5  # a long stall: at most `catch_up` steps per poll
     stepper.poll()
-    assert sim.step_index == 26
+    assert sim.step_index == 25
     for _ in range(5):
         stepper.poll()
-    assert sim.step_index == 106  # caught up with wall time
+    # caught up with wall time, braked: silent for longer than the hold timeout, the robot
+    # is in its safe state, which keeps to the wall clock without waiting for answers
+    assert sim.step_index == 106 and stepper.state == 'safe'
     stepper.poll()
     assert sim.step_index == 106
 
 
 def _realtime_run(answer_after: float, anchored: bool = True, steps: int = 400,
-                  seed: int = 3) -> Lockstep:
+                  seed: int = 3, late_every: int = 0) -> tuple[Lockstep, int]:
     """Realtime polls at twice the control rate on the ticks of a timer, each up to 0.4 ms
-    late, the run started by a poll 0.3 ms late (`anchored`: from its tick); the controller
-    answers each step's measurements `answer_after` s after they went out."""
+    late (with `late_every`, every so many 4 ms late, the next ones after it), the run
+    started by a poll 0.3 ms late (`anchored`: from its tick); the controller answers each
+    step's measurements `answer_after` s after they went out. Returns the stepper and how
+    many answers came after the boundary of the step they drive."""
     sim, clock = FakeSim(), FakeClock()
     stepper = Lockstep(sim, StepPolicy(mode='realtime', hold_timeout=10.0), clock)
     tick0 = clock.now - 0.3e-3
     stepper.start(at=tick0 if anchored else None)
     rng = np.random.default_rng(seed)
     half = PERIOD_NS / 2e9
-    sent = {0: clock.now}  # step -> wall time its measurements went out
+    answers = {0: clock.now + answer_after}  # step -> wall time its answer comes
+    after_boundary, poll = 0, clock.now
+
+    def taken(since: int) -> None:  # the steps just taken went out now
+        answers.update({s: clock.now + answer_after for s in range(since + 1,
+                                                                    sim.step_index + 1)})
+
     for n in range(1, 2 * steps):
-        poll = tick0 + n * half + rng.uniform(0.0, 0.4e-3)
-        for step in sorted(s for s, t in sent.items() if t + answer_after <= poll):
-            clock.now = sent.pop(step) + answer_after
+        late = 4e-3 if late_every and n % late_every == 0 else 0.0
+        poll = max(poll, tick0 + n * half + rng.uniform(0.0, 0.4e-3) + late)
+        while answers and min(answers.values()) <= poll:
+            step = min(answers, key=answers.get)
+            clock.now = answers.pop(step)
+            after_boundary += clock.now > tick0 + (step + 1) * 2 * half
+            before = sim.step_index
             stepper.offer_command(_command(step), step * PERIOD_NS)
+            taken(before)
         clock.now = poll
         before = sim.step_index
         stepper.poll()
-        sent.update({s: poll for s in range(before + 1, sim.step_index + 1)})
-    return stepper
+        taken(before)
+    return stepper, after_boundary
 
 
 def test_realtime_polls_on_the_step_boundaries_take_each_step_whatever_their_jitter():
     """Timed from the tick the run started on, the polls on the boundaries take their step
     however late each runs. Timed from the late start, an on-time poll came just before the
-    boundary and its step waited for the next poll, half a period later: half the period the
-    controller had for its next answer (with 3 ms answers, misses)."""
-    stepper = _realtime_run(answer_after=3e-3)
+    boundary and its step waited for the next poll, half a period later."""
+    stepper, _ = _realtime_run(answer_after=3e-3)
     assert stepper.sim.step_index >= 398
     assert stepper.deadline_misses == 0 and stepper.overruns == 0
-    assert _realtime_run(answer_after=3e-3, anchored=False).deadline_misses > 20
-    assert _realtime_run(answer_after=5.5e-3).deadline_misses > 300  # slower than the period
+    assert max(stepper.lags) < 0.5e-3
+    unanchored, _ = _realtime_run(answer_after=3e-3, anchored=False)
+    assert sum(lag > 2e-3 for lag in unanchored.lags) > 20
+    slow, _ = _realtime_run(answer_after=5.5e-3)
+    assert slow.deadline_misses > 300  # slower than the period
+
+
+def test_realtime_gives_the_controller_its_period_when_the_sim_published_late():
+    """A poll that comes 4 ms late publishes its step 4 ms late; the controller's answer,
+    1.5 ms after the measurements, then comes after the next boundary. It is taken when it
+    arrives, not missed: the lateness was the sim's (its lag says so), and the step after is
+    on the boundaries again."""
+    stepper, after_boundary = _realtime_run(answer_after=1.5e-3, late_every=50)
+    assert after_boundary >= 7  # one per late poll: each would have been a miss
+    assert stepper.deadline_misses == 0
+    assert stepper.sim.step_index >= 398
+    assert 3.9 <= stepper.lag_ms()['max'] <= 4.5 and stepper.lag_ms()['p90'] < 0.5
+
+
+def test_realtime_awaits_the_first_answer_and_starts_on_the_boundary_after_it():
+    """A controller warming up answers its first measurements 0.3 s late: not 60 misses,
+    the start handshake. The wall-clock steps begin at the first boundary after it, on the
+    same phase of the polls; a first answer that never comes ends the run."""
+    stepper, sim, clock, _ = _stepper(StepPolicy(mode='realtime', start_timeout=10.0))
+    start = clock.now
+    period = PERIOD_NS / 1e9
+    for n in range(1, 121):  # polls at twice the control rate, 0.3 s
+        clock.now = start + n * period / 2
+        stepper.poll()
+    assert sim.step_index == 0 and stepper.deadline_misses == 0 and stepper.running
+    clock.now = start + 0.3012
+    stepper.offer_command(_command(1.0))  # between two polls: kept for the next boundary
+    assert sim.step_index == 0
+    assert stepper.started_at == pytest.approx(start + 0.300)
+    clock.now = start + 0.3025  # a half-period poll: step 1's boundary is at 0.305
+    stepper.poll()
+    assert sim.step_index == 0
+    clock.now = start + 0.3050
+    stepper.poll()
+    assert sim.step_index == 1 and stepper.deadline_misses == 0
+    late, _, clock2, _ = _stepper(StepPolicy(mode='realtime', start_timeout=10.0))
+    clock2.now += 10.5
+    late.poll()
+    assert late.state == 'no_controller' and 'no command from the controller' in late.failure
+
+
+def test_a_realtime_answer_after_its_period_is_a_miss_whenever_it_is_taken():
+    stepper, sim, clock, _ = _stepper(StepPolicy(mode='realtime'))
+    start = clock.now
+    stepper.offer_command(_command(1.0))
+    clock.now = start + 0.0076  # the poll at the half period after the boundary: late
+    stepper.poll()
+    assert sim.step_index == 1 and stepper.lag_ms()['max'] == pytest.approx(2.6)
+    clock.now = start + 0.0101  # the boundary: step 1's answer has until 0.0125
+    stepper.poll()
+    assert sim.step_index == 1 and stepper.deadline_misses == 0
+    clock.now = start + 0.0128  # after its period, before the next poll: taken, and missed
+    stepper.offer_command(_command(2.0), PERIOD_NS)
+    assert sim.step_index == 2 and stepper.deadline_misses == 1
+    np.testing.assert_array_equal(sim.applied[-1].joint_torque, np.full(6, 2.0))
+    clock.now = start + 0.0151  # the boundary, no answer for step 2, its period not over
+    stepper.poll()
+    assert sim.step_index == 2
+    clock.now = start + 0.0176  # its period ends at 0.0177
+    stepper.poll()
+    assert sim.step_index == 2
+    clock.now = start + 0.0201  # over: held; step 3 went out now, its answer has its period
+    stepper.poll()
+    assert sim.step_index == 3 and stepper.deadline_misses == 2
+    assert list(stepper.miss_times) == [start + 0.0128, start + 0.0201]  # when each was seen
+    np.testing.assert_array_equal(sim.applied[-1].joint_torque, np.full(6, 2.0))
 
 
 def test_realtime_holds_the_latest_answer_even_when_it_comes_late():
@@ -246,20 +329,23 @@ def test_realtime_holds_the_latest_answer_even_when_it_comes_late():
     newest answer drives the steps (a zero-order hold of what it last said), and the robot
     never goes to its safe state. An answer older than the one held is stale."""
     stepper, sim, clock, _ = _stepper(StepPolicy(mode='realtime', hold_timeout=0.05))
+    stepper.offer_command(_command(-1.0))  # the first answer, on time: the run begins
     start = clock.now
-    for step in range(100):  # 0.5 s, ten times the hold timeout
+    clock.now = start + 1.02 * PERIOD_NS / 1e9
+    stepper.poll()
+    for step in range(1, 101):  # 0.5 s, ten times the hold timeout
         clock.now = start + (step + 1.02) * PERIOD_NS / 1e9
         stepper.poll()  # integrates step `step` before its answer is in
         assert stepper.offer(step * PERIOD_NS, 'joint', np.full(6, float(step))) is None
         assert stepper.offer(step * PERIOD_NS, 'wrench', np.zeros(6)) is None
     assert stepper.state == 'running' and stepper.deadline_misses == 100
-    # each step ran on the answer for the one before it (the first on nothing yet)
+    # each step ran on the answer for the one before it
     np.testing.assert_array_equal([c.joint_torque[0] for c in sim.applied],
-                                  [0.0] + list(range(99)))
+                                  [-1.0, -1.0] + list(range(1, 100)))
     clock.now += PERIOD_NS / 1e9
     stepper.poll()
     assert stepper.offer(50 * PERIOD_NS, 'joint', np.ones(6)) == 'stale'
-    np.testing.assert_array_equal(sim.applied[-1].joint_torque, np.full(6, 99.0))
+    np.testing.assert_array_equal(sim.applied[-1].joint_torque, np.full(6, 100.0))
 
 
 def test_divergence_and_the_end_of_the_run_stop_the_stepper():
@@ -329,6 +415,7 @@ def test_the_controller_ending_ends_the_run_on_its_step():
 
 def test_an_ending_for_a_later_step_ends_when_it_is_reached():
     stepper, sim, clock, _ = _stepper(StepPolicy(mode='realtime'))
+    stepper.offer_command(_command(1.0))  # the start handshake
     stepper.end_at(2 * PERIOD_NS)
     assert stepper.state == 'running'
     clock.now += 10 * PERIOD_NS / 1e9  # realtime: the held command runs to the ending
