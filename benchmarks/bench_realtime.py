@@ -96,7 +96,9 @@ def run(duration: float = 10.0, scenario_name: str = 'paper_cube',
             probe.stop()
     (w0, cpu0), (w1, cpu1) = marks['start'], marks['end']
     busy = {name: (cpu1[name] - cpu0[name]) / (w1 - w0) for name in NODES}
-    (c0, t0), (c1, t1) = clocks[0], clocks[-1]
+    # from step 1 (the first after the start handshake, which waits for the controller's
+    # first answer) to the last
+    (c0, t0), (c1, t1) = next(c for c in clocks if c[1] > 0.0), clocks[-1]
     final = diagnostics[-1] if diagnostics else {}
     misses = [float(t) for t in str(final.get('miss_times', '')).split(',') if t]
     return {'busy_share': max(busy.values()), 'busy_by_node': busy,

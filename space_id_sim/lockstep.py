@@ -172,7 +172,9 @@ class Lockstep:
             return 'duplicate'
         entry[part] = np.asarray(value, float)
         if len(entry) == len(PARTS) and stamp_ns in self._sent_at:
-            self.round_trips.append(self.clock() - self._sent_at.pop(stamp_ns))
+            trip = self.clock() - self._sent_at.pop(stamp_ns)
+            if self._held is not None:  # the first answer is the start handshake's
+                self.round_trips.append(trip)
         if len(self._commands) > self.policy.max_pending:  # steps that never come: bounded
             del self._commands[min(self._commands)]
         if self.state == 'running' and stamp_ns == self.sim.time_ns and \
@@ -348,7 +350,8 @@ class Lockstep:
 
     def round_trip_ms(self) -> dict[str, float]:
         """Median, 90th percentile and largest of the latest round trips, ms (empty before
-        the first): how long the controller's answer took, the middleware included."""
+        the first): how long the controller's answer took, the middleware included (its
+        first answer, the start handshake's, left out)."""
         if not self.round_trips:
             return {}
         p50, p90 = np.quantile(self.round_trips, [0.5, 0.9])

@@ -81,21 +81,22 @@ def _command(value: float) -> Command:
 
 def test_the_round_trip_runs_from_a_steps_measurements_to_its_whole_command():
     """Timed on the injected clock: step k's measurements go out, the controller answers
-    k + 1 ms later; half a command is no answer, a command for a step never sent is none."""
+    k + 1 ms later; half a command is no answer, a command for a step never sent is none,
+    and the first answer, the start handshake's, is left out."""
     stepper, sim, clock, _ = _stepper()
     assert stepper.round_trip_ms() == {}
-    for step in range(10):
+    for step in range(11):
         clock.now += 1e-3 * (step + 1)
         stepper.offer(step * PERIOD_NS, 'joint', np.zeros(6))
-        assert len(stepper.round_trips) == step
+        assert len(stepper.round_trips) == max(step - 1, 0)
         stepper.offer(step * PERIOD_NS, 'wrench', np.zeros(6))
-    assert sim.step_index == 10
+    assert sim.step_index == 11
     stepper.offer(50 * PERIOD_NS, 'joint', np.zeros(6))  # ahead: its step not sent yet
     stepper.offer(50 * PERIOD_NS, 'wrench', np.zeros(6))
     assert len(stepper.round_trips) == 10
     times = stepper.round_trip_ms()
-    assert times['p50'] == pytest.approx(5.5) and times['p90'] == pytest.approx(9.1)
-    assert times['max'] == pytest.approx(10.0)
+    assert times['p50'] == pytest.approx(6.5) and times['p90'] == pytest.approx(10.1)
+    assert times['max'] == pytest.approx(11.0)
 
 
 def test_a_step_is_integrated_once_both_commands_of_its_stamp_are_there():
