@@ -34,10 +34,9 @@ $(STAMP): $(VENV_INPUTS)
 check: venv
 	$(RUFF) check . && $(PYTEST) -m 'not slow and not ros'
 
-# Everything (what CI runs): the realtime runs last and alone, on a machine the rest of the
-# suite no longer loads (test/test_realtime.py).
+# Everything (what CI runs).
 test: venv
-	$(RUFF) check . && $(PYTEST) -m 'not realtime' && $(PY) -m pytest -q -m realtime
+	$(RUFF) check . && $(PYTEST)
 
 # The main job: the paper cube on the node graph (separate processes over DDS, lockstep),
 # recorded to a bag, replayed offline; bag, results.json, plots and logs in runs/demo.
