@@ -187,8 +187,7 @@ class Lockstep:
                     self._postpone_start(now)
                 if self._due(now) > self.sim.step_index:
                     if now > self._deadline():  # after its period, before the poll: late
-                        self.deadline_misses += 1
-                        self.miss_times.append(now)
+                        self._count_miss(now)
                     self._apply_answer()
         return None
 
@@ -296,10 +295,13 @@ class Lockstep:
         for stamp in [s for s in self._commands if s < stamp_ns]:
             del self._commands[stamp]
 
+    def _count_miss(self, now: float) -> None:
+        self.deadline_misses += 1
+        self.miss_times.append(now)
+
     def _miss(self) -> None:
         """No answer in time: hold the last command, or brake once held too long."""
-        self.deadline_misses += 1
-        self.miss_times.append(self.clock())
+        self._count_miss(self.clock())
         if self._held_since_ns is None:
             self._held_since_ns = self.sim.time_ns
         held = (self.sim.time_ns - self._held_since_ns) / 1e9

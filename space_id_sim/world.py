@@ -6,7 +6,7 @@ that the pair conserves momentum up to the integrator's error.
 """
 
 import ctypes
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -74,11 +74,14 @@ class ContactSample:
     depths: np.ndarray  # (k,) penetration at each contact
     # the target's configuration at the evaluation (an array no one writes to)
     target_q: np.ndarray | None = None
+    _placement: pin.SE3 | None = field(default=None, repr=False, compare=False)
 
     @property
     def target(self) -> pin.SE3 | None:
-        """Target placement at the evaluation (made when asked: few samples are)."""
-        return None if self.target_q is None else pin.XYZQUATToSE3(self.target_q)
+        """Target placement at the evaluation (made when first asked: few samples are)."""
+        if self._placement is None and self.target_q is not None:
+            self._placement = pin.XYZQUATToSE3(self.target_q)
+        return self._placement
 
     @property
     def points(self) -> np.ndarray:
