@@ -264,8 +264,10 @@ class ContactController:
         # the direction the approach axis wants
         facing = -normals[:, face] if face < 3 else normals[:, face - 3]
         if phase in cfg.align_phases:
-            # x_tool cross facing, written out (np.cross costs ~40 us on 3-vectors)
-            at_tool[3:] += cfg.align_rate * np.array([0.0, -facing[2], facing[1]])
+            # x_tool cross facing = (0, -facing_z, facing_y), written out (np.cross costs
+            # ~40 us on 3-vectors; its x part is zeroed below)
+            at_tool[4] += cfg.align_rate * -facing[2]
+            at_tool[5] += cfg.align_rate * facing[1]
         # along the approach axis: absolute damping, except that a face receding faster than
         # the preload's terminal speed f0/D_e is chased (else a drifting, tumbling target
         # escapes), and a gap opened by a face that recedes or tilts away is closed at

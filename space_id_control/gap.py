@@ -40,7 +40,7 @@ class FaceGap:
     def _lowest(self, target: pin.SE3, tips: np.ndarray) -> float:
         """The lowest fingertip's height along the normal (tips: (k, 3), world)."""
         local = (tips - target.translation) @ target.rotation  # target coordinates
-        return float(np.min(local @ self._normal))
+        return float((local @ self._normal).min())
 
     def touch(self, target: pin.SE3, tool: pin.SE3, tips: np.ndarray) -> None:
         """The first contact: the lowest fingertip is on the face that faces the tool."""

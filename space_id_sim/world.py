@@ -233,7 +233,7 @@ class World:
         near = self._order[distances < BROADPHASE_MARGIN]
         keep = self.robot.spheres.is_fingertip.copy()
         keep[near] = True
-        self._select(np.flatnonzero(keep))
+        self._select(keep.nonzero()[0])
 
     def _contact(self, q, v, q_target, v_target) -> ContactSample:
         """Contact forces at a state; leaves them in the external-force vectors for aba.

@@ -17,12 +17,12 @@ class _Cycle:
 
 def test_the_heap_is_frozen_within_the_loop_only():
     assert gc.get_freeze_count() == 0
+    # (a frozen object can still die of its last reference: the count only falls meanwhile)
     with frozen_heap():
-        frozen = gc.get_freeze_count()
-        assert frozen > 0
+        assert gc.get_freeze_count() > 0
         with frozen_heap():  # a loop within a loop: the outer one's freeze holds
-            assert gc.get_freeze_count() == frozen
-        assert gc.get_freeze_count() == frozen
+            assert gc.get_freeze_count() > 0
+        assert gc.get_freeze_count() > 0
     assert gc.get_freeze_count() == 0
     with pytest.raises(RuntimeError), frozen_heap():
         raise RuntimeError('the loop failed')
@@ -32,10 +32,9 @@ def test_the_heap_is_frozen_within_the_loop_only():
 def test_a_heap_frozen_for_good_stays_frozen():
     gc.freeze()  # as a node at realtime priority does
     try:
-        frozen = gc.get_freeze_count()
         with frozen_heap():
             pass
-        assert gc.get_freeze_count() >= frozen
+        assert gc.get_freeze_count() > 0  # not unfrozen by the loop
     finally:
         gc.unfreeze()
 
