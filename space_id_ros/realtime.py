@@ -58,16 +58,18 @@ def use_realtime(priority: int) -> Scheduling:
     if not hasattr(os, 'sched_setscheduler'):
         return Scheduling(priority, False, 'normal (SCHED_FIFO: not on this platform)')
     param = os.sched_param(priority)
+    before = {}  # each thread's policy and parameters, to go back to on a refusal
     try:
         for tid in _threads():
             try:
+                before[tid] = (os.sched_getscheduler(tid), os.sched_getparam(tid))
                 os.sched_setscheduler(tid, os.SCHED_FIFO, param)
             except ProcessLookupError:  # a thread that ended meanwhile
                 continue
     except PermissionError as exc:
-        for tid in _threads():  # all or none: a half-realtime process is the worst of both
-            try:
-                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        for tid, (policy, was) in before.items():  # all or none: a half-realtime process
+            try:                                    # is the worst of both
+                os.sched_setscheduler(tid, policy, was)
             except OSError:
                 continue
         return Scheduling(priority, False,

@@ -43,21 +43,26 @@ def test_every_thread_goes_to_sched_fifo_or_none_does():
 
 
 def test_a_refusal_undoes_the_threads_already_set_and_says_what_is_needed(monkeypatch):
+    """Each thread set before the refusal goes back to the policy it had (here: one started
+    under `chrt -f 10`, one batch, one normal)."""
     calls = []
+    had = {1: (os.SCHED_FIFO, 10), 2: (os.SCHED_BATCH, 0), 3: (os.SCHED_OTHER, 0)}
 
     def setscheduler(tid, policy, param):
-        calls.append((tid, policy))
-        if policy == os.SCHED_FIFO and tid == 2:
+        calls.append((tid, policy, param.sched_priority))
+        if policy == os.SCHED_FIFO and param.sched_priority == 50 and tid == 2:
             raise PermissionError(errno.EPERM, 'Operation not permitted')
 
     monkeypatch.setattr(realtime, '_threads', lambda: [1, 2, 3])
     monkeypatch.setattr(os, 'sched_setscheduler', setscheduler)
+    monkeypatch.setattr(os, 'sched_getscheduler', lambda tid: had[tid][0])
+    monkeypatch.setattr(os, 'sched_getparam', lambda tid: os.sched_param(had[tid][1]))
     got = use_realtime(50)
     assert not got.applied and got.priority == 50
     assert str(got) == ('normal (SCHED_FIFO 50 refused: Operation not permitted; needs root, '
                         'CAP_SYS_NICE or an rtprio limit, `ulimit -r`)')
-    assert calls == [(1, os.SCHED_FIFO), (2, os.SCHED_FIFO),
-                     (1, os.SCHED_OTHER), (2, os.SCHED_OTHER), (3, os.SCHED_OTHER)]
+    assert calls == [(1, os.SCHED_FIFO, 50), (2, os.SCHED_FIFO, 50),
+                     (1, os.SCHED_FIFO, 10), (2, os.SCHED_BATCH, 0)]
 
 
 def test_priority_zero_changes_nothing_and_a_bad_one_is_named(monkeypatch):
