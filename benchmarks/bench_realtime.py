@@ -28,7 +28,6 @@ from bench_graph import start_nodes  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph import SideNode, short_scenario  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
-from stalls import StallProbe  # noqa: E402
 
 from space_id_bringup.graph import (  # noqa: E402
     REALTIME_PRIORITY,
@@ -72,7 +71,7 @@ def run(duration: float = 10.0, scenario_name: str = 'paper_cube',
 
         side.node.create_subscription(Clock, '/clock', on_clock, 100)
         side.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
-        probe = StallProbe().start()
+        probe = stalls.StallProbe().start()
         try:
             with Graph(private_environment(domain), tmp / 'logs') as graph:
                 start_nodes(graph, scenario, tmp / 'bag', priority, mode='realtime')

@@ -73,6 +73,14 @@ MISS_TIMES = 100  # the latest deadline misses whose wall times are kept
 REALTIME_LEAD = 0.02
 
 
+def _summary_ms(seconds: deque[float]) -> dict[str, float]:
+    """Median, 90th percentile and largest of `seconds`, in ms (empty for none)."""
+    if not seconds:
+        return {}
+    p50, p90 = np.quantile(seconds, [0.5, 0.9])
+    return {'p50': 1e3 * float(p50), 'p90': 1e3 * float(p90), 'max': 1e3 * max(seconds)}
+
+
 class Lockstep:
     """Matches commands to steps by stamp and advances the simulator.
 
@@ -354,20 +362,13 @@ class Lockstep:
         """Median, 90th percentile and largest of the latest round trips, ms (empty before
         the first): how long the controller's answer took, the middleware included (its
         first answer, the start handshake's, left out)."""
-        if not self.round_trips:
-            return {}
-        p50, p90 = np.quantile(self.round_trips, [0.5, 0.9])
-        return {'p50': 1e3 * float(p50), 'p90': 1e3 * float(p90),
-                'max': 1e3 * max(self.round_trips)}
+        return _summary_ms(self.round_trips)
 
     def lag_ms(self) -> dict[str, float]:
         """Realtime: median, 90th percentile and largest of how late the latest steps'
         measurements went out after their boundaries, ms (empty before the first): the sim's
         own lateness, which the controller's period starts after."""
-        if not self.lags:
-            return {}
-        p50, p90 = np.quantile(self.lags, [0.5, 0.9])
-        return {'p50': 1e3 * float(p50), 'p90': 1e3 * float(p90), 'max': 1e3 * max(self.lags)}
+        return _summary_ms(self.lags)
 
     def _notify(self, command: Command, readings: list | None) -> None:
         if self.on_step is not None:

@@ -5,17 +5,17 @@ that came late (as `cyclictest` does).
 A realtime run's deadline misses mean something only against what the host allowed: the
 loop answers in about a third of its period, so a miss needs the host to take milliseconds
 from it. A probe pinned to a CPU that the host took away (another tenant, the hypervisor)
-wakes late by as long, so every stall that can make a miss shows in the probe of that CPU, at the
-time it happened (a stall may come as many small bites: they are added up). A miss with no
-stall just before it is the code's.
+wakes late by as long, so a stall shows in the probe of that CPU at the time it happened (a
+stall may come as many small bites: they are added up). A miss with no stall before it came
+from something the probe does not see: the code, or a host that slowed the CPU without
+stopping it (docs/graph.md measures both).
 
-Run as a script it is the probe itself: `python stalls.py CPU THRESHOLD`, until its stdin
-closes; it prints one JSON object.
+Run as a script it is the probe itself: `python stalls.py CPU`, until its stdin closes; it
+prints one JSON object.
 """
 
 import gc
 import json
-import math
 import os
 import select
 import subprocess
@@ -36,19 +36,17 @@ class Stall:
 
 
 class StallProbe:
-    """The probes of every CPU this process may run on, from `start` (or `with`) to
-    `stop`: their stalls, and whether each got its realtime priority."""
+    """The probes of every CPU this process may run on, from `start` to `stop`: their
+    stalls, and whether each got its realtime priority."""
 
-    def __init__(self, threshold: float = STALL) -> None:
-        self.threshold = threshold
+    def __init__(self) -> None:
         self.cpus = sorted(os.sched_getaffinity(0))
         self.procs: list[subprocess.Popen] = []
         self.stalls: list[Stall] = []
         self.fifo: bool | None = None
-        self.wakeups = 0
 
     def start(self) -> 'StallProbe':
-        self.procs = [subprocess.Popen([sys.executable, __file__, str(cpu), str(self.threshold)],
+        self.procs = [subprocess.Popen([sys.executable, __file__, str(cpu)],
                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
                       for cpu in self.cpus]
         return self
@@ -60,15 +58,8 @@ class StallProbe:
             reports.append(json.loads(out))
         self.procs = []
         self.fifo = all(r['fifo'] for r in reports)
-        self.wakeups = sum(r['wakeups'] for r in reports)
         self.stalls = sorted((Stall(r['cpu'], at, late) for r in reports
                               for at, late in r['stalls']), key=lambda s: s.at)
-
-    def __enter__(self) -> 'StallProbe':
-        return self.start()
-
-    def __exit__(self, *_exc) -> None:
-        self.stop()
 
     def stall_time(self, start: float, end: float) -> float:
         """How long the host held the probes back between `start` and `end`, s (both CPUs'
@@ -86,17 +77,9 @@ class StallProbe:
         """The misses (times seen) that no stall of the host explains."""
         return [t for t in misses if not self.explains(t, period)]
 
-    def summary(self, start: float = -math.inf, end: float = math.inf) -> str:
-        within = [s for s in self.stalls if start <= s.at <= end]
-        if not within:
-            return f'no stall of the host over {self.threshold * 1e3:g} ms'
-        longest = max(within, key=lambda s: s.late)
-        return (f'{len(within)} stalls of the host over {self.threshold * 1e3:g} ms, the longest '
-                f'{longest.late * 1e3:.1f} ms (CPU {longest.cpu})')
 
-
-def _probe(cpu: int, threshold: float) -> dict:
-    """Wake every TICK on `cpu` until stdin closes; the wake-ups later than `threshold`."""
+def _probe(cpu: int) -> dict:
+    """Wake every TICK on `cpu` until stdin closes; the wake-ups later than STALL."""
     os.sched_setaffinity(0, {cpu})
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PRIORITY))
@@ -112,7 +95,7 @@ def _probe(cpu: int, threshold: float) -> dict:
             break
         now = time.monotonic()
         wakeups += 1
-        if now - due > threshold:
+        if now - due > STALL:
             stalls.append((due, now - due))
         due += TICK
         if due < now:  # the ticks a stall swallowed are not stalls of their own
@@ -121,4 +104,4 @@ def _probe(cpu: int, threshold: float) -> dict:
 
 
 if __name__ == '__main__':
-    print(json.dumps(_probe(int(sys.argv[1]), float(sys.argv[2]))))
+    print(json.dumps(_probe(int(sys.argv[1]))))
