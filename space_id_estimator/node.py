@@ -40,7 +40,14 @@ from space_id_ros.conversions import fill_covariance, fill_inertia
 from space_id_ros.diagnostics import OK, WARN, diagnostic_array
 from space_id_ros.markers import estimate_markers
 from space_id_ros.measurement_stream import MeasurementStream
-from space_id_ros.node_tools import ManagedNode, Param, StartupError, publish_reliably, run
+from space_id_ros.node_tools import (
+    ManagedNode,
+    Param,
+    StartupError,
+    publish_latest,
+    publish_reliably,
+    run,
+)
 from space_id_ros.qos import profile
 
 # the rows (and columns) of target/inertia/covariance, with their units (parameters.py)
@@ -118,6 +125,7 @@ class EstimatorNode(ManagedNode):
         self.accuracy = _accuracy(self.params['accuracy'])
         self.stale = 0
         self.numerical_failures = 0
+        self.unacknowledged = 0  # estimates a reader did not acknowledge in time
         self.period_ns = to_ns(self.params['control_dt'])
         self.publish_ns = to_ns(self.params['publish_period'])
         self._next_publish_ns: int | None = None
@@ -196,16 +204,17 @@ class EstimatorNode(ManagedNode):
         if estimate is not None:
             inertia = InertiaStamped()
             fill_inertia(inertia, ns, estimate.mass, estimate.com, estimate.inertia_about_com)
-            self.inertia_pub.publish(inertia)
+            acked = publish_latest(self.inertia_pub, inertia)
             covariance = Float64MultiArray()
             # of what target/inertia publishes: mass, CoM, inertia about the CoM, labelled
             fill_covariance(covariance, estimate.parameters_covariance, MultiArrayDimension,
                             COVARIANCE_LABELS)
-            self.covariance_pub.publish(covariance)
+            acked &= publish_latest(self.covariance_pub, covariance)
             t = self._target
             pose = pin.XYZQUATToSE3(np.concatenate([t.target_position, t.target_orientation]))
-            self.marker_pub.publish(estimate_markers(ns, pose, estimate.mass, estimate.com,
-                                                     estimate.inertia_about_com))
+            acked &= publish_latest(self.marker_pub, estimate_markers(
+                ns, pose, estimate.mass, estimate.com, estimate.inertia_about_com))
+            self.unacknowledged += not acked
         self._publish_diagnostics(ns, estimate)
 
     def _publish_diagnostics(self, ns: int, estimate: Estimate | None) -> None:
@@ -214,6 +223,7 @@ class EstimatorNode(ManagedNode):
                   'waiting_in_merge': self.stream.merger.pending, 'rejected_stale': self.stale,
                   'samples_in_gaps': e.builder.dropped,
                   'numerical_failures': self.numerical_failures,
+                  'unacknowledged_estimates': self.unacknowledged,
                   'active': self.active, 'inactive_measurements': self.inactive_inputs,
                   **self.stream.counters()}
         if estimate is not None:

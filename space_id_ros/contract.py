@@ -75,7 +75,8 @@ COMMAND_QOS = MEASUREMENT_QOS
 # (and read one per turn of its executor, they would fall further behind with every step)
 REALTIME_COMMAND_READER_QOS = QosSpec(depth=1)
 LATCHED_QOS = QosSpec(durability='transient_local', depth=1)
-ESTIMATE_QOS = LATCHED_QOS  # reliable; the latest one kept for late joiners
+ESTIMATE_QOS = LATCHED_QOS  # reliable; the latest one kept for late joiners (each estimate
+# is acknowledged by its readers before the next replaces it: node_tools.publish_latest)
 # keep-all as the measurements: a recorder that falls behind slows the sim instead of losing
 # ticks (rclpy's own time source reads it best-effort, depth 1, and never holds it back)
 CLOCK_QOS = MEASUREMENT_QOS

@@ -258,6 +258,15 @@ def _wait_for_acks(node: Node) -> None:
             return
 
 
+def publish_latest(publisher, msg, timeout: float = 1.0) -> bool:
+    """Publish on a reliable writer that keeps only its latest sample (transient local,
+    depth 1: the latest for late joiners) and wait until every reader has it: the next
+    sample would otherwise replace it in the writer before a reader that fell behind got
+    it (a recorder under load lost estimates so). False if one did not within `timeout`."""
+    publisher.publish(msg)
+    return publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout * 1e9)))
+
+
 def publish_reliably(publisher, msg, timeout: float = 30.0) -> int:
     """Publish on a reliable keep-all writer whose readers may be behind: when the writer's
     history is full the middleware refuses the sample; wait and try again (back-pressure
