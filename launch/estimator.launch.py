@@ -5,10 +5,13 @@ controller, no recorder): it is configured then activated once, as in space_id.l
         noise:=nominal sources:=base_wrench,joint_effort params_file:=/path/to/nodes.yaml
 
 The stack publishes, under the namespace and reliably (the estimator reads reliable,
-keep-all): `joint_states` (sensor_msgs/JointState: positions, velocities and efforts of the
-six arm joints), `base/odom` and `target/odom` (nav_msgs/Odometry, the target's with its
-covariance) and `base/wrench` (geometry_msgs/WrenchStamped, the base control wrench; not
-needed with `sources:=joint_effort`). It gets, under the namespace: `target/inertia`
+keep-all): `robot_description` (std_msgs/String, latched, as robot_state_publisher does;
+or the params file sets the `robot_description` parameter), `joint_states`
+(sensor_msgs/JointState: positions and velocities of the robot's joints, by name; efforts
+for `sources:=joint_effort`), `base/odom` and `target/odom` (nav_msgs/Odometry, the
+target's with its covariance) and `base/wrench` (geometry_msgs/WrenchStamped, the base
+control wrench; not needed with `sources:=joint_effort`). Its frames and `contact_link`
+come from the params file. It gets, under the namespace: `target/inertia`
 (geometry_msgs/InertiaStamped), `target/inertia/covariance` (std_msgs/Float64MultiArray),
 `target/identification` (diagnostic_msgs/DiagnosticArray) and the services `~/solve` and
 `~/reset` (`estimator/solve`, `estimator/reset`, std_srvs/Trigger).

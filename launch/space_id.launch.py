@@ -51,7 +51,8 @@ def _graph(context) -> list:
     options = GraphOptions(mode=LaunchConfiguration('mode').perform(context), record=record,
                            bag=LaunchConfiguration('bag').perform(context),
                            storage=LaunchConfiguration('storage').perform(context),
-                           realtime_priority=int(priority) if priority else None)
+                           realtime_priority=int(priority) if priority else None,
+                           namespace=namespace)
     path = scenario_path(name)
     # the same parameters as `space-id demo` gives (run_config.py)
     overrides = node_parameters(load_scenario(path), path, options)

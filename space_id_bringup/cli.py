@@ -158,13 +158,14 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         params = load_parameters(args.params) if args.params else None
         result = estimate_bag(args.bag, noise=args.noise, sources=_sources(args.sources),
                               passes=args.passes, params=params,
-                              remaps=parse_remaps(args.remap))
+                              remaps=parse_remaps(args.remap), robot=args.robot)
     except BagError as exc:
         raise CliError(str(exc)) from None
     if result.note:
         print(f'space-id: bag {args.bag}: {result.note}', file=sys.stderr)
     report = {'bag': str(args.bag), 'samples': result.samples, 'noise': result.noise,
-              'passes': args.passes, 'recovered': result.note or None,
+              'passes': args.passes, 'recovered': result.note or None, 'robot': result.robot,
+              'sources': list(result.sources),
               'rejected': result.rejected,
               **estimate_report(result.estimate, result.truth)}
     if args.json:
@@ -278,6 +279,8 @@ def build_parser() -> argparse.ArgumentParser:
                           'estimate (keeps every sample in memory)')
     estimate.add_argument('--params', help="the estimator node's ros__parameters YAML "
                           '(frames, sources, noise, ...), as given to the live node')
+    estimate.add_argument('--robot', metavar='URDF', help="the robot's URDF file (default: "
+                          "the bag's robot_description, else the packaged space robot)")
     estimate.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
                           help="the estimator's topic := the bag's (repeatable), as -r "
                           'remaps the live node')

@@ -91,10 +91,11 @@ class _SimWatch:
                 pass  # not our sim's (another node named sim on the domain)
 
 
-def graph_parameters(path: Path, mode: str, bag: Path, storage: str) -> dict[str, dict]:
+def graph_parameters(path: Path, mode: str, bag: Path, storage: str,
+                     namespace: str = '') -> dict[str, dict]:
     """Every node's parameters for the demo's graph: the run configuration's, recorded."""
-    return node_parameters(load_scenario(path), path, GraphOptions(mode=mode, bag=str(bag),
-                                                                   storage=storage))
+    return node_parameters(load_scenario(path), path, GraphOptions(
+        mode=mode, bag=str(bag), storage=storage, namespace=namespace))
 
 
 def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
@@ -127,7 +128,7 @@ def run_demo(scenario_arg: str, out: Path | None = None, storage: str = 'mcap',
     client = node.create_client(Trigger, contract.client_name(contract.ESTIMATOR_NODE,
                                                               contract.SOLVE_SERVICE))
     bar = Progress(scenario.duration, f'{scenario.name} (graph)') if progress else None
-    params = graph_parameters(path, mode, bag, storage)
+    params = graph_parameters(path, mode, bag, storage, namespace)
     stall = None
     start = time.perf_counter()
     try:

@@ -12,6 +12,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
+
 from space_id_bringup.run_config import REALTIME_PRIORITY
 from space_id_common.exit_codes import ExitCode
 from space_id_common.paths import config_dir
@@ -101,14 +103,31 @@ def private_environment(domain: int | None = None) -> dict[str, str]:
 
 
 def node_command(name: str, params: dict | None = None, namespace: str = '',
-                 params_file: Path | None = None) -> list[str]:
-    """`python -m <module> --ros-args ...`: the same as `ros2 run space_id <name>_node`."""
+                 params_file: Path | None = None,
+                 remaps: dict[str, str] | None = None,
+                 text_file: Path | None = None) -> list[str]:
+    """`python -m <module> --ros-args ...`: the same as `ros2 run space_id <name>_node`
+    (`params_file` in place of config/nodes.yaml, `remaps` FROM -> TO as `-r`). A text of
+    several lines (a robot_description) is no `-p` value: those go to `text_file`, a
+    parameters file of their own, written here."""
     cmd = [sys.executable, '-m', NODES[name], '--ros-args',
            '--params-file', str(params_file or config_dir() / 'nodes.yaml')]
-    for key, value in (params or {}).items():
+    params = dict(params or {})
+    texts = {k: params.pop(k) for k in list(params)
+             if isinstance(params[k], str) and '\n' in params[k]}
+    if texts:
+        if text_file is None:
+            raise ValueError(f'{sorted(texts)}: texts of several lines need a text_file')
+        text_file.write_text(yaml.safe_dump({'/**': {'ros__parameters': texts}}))
+        cmd += ['--params-file', str(text_file)]
+    for key, value in params.items():
         if isinstance(value, bool):
             value = 'true' if value else 'false'
+        elif value == '':
+            value = "''"  # (rcl refuses `-p key:=`: YAML's empty string)
         cmd += ['-p', f'{key}:={value}']
+    for source, target in (remaps or {}).items():
+        cmd += ['-r', f'{source}:={target}']
     if namespace:
         cmd += ['-r', f'__ns:={namespace}']
     return cmd
@@ -124,10 +143,12 @@ class Graph:
     expected_exit: set = field(default_factory=set)
 
     def start(self, name: str, params: dict | None = None, namespace: str = '',
-              params_file: Path | None = None) -> None:
+              params_file: Path | None = None, remaps: dict[str, str] | None = None) -> None:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log = open(self.log_dir / f'{name}.log', 'wb')  # noqa: SIM115 - closed in stop()
-        proc = subprocess.Popen(node_command(name, params, namespace, params_file),
+        command = node_command(name, params, namespace, params_file, remaps,
+                               self.log_dir / f'{name}.params.yaml')
+        proc = subprocess.Popen(command,
                                 env=self.env,
                                 stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)

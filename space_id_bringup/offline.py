@@ -8,7 +8,9 @@ the CPU allows. What the merge still holds at the end of the bag stays there, as
 node: it could make no row (some stream has nothing past it). The noise preset the estimator
 assumes is the one the sim reported in its diagnostics (the first ones come with step 0),
 unless the caller names one; the row sources are every one whose inputs the bag carries,
-unless the caller names them. No rclpy is needed.
+unless the caller names them. The robot is the caller's URDF, else the bag's
+robot_description (bag_robot); frames not named are those of a graph of ours recorded under
+the bag's namespace (servicer/world under /servicer). No rclpy is needed.
 """
 
 from dataclasses import dataclass
@@ -17,7 +19,7 @@ from pathlib import Path
 from space_id_bringup.bags.reader import BagReader, BagReadError
 from space_id_common.measurements import TargetTruth, sensors_for
 from space_id_common.noise import PRESETS
-from space_id_common.robot import load_robot_model
+from space_id_common.robot import RobotModel, load_robot_model, robot_from_urdf
 from space_id_common.status import SimStatus, StatusError
 from space_id_common.timebase import to_seconds
 from space_id_estimator.estimator import Estimate, preset_config
@@ -29,6 +31,7 @@ from space_id_ros.conversions import inertia_from_message
 from space_id_ros.diagnostics import values_of
 
 DEFAULT_NOISE = 'nominal'
+FRAME_KEYS = ('world_frame', 'base_frame', 'target_frame')
 NOISE_WAIT_NS = 1_000_000_000  # log time to wait for the sim's diagnostics before the default
 
 
@@ -48,6 +51,7 @@ class BagEstimate:
     note: str = ''  # what was recovered from a bag that was not closed
     sim_status: dict | None = None  # the last diagnostics of the sim (its final state)
     sources: tuple[str, ...] = ()  # the row sources the estimate used
+    robot: str = ''  # where the robot model came from
 
 
 def _namespace_of(topics) -> str:
@@ -66,8 +70,8 @@ class _BagEstimator:
     """The estimation session, created once the noise preset is known (the measurements
     that come before the sim's first diagnostics wait for it)."""
 
-    def __init__(self, bag: Path, params: dict, passes: int = 1) -> None:
-        self.robot = load_robot_model()
+    def __init__(self, bag: Path, params: dict, robot: RobotModel, passes: int = 1) -> None:
+        self.robot = robot
         self.bag, self.params, self.passes = bag, params, passes
         self.noise: str | None = None
         self.session: EstimationSession | None = None
@@ -84,8 +88,8 @@ class _BagEstimator:
         self.noise = noise
         params = {**self.params, 'noise': noise}
         try:
-            estimator = None if self.passes == 1 else TwoPassEstimator(self.robot,
-                                                                       config_from(params))
+            estimator = None if self.passes == 1 else TwoPassEstimator(
+                self.robot, config_from(params, len(self.robot.joint_names)))
             self.session = session_from(self.robot, params, estimator)
         except ValueError as exc:
             raise BagError(str(exc)) from None
@@ -138,27 +142,60 @@ def bag_sources(reader: BagReader, recorded: dict[str, str]) -> tuple[str, ...]:
     return tuple(sources)
 
 
+def bag_robot(reader: BagReader, recorded: dict[str, str], params: dict,
+              robot: str | Path | None) -> tuple[RobotModel, str]:
+    """The robot of the estimate and where it came from: the URDF file `robot`, else the
+    `robot_description` parameter, else the bag's robot_description (its first message),
+    else the packaged space robot (a bag of ours from before robots were recorded)."""
+    contact = params.get('contact_link', contract.TOOL_FRAME) \
+        if 'joint_effort' in params.get('sources', ()) else None
+    if robot is not None:
+        path = Path(robot)
+        try:
+            xml, source = path.read_text(), f'--robot {path}'
+        except OSError as exc:
+            raise BagError(f'--robot {path}: {exc.strerror or exc}') from None
+    elif params.get('robot_description'):
+        xml, source = params['robot_description'], 'robot_description parameter'
+    else:
+        topic = recorded[contract.ROBOT_DESCRIPTION]
+        first = None
+        if topic in reader.topics:
+            messages = reader.messages({topic})
+            first = next(messages, None)
+            messages.close()
+        msg = reader.deserialize(first) if first is not None else None
+        if msg is None:
+            return load_robot_model(), f'the packaged space robot (no {topic} in the bag)'
+        xml, source = msg.data, f'{topic} in the bag'
+    try:
+        return robot_from_urdf(xml, contact, source), source
+    except ValueError as exc:
+        raise BagError(str(exc)) from None
+
+
 def _recorded_names(topics, remaps: dict[str, str]) -> dict[str, str]:
     """The bag's name of each measurement topic: `remaps` (the estimator's name := the
     bag's, as `-r` remaps the node's subscriptions) first, else the contract's name under
     the namespace the bag's graph was recorded in."""
     ours = {name.lstrip('/'): ('/' + to.lstrip('/')) for name, to in remaps.items()}
-    unknown = sorted(set(ours) - set(contract.MEASUREMENT_TOPICS))
+    inputs = (*contract.MEASUREMENT_TOPICS, contract.ROBOT_DESCRIPTION)
+    unknown = sorted(set(ours) - set(inputs))
     if unknown:
-        raise BagError(f'remap: {unknown} are none of the measurement topics '
-                       f'{list(contract.MEASUREMENT_TOPICS)}')
+        raise BagError(f"remap: {unknown} are none of the estimator's inputs {list(inputs)}")
     namespace = '' if contract.JOINT_STATES in ours else _namespace_of(topics)
-    return {t: ours.get(t, contract.resolve(namespace, t)) for t in contract.MEASUREMENT_TOPICS}
+    return {t: ours.get(t, contract.resolve(namespace, t)) for t in inputs}
 
 
 def estimate_bag(path: str | Path, noise: str | None = None,
                  sources: tuple[str, ...] | None = None, passes: int = 1,
-                 params: dict | None = None,
-                 remaps: dict[str, str] | None = None) -> BagEstimate:
+                 params: dict | None = None, remaps: dict[str, str] | None = None,
+                 robot: str | Path | None = None) -> BagEstimate:
     """Run the estimator over the bag, reading it once (recovering what a cut one still
     holds), through the session the estimator node runs; `params` are the estimator node's
     parameters (the run configuration's, or a user's), `remaps` its topic remaps (ours :=
-    the bag's), `noise` defaults to the preset the sim reported in its diagnostics,
+    the bag's), `robot` a URDF file (bag_robot: else the parameter, else the bag's),
+    `noise` defaults to the preset the sim reported in its diagnostics,
     `sources` to every source whose inputs the bag carries; `passes` 2: the second pass
     weighted at the first's estimate (passes.py)."""
     if passes not in (1, 2):
@@ -195,7 +232,14 @@ def estimate_bag(path: str | Path, noise: str | None = None,
         names = {topic: name for topic, name in names.items()
                  if topic in reader.topics and name in read}
         truth_topic = contract.resolve(namespace, contract.TARGET_TRUTH)
-        run = _BagEstimator(path, params, passes)
+        # frames not named: those of a graph of ours recorded under that namespace
+        graph_frames = contract.prefixed(contract.DEFAULT_FRAMES,
+                                         contract.frame_prefix_of(namespace))
+        for key, frame in zip(FRAME_KEYS, (graph_frames.world, graph_frames.base,
+                                           graph_frames.target), strict=True):
+            params.setdefault(key, frame)
+        model, robot_source = bag_robot(reader, recorded, params, robot)
+        run = _BagEstimator(path, params, model, passes)
         if 'noise' in params:
             run.set_noise(params['noise'])
         truth = sim_status = None
@@ -224,7 +268,7 @@ def estimate_bag(path: str | Path, noise: str | None = None,
         final = estimator.solve() if passes == 1 else estimator.final()
         return BagEstimate(final, estimator.samples, rejected, truth, run.noise,
                            namespace, run.history, reader.note, sim_status,
-                           tuple(estimator.config.sources))
+                           tuple(estimator.config.sources), robot_source)
 
 
 # what a user's estimator parameters file may hold: the node's parameters (its own list,
@@ -232,7 +276,8 @@ def estimate_bag(path: str | Path, noise: str | None = None,
 ESTIMATOR_PARAMETERS = ('rows', 'noise', 'sources', 'wrench_sigma', 'effort_sigma',
                         'control_dt', 'block', 'publish_period', 'final_after', 'accuracy',
                         'diagnostics_period', 'world_frame', 'base_frame', 'target_frame',
-                        'state_file', 'autostart', 'use_sim_time')
+                        'robot_description', 'contact_link', 'state_file', 'autostart',
+                        'use_sim_time')
 
 
 def load_parameters(path: str | Path, node: str = 'estimator') -> dict:

@@ -10,6 +10,9 @@ target/identification (what would steer a live graph) are left out unless `topic
 them, and so are the recorded estimates unless `keep_estimates` (a live estimator
 publishes its own).
 
+The first message of a latched topic (the robot description) goes out at start-up, before
+the player waits for the readers of the measurements.
+
 No callback ever blocks: readers that are behind (a full history, or acknowledgements still
 due at rate 0 and at the end of the bag) are waited for over the next timer turns, so
 Ctrl-C ends the player at once (exit status 130) wherever it is in the bag.
@@ -128,6 +131,7 @@ class PlayerNode(Node):
                                                     profile(qos))
         start_ns = int(self.params['start'] * 1e9)
         stop_ns = int(self.params['end'] * 1e9) if self.params['end'] > 0 else None
+        self._early = self._publish_latched(start_ns, stop_ns)
         self._messages = self.reader.messages(set(self.pubs), start_ns, stop_ns)
         self._created = time.monotonic()
         self._discovered = None
@@ -141,6 +145,29 @@ class PlayerNode(Node):
         self.timer = self.create_timer(0.002, self._on_timer, clock=STEADY)
         self.get_logger().info(f"playing {len(self.pubs)} topics of {self.params['bag']}: "
                                'waiting for readers')
+
+    def _publish_latched(self, start_ns: int, stop_ns: int | None) -> set[tuple[str, int]]:
+        """Each latched topic's message as of `start_ns` (the latest before it, else its
+        first after: the robot description, the truth) goes out at once, as its publisher
+        (robot_state_publisher) sends it at start-up: a node that subscribes to its
+        measurements only once it has the robot gets it before the player waits for that
+        node. Returns (topic, log time) of each, not played again."""
+        early = set()
+        for name, pub in self.pubs.items():
+            topic = contract.graph_topic(name)
+            if topic is None or topic.qos != contract.LATCHED_QOS:
+                continue
+            first = None
+            messages = self.reader.messages({name}, None, stop_ns)
+            for message in messages:
+                if first is not None and message.log_ns > start_ns:
+                    break
+                first = message
+            messages.close()
+            if first is not None and try_publish(pub, first.data):
+                early.add((name, first.log_ns))
+                self.published += 1
+        return early
 
     def _missing_readers(self) -> list[str]:
         """The measurement topics with fewer readers matched than `wait_for_subscribers`,
@@ -195,6 +222,9 @@ class PlayerNode(Node):
                     self._await_acks()
                     return
             message = self._next
+            if (message.topic, message.log_ns) in self._early:
+                self._next = None  # published at start-up
+                continue
             if self._start_log is None:
                 self._start_log = message.log_ns
             if rate > 0 and self._start_wall + (message.log_ns - self._start_log) / 1e9 / rate \

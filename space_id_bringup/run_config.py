@@ -11,6 +11,7 @@ from pathlib import Path
 
 from space_id_common.scenario import Scenario
 from space_id_estimator.session import parameters_for
+from space_id_ros import contract
 
 # SCHED_FIFO priority of the control loop's nodes (sim, controller) in realtime mode: the
 # default of ros2_control's controller manager (space_id_ros/realtime.py). Lockstep runs at
@@ -37,6 +38,7 @@ class GraphOptions:
     bag: str = ''
     storage: str = 'mcap'
     realtime_priority: int | None = None
+    namespace: str = ''  # the graph's: its frames are prefixed with it (servicer/world)
 
     def priority(self) -> int:
         if self.realtime_priority is not None:
@@ -51,7 +53,12 @@ def node_parameters(scenario: Scenario, path: str | Path,
     when recording."""
     sim_time = {'use_sim_time': True}
     loop = {'realtime_priority': options.priority()}
-    estimator = parameters_for(scenario)
+    prefix = contract.frame_prefix_of(options.namespace)
+    frames = contract.prefixed(contract.DEFAULT_FRAMES, prefix)
+    # the frames the sim names, as the controller and the estimator expect them
+    framed = {'world_frame': frames.world, 'base_frame': frames.base,
+              'target_frame': frames.target}
+    estimator = {**parameters_for(scenario), **framed}
     readers = 3 if options.record else 2  # of every measurement topic: controller, estimator
     params = {
         # the managed nodes wait for their transitions (the demo, the launch file drive them)
@@ -60,12 +67,12 @@ def node_parameters(scenario: Scenario, path: str | Path,
                                'identification_timeout': IDENTIFICATION_WAIT,
                                # the estimator's reports come at its publish_period
                                'identification_period': estimator['publish_period'],
-                               'autostart': False},
+                               **framed, 'autostart': False},
         'estimator': {**sim_time, **estimator, 'autostart': False},
         'sim': {**loop, 'scenario': str(path), 'mode': options.mode,
                 'wait_for_subscribers': readers,
                 'wait_for_all_readers': 1 if options.record else 0,
-                'reader_lead': READER_LEAD},
+                'reader_lead': READER_LEAD, 'frame_prefix': prefix},
     }
     if scenario.controller.release_when_identified:
         # the controller holds a measurement until the estimator's report of the step before:

@@ -51,6 +51,12 @@ class NoisePreset:
         """(6,) measured joint-effort sigma, N m."""
         return self.joint_effort * _WRIST + self.wrist_effort * (1.0 - _WRIST)
 
+    def effort_sigma_for(self, joints: int) -> np.ndarray:
+        """(joints,) measured joint-effort sigma of a robot of `joints` joints, N m: ours
+        (6) as `effort_sigma`; another arm's joints all at the shoulder figure."""
+        return self.effort_sigma if joints == len(_WRIST) else np.full(joints,
+                                                                        self.joint_effort)
+
     @property
     def wrench_sigma(self) -> np.ndarray:
         """(6,) measured base wrench sigma [force N, torque N m], base_link."""

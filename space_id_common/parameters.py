@@ -38,6 +38,10 @@ PHYSICAL = (
 KEYS = tuple(p.key for p in PHYSICAL)
 LABELS = tuple(p.label for p in PHYSICAL)
 UNITS = tuple(p.unit for p in PHYSICAL)
+# geometry_msgs/Inertia's fields, in its order, and where each is in PHYSICAL: the order of
+# the covariance the estimator publishes beside target/inertia
+INERTIA_FIELDS = ('m', 'com.x', 'com.y', 'com.z', 'ixx', 'ixy', 'ixz', 'iyy', 'iyz', 'izz')
+INERTIA_FIELD_INDEX = np.array([0, 1, 2, 3, 4, 5, 7, 6, 8, 9])
 GROUPS = ('mass', 'com', 'inertia')
 GROUP_INDEX = {g: np.array([k for k, p in enumerate(PHYSICAL) if p.group == g])
                for g in GROUPS}

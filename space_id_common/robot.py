@@ -1,4 +1,11 @@
-"""The space robot as pinocchio sees it: free-flyer base, six arm joints, collision spheres."""
+"""Robots as pinocchio sees them: a free-flyer base and its joints.
+
+`load_robot_model` is our space robot (six arm joints, collision spheres at four
+fingertips, a `tool` frame): what the simulator and the controller are built for.
+`robot_from_urdf` is any free-floating tree a stack brings as URDF XML: its root link is the
+base, every other joint (one degree of freedom each) is the arm, and the estimator needs only
+its dynamics and the link that touches the target.
+"""
 
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
@@ -67,6 +74,54 @@ class RobotModel:
     def last_body_inertia(self) -> pin.Inertia:
         """Spatial inertia of the last body (B6) in its joint frame: the controller's M_e."""
         return self.model.inertias[self.last_body_joint].copy()
+
+
+_NO_SPHERES = CollisionSpheres(np.zeros(0, int), np.zeros((0, 3)), np.zeros(0), np.zeros(0, bool),
+                               ())
+
+
+def robot_from_urdf(xml: str, contact_link: str | None = None,
+                    source: str = 'robot_description') -> RobotModel:
+    """Any free-floating robot from its URDF XML: the root link is the base (a free flyer),
+    every other moving joint in pinocchio's order is the arm; `contact_link` (a link of it)
+    is the one that touches the target, its parent joint carries the contact Jacobian (None:
+    the last joint's body). ValueError naming `source`, a joint or the link otherwise."""
+    return _from_xml(xml, contact_link, source)
+
+
+@lru_cache(maxsize=8)
+def _from_xml(xml: str, contact_link: str | None, source: str) -> RobotModel:
+    if not xml.strip():
+        raise ValueError(f'{source}: empty (no URDF)')
+    try:
+        model = pin.buildModelFromXML(xml, pin.JointModelFreeFlyer())
+    except (RuntimeError, ValueError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise ValueError(f'{source}: not a URDF that pinocchio reads ({first})') from None
+    model.gravity = pin.Motion.Zero()
+    arm = tuple(range(2, model.njoints))
+    odd = [f'{model.names[j]} ({model.joints[j].shortname()})' for j in arm
+           if model.joints[j].nq != 1 or model.joints[j].nv != 1]
+    if odd:
+        raise ValueError(f'{source}: joints {odd} are not one-degree-of-freedom (revolute or '
+                         'prismatic with limits): not supported')
+    bodies = [(i, f) for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY]
+    if contact_link is None:
+        joint = model.njoints - 1
+        frame = next(i for i, f in bodies if f.parentJoint == joint)
+    else:
+        links = [f.name for _, f in bodies]
+        if contact_link not in links:
+            raise ValueError(f'contact_link: {contact_link!r} is not a link of {source} '
+                             f'(links: {links})')
+        frame = model.getFrameId(contact_link, pin.FrameType.BODY)
+        joint = model.frames[frame].parentJoint
+    return RobotModel(
+        model=model, spheres=_NO_SPHERES, arm_joint_ids=arm,
+        arm_v_index=np.array([model.idx_vs[j] for j in arm], dtype=int),
+        arm_q_index=np.array([model.idx_qs[j] for j in arm], dtype=int),
+        tool_frame=frame, base_frame=next(i for i, f in bodies if f.parentJoint == 1),
+        fingertip_frames=(), last_body_joint=joint)
 
 
 def load_robot_model(path: Path | None = None, *, lock_arm: bool = False) -> RobotModel:

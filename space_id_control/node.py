@@ -106,7 +106,8 @@ class ControllerNode(ManagedNode):
                                         self._on_reading, require_effort=False,
                                         frames=frames_from(self.params))
         # the two commands, serialised once and their numbers rewritten (wire.py)
-        self._wires = CommandWires(self.robot.joint_names, JointState(), WrenchStamped())
+        self._wires = CommandWires(self.robot.joint_names, JointState(), WrenchStamped(),
+                                   self.params['base_frame'])
         self._next_diagnostics_ns = 0
         self._readers_matched = False
         self.ended = False

@@ -64,6 +64,7 @@ ROUGH_EVALUATIONS = 40  # of a projection for the weights (a published one: MAX_
 # the largest share of the information about theta the bias correction may take in any
 # direction (near it the correction would amplify its own errors; docs/estimator.md)
 MAX_BIAS_SHARE = 0.75
+STATE_BASE = 9  # state_sigma's base part: position (3), linear (3) and angular (3) velocity
 
 
 @dataclass(frozen=True)
@@ -80,10 +81,10 @@ class EstimatorConfig:
     # per-sample noise of the measured base wrench (N, N m) and joint efforts (N m; a
     # WrenchStamped and a JointState carry no covariance, so the user states them)
     wrench_sigma: tuple[float, float] = (0.0, 0.0)
-    effort_sigma: tuple[float, ...] = (0.0,) * 6
+    effort_sigma: tuple[float, ...] = (0.0,) * 6  # one per joint of the robot
     estimate_scale: bool = False  # one scale per source (a scale bias of its sensor)
     # per-sample noise of the robot's own measurements: base position (m), base twist
-    # (m/s, rad/s), joint rates (rad/s)
+    # (m/s, rad/s), joint rates (rad/s): STATE_BASE values and one per joint
     state_sigma: tuple[float, ...] = (0.0,) * 15
     # the relative navigation's noise (pose: position m, attitude rad; twist: m/s, rad/s),
     # used where a message's covariance is empty (all zero): a stack's stated figures
@@ -116,33 +117,40 @@ class EstimatorConfig:
             values = np.asarray(getattr(self, name), float)
             if not np.all(np.isfinite(values)) or np.any(values < 0):
                 raise ValueError(f'{name}: must be finite and >= 0 (got {list(values)!r})')
-        for name, size in (('wrench_sigma', 2), ('effort_sigma', 6), ('state_sigma', 15),
-                           ('navigation_sigma', 12)):
+        for name, size in (('wrench_sigma', 2), ('navigation_sigma', 12)):
             if len(getattr(self, name)) != size:
                 raise ValueError(f'{name}: needs {size} values '
                                  f'(got {len(getattr(self, name))})')
+        if len(self.state_sigma) != STATE_BASE + len(self.effort_sigma):
+            raise ValueError(f'state_sigma: needs {STATE_BASE} values and one per joint, as '
+                             f'effort_sigma has ({STATE_BASE} + {len(self.effort_sigma)}; '
+                             f'got {len(self.state_sigma)})')
         if not (self.window > 0 and self.relinearise > 0):
             raise ValueError('window and relinearise: must be > 0 s')
 
 
 def preset_config(noise: str, sources: tuple[str, ...] = ('base_wrench',),
-                  rows: str = 'all', **overrides) -> EstimatorConfig:
+                  rows: str = 'all', joints: int = 6, **overrides) -> EstimatorConfig:
     """The estimator's configuration for sensors with the noise of a preset (what a user
-    states for sensors that publish no covariance); a preset with scale biases has them
-    estimated. ValueError naming a bad value."""
+    states for sensors that publish no covariance), for a robot of `joints` joints; a preset
+    with scale biases has them estimated. ValueError naming a bad value."""
     if noise not in PRESETS:
         raise ValueError(f'noise: must be one of {", ".join(PRESETS)} (got {noise!r})')
     preset = PRESETS[noise]
     values = {
         'rows': rows, 'sources': tuple(sources),
         'wrench_sigma': (preset.base_force, preset.base_torque),
-        'effort_sigma': tuple(preset.effort_sigma.tolist()),
+        'effort_sigma': tuple(preset.effort_sigma_for(joints).tolist()),
         'state_sigma': tuple(np.repeat([preset.base_position, preset.base_linear_velocity,
                                         preset.base_angular_velocity, preset.joint_velocity],
-                                       [3, 3, 3, 6]).tolist()),
+                                       [3, 3, 3, joints]).tolist()),
         'navigation_sigma': tuple(np.concatenate([preset.target_pose_sigma,
                                                   preset.target_twist_sigma]).tolist()),
         'estimate_scale': bool(preset.wrench_scale_bias or preset.effort_scale_bias)}
+    stated = overrides.get('effort_sigma')
+    if stated is not None and len(stated) != joints:
+        raise ValueError(f'effort_sigma: needs one value per joint of the robot ({joints}; '
+                         f'got {len(stated)})')
     config = EstimatorConfig(**{**values, **overrides})
     config.check()
     return config
@@ -275,6 +283,10 @@ class MomentumEstimator:
         self.robot = robot
         self.config = config or EstimatorConfig()
         self.config.check()
+        joints = len(robot.arm_v_index)
+        if len(self.config.effort_sigma) != joints:
+            raise ValueError(f'effort_sigma: needs one value per joint of the robot ({joints}: '
+                             f'{list(robot.joint_names)}; got {len(self.config.effort_sigma)})')
         self.layout = Layout(len(self.config.sources), self.config.estimate_scale)
         force, torque = self.config.wrench_sigma
         lin, ang = self.config.row_floor

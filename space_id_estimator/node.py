@@ -6,7 +6,8 @@ duplicate rules and the schedule of estimates that the in-process loop and the o
 estimate use too). At each estimate of the schedule, and once more when the stream ends (no
 message for `final_after` wall seconds, or a deactivation), it publishes target/inertia
 (mass, CoM in `target`, inertia about the CoM), the 10 x 10 covariance of those same
-quantities (labelled rows and columns), markers, the progress on target/identification and
+quantities (in InertiaStamped's field order, each axis labelled, paired with its estimate by
+the stamp in its layout), markers, the progress on target/identification and
 diagnostics. ~/solve answers with the current estimate as JSON in the Trigger message and
 publishes it too; ~/reset forgets every row. The measurement subscriptions live on a reader
 node of their own (`estimator_measurements`, reader_thread.py) spun on its own thread, so
@@ -22,16 +23,16 @@ import numpy as np
 import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import InertiaStamped
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from space_id_common.exit_codes import ExitCode
 from space_id_common.measurements import Reading
 from space_id_common.noise import PRESETS
-from space_id_common.parameters import PHYSICAL
+from space_id_common.parameters import INERTIA_FIELD_INDEX, INERTIA_FIELDS
 from space_id_common.paths import check_writable
-from space_id_common.robot import load_robot_model
+from space_id_common.robot import robot_from_urdf
 from space_id_common.status import IdentificationReport
 from space_id_estimator.estimator import Estimate, MomentumEstimator
 from space_id_estimator.session import DEFAULTS, EstimateReport, config_from, session_from
@@ -52,8 +53,10 @@ from space_id_ros.node_tools import (
 from space_id_ros.qos import profile
 from space_id_ros.reader_thread import ReaderThread
 
-# the rows (and columns) of target/inertia/covariance, with their units (parameters.py)
-COVARIANCE_LABELS = tuple(f'{p.key} [{p.unit}]' for p in PHYSICAL)
+# what the services and diagnostics say before the robot came (configured, no robot yet)
+WAITING = f'waiting for the robot on {contract.ROBOT_DESCRIPTION}'
+# the rows (and columns) of target/inertia/covariance: target/inertia's fields, in their order
+COVARIANCE_LABELS = INERTIA_FIELDS
 
 PARAMS = (
     Param('rows', DEFAULTS['rows'], 'row selection: all (free flight + contact); contact_only '
@@ -84,6 +87,10 @@ PARAMS = (
     Param('diagnostics_period', 1.0, 'wall seconds between diagnostics (with each estimate '
           'too)', low=0.01),
     *FRAME_PARAMS,
+    Param('robot_description', '', "the robot's URDF (XML); empty: the latched "
+          'robot_description topic, as robot_state_publisher publishes it'),
+    Param('contact_link', contract.TOOL_FRAME, 'the link of the robot that touches the '
+          'target (its Jacobian resolves the contact wrench for joint-effort rows)'),
     Param('state_file', '', 'snapshot of the estimator: loaded at start if it exists, written '
           'at shutdown (a restart continues where it stopped); empty: none'),
 )
@@ -118,6 +125,7 @@ class EstimatorNode(ManagedNode):
         so the node composes into a process of the user's."""
         self.exit_code = ExitCode.OK
         self.session = None
+        self.waiting = False
         # the measurement callbacks run on their reader's thread, the services, parameters
         # and the end-of-stream timer on the node's own: the session is touched under this
         # lock only
@@ -126,24 +134,16 @@ class EstimatorNode(ManagedNode):
         super().__init__(self.NODE_NAME, PARAMS, **kwargs)
 
     def _configure(self) -> None:
-        self.robot = load_robot_model()
+        self.robot = self.session = self.stream = None
+        self.description_rejected = 0
+        self.waiting = True  # for the robot
         self.state_file = Path(self.params['state_file']) if self.params['state_file'] \
             else None
         try:
             if self.state_file is not None:
                 check_writable('state_file', self.state_file, exists_ok=True)
-            config = config_from(self.params)
-            estimator = None
-            if self.state_file is not None and self.state_file.is_file():
-                estimator = MomentumEstimator.load(self.state_file, self.robot)
-                if estimator.config != config:
-                    raise ValueError(f'{self.state_file}: the snapshot was made with '
-                                     f'{estimator.config}, not {config}')
-                self.get_logger().info(
-                    f'resumed from {self.state_file}: {estimator.samples} samples, '
-                    f't = {estimator.stamp:.3f} s')
-            self.session = session_from(self.robot, self.params, estimator)
-        except (ValueError, OSError, EOFError) as exc:
+            config_from(self.params, joints=6)  # the robot-independent values, now
+        except (ValueError, OSError) as exc:
             raise StartupError(str(exc)) from None
         self.unpublished = False  # readings taken since the last estimate published
         self._quiet_since: float | None = None
@@ -158,26 +158,73 @@ class EstimatorNode(ManagedNode):
                                               profile(contract.DIAGNOSTICS_QOS))
         self.identification_pub = self.create_publisher(DiagnosticArray,
                                                         contract.IDENTIFICATION, estimates)
-        # the measurements on a reader node of their own, spun on its own thread: the
-        # services and parameters answer while they queue (reader_thread.py)
-        self._reader = ReaderThread(self)
-        self.stream = MeasurementStream(self._reader.node, self.robot.joint_names,
-                                        1e9 / self.period_ns, self._on_reading,
-                                        self.session.refusal,
-                                        require_effort='joint_effort' in config.sources,
-                                        topics=[contract.SENSOR_TOPICS[s]
-                                                for s in self.session.sensors],
-                                        frames=frames_from(self.params))
         self.create_service(Trigger, contract.SOLVE_SERVICE, self._on_solve)
         self.create_service(Trigger, contract.RESET_SERVICE, self._on_reset)
         self.create_timer(0.1, self._on_quiet, clock=STEADY)
-        # diagnostics from the start, not only with estimates: a refused stream shows before
-        # any estimate could
+        # diagnostics from the start, not only with estimates: a refused stream (or a robot
+        # still awaited) shows before any estimate could
         self._estimate: Estimate | None = None  # the last one published
         self.create_timer(self.params['diagnostics_period'], self._on_diagnostics,
                           clock=STEADY)
-        self._reader.start()
-        self.get_logger().info(f'estimator ready: sources {", ".join(config.sources)}')
+        if self.params['robot_description']:
+            try:
+                self._build(self.params['robot_description'], 'robot_description parameter')
+            except (ValueError, OSError, EOFError) as exc:
+                raise StartupError(str(exc)) from None
+        else:
+            topic = self.create_subscription(String, contract.ROBOT_DESCRIPTION,
+                                             self._on_description,
+                                             profile(contract.LATCHED_QOS))
+            self.get_logger().info(f'waiting for the robot on {topic.topic_name}')
+
+    def _on_description(self, msg: String) -> None:
+        """The robot from the latched topic: the estimator is built on the first usable one
+        (a later one is ignored, a bad one counted and logged, the node keeps waiting)."""
+        with self._lock:
+            if self.session is not None:
+                if msg.data != self._description:
+                    self.get_logger().warn('a new robot_description while estimating: '
+                                           'ignored (reconfigure the node to take it)')
+                return
+            try:
+                self._build(msg.data, f'{contract.ROBOT_DESCRIPTION} topic')
+            except (ValueError, OSError, EOFError) as exc:
+                self.description_rejected += 1
+                self.get_logger().error(str(exc))
+
+    def _build(self, description: str, source: str) -> None:
+        """The robot, the session and the measurement readers (ValueError naming what is
+        wrong with the robot or a parameter)."""
+        params = self.params
+        self.robot = robot_from_urdf(
+            description, params['contact_link'] if 'joint_effort' in params['sources'] else None,
+            source)
+        config = config_from(params, len(self.robot.joint_names))
+        estimator = None
+        if self.state_file is not None and self.state_file.is_file():
+            estimator = MomentumEstimator.load(self.state_file, self.robot)
+            if estimator.config != config:
+                raise ValueError(f'{self.state_file}: the snapshot was made with '
+                                 f'{estimator.config}, not {config}')
+            self.get_logger().info(f'resumed from {self.state_file}: {estimator.samples} '
+                                   f'samples, t = {estimator.stamp:.3f} s')
+        session = session_from(self.robot, params, estimator)
+        # the measurements on a reader node of their own, spun on its own thread: the
+        # services and parameters answer while they queue (reader_thread.py)
+        reader = ReaderThread(self)
+        self.stream = MeasurementStream(reader.node, self.robot.joint_names,
+                                        1e9 / self.period_ns, self._on_reading,
+                                        session.refusal,
+                                        require_effort='joint_effort' in config.sources,
+                                        topics=[contract.SENSOR_TOPICS[s]
+                                                for s in session.sensors],
+                                        frames=frames_from(params))
+        self._reader, self.session, self._description = reader, session, description
+        self.waiting = False
+        reader.start()
+        self.get_logger().info(f'estimator ready: sources {", ".join(config.sources)}; '
+                               f'robot from the {source}, joints '
+                               f'{list(self.robot.joint_names)}')
 
     def _on_reading(self, reading: Reading) -> None:
         if not self.take():
@@ -206,6 +253,11 @@ class EstimatorNode(ManagedNode):
         with self._lock:
             if self.session is not None:
                 self._publish_diagnostics(self.session.last_stamp_ns or 0, self._estimate)
+            else:
+                self.diag_pub.publish(diagnostic_array(
+                    0, self.get_fully_qualified_name(), 'space_id_estimator', WARN, WAITING,
+                    {'active': self.active, 'inactive_measurements': self.inactive_inputs,
+                     'rejected_robot_description': self.description_rejected}))
 
     def _publish_final(self) -> None:
         report = self.session.final()
@@ -226,6 +278,7 @@ class EstimatorNode(ManagedNode):
         if self._reader is not None:
             self._reader.close()
             self._reader = None
+        self.waiting = False
         if self.session is not None and self.state_file is not None:
             self.session.estimator.save(self.state_file)
             self.get_logger().info(f'snapshot written to {self.state_file} '
@@ -263,18 +316,21 @@ class EstimatorNode(ManagedNode):
         if estimate is None:
             return
         inertia = InertiaStamped()
-        fill_inertia(inertia, ns, estimate.mass, estimate.com, estimate.inertia_about_com)
+        fill_inertia(inertia, ns, estimate.mass, estimate.com, estimate.inertia_about_com,
+                     self.params['target_frame'])
         self.inertia_pub.publish(inertia)
         covariance = Float64MultiArray()
-        # of what target/inertia publishes: mass, CoM, inertia about the CoM, labelled
-        fill_covariance(covariance, estimate.parameters_covariance, MultiArrayDimension,
-                        COVARIANCE_LABELS)
+        # of what target/inertia publishes, in its fields' order, with its stamp
+        order = INERTIA_FIELD_INDEX
+        fill_covariance(covariance, estimate.parameters_covariance[np.ix_(order, order)],
+                        MultiArrayDimension, COVARIANCE_LABELS, ns)
         self.covariance_pub.publish(covariance)
         t = self.session.last_navigation
         if t is not None:
             pose = pin.XYZQUATToSE3(np.concatenate([t.target_position, t.target_orientation]))
             self.marker_pub.publish(estimate_markers(
-                ns, pose, estimate.mass, estimate.com, estimate.inertia_about_com))
+                ns, pose, estimate.mass, estimate.com, estimate.inertia_about_com,
+                self.params['world_frame']))
 
     def _publish_diagnostics(self, ns: int, estimate: Estimate | None) -> None:
         self._estimate = estimate if estimate is not None else self._estimate
@@ -313,7 +369,8 @@ class EstimatorNode(ManagedNode):
             session = self.session
             if session is None:
                 response.success = False
-                response.message = json.dumps({'error': 'not configured'})
+                response.message = json.dumps({'error': WAITING if self.waiting
+                                               else 'not configured'})
                 return response
             report = session.report(session.last_stamp_ns or 0)
             if report.failure:
@@ -334,7 +391,8 @@ class EstimatorNode(ManagedNode):
     def _on_reset(self, request, response):
         with self._lock:
             if self.session is None:
-                response.success, response.message = False, 'not configured'
+                response.success = False
+                response.message = WAITING if self.waiting else 'not configured'
                 return response
             had_rows = self.session.samples > 0
             self.session.reset()

@@ -44,6 +44,7 @@ ROUGHNESS_GAIN = 0.02  # per sample, of the running mean square of a held input'
 # below this smallest singular value of the arm's gripper Jacobian the contact wrench cannot
 # be resolved from the joint efforts (the controller stops the arm at 0.05)
 MIN_SINGULAR = 1e-3
+EFFORT_JOINTS = 6  # joint-effort rows invert the contact Jacobian: a 6-joint arm
 _POSITION, _TWIST = slice(0, 3), slice(7, 13)  # of a base sample [p, quat, twist]
 
 
@@ -355,7 +356,14 @@ class RowBuilder:
         if unknown or not sources or len(set(sources)) != len(sources):
             raise ValueError(f'sources: must be one or both of {", ".join(SOURCES)} '
                              f'(got {list(sources)!r})')
+        joints = len(robot.arm_v_index)
+        if 'joint_effort' in sources and joints != EFFORT_JOINTS:
+            raise ValueError(f'sources: joint_effort resolves the contact wrench from the '
+                             f"arm's joint efforts, which takes an arm of {EFFORT_JOINTS} "
+                             f'joints (this robot has {joints}: {list(robot.joint_names)}); '
+                             'select base_wrench')
         self.robot = robot
+        self.joints = joints
         self.model = robot.model
         self.data = robot.model.createData()
         self.names = tuple(s for s in SOURCES if s in sources)  # a fixed order
@@ -446,8 +454,9 @@ class RowBuilder:
         """(q, v) of the robot at the joint samples (the base interpolated to them)."""
         times, values = joints
         b = _base_at(base[0], base[1], times)
-        q = np.hstack([b[:, _POSITION], b[:, 3:7], values[:, :6]])
-        v = np.hstack([b[:, _TWIST], values[:, 6:12]])
+        n = self.joints  # values: [positions, rates, efforts] of the joints
+        q = np.hstack([b[:, _POSITION], b[:, 3:7], values[:, :n]])
+        v = np.hstack([b[:, _TWIST], values[:, n:2 * n]])
         return q, v
 
     def dynamics(self, q: np.ndarray, v: np.ndarray) -> dict:
@@ -533,7 +542,7 @@ class RowBuilder:
                 rests.append(_interpolate(times, rest_hist, stamps))
                 maps.append(_interpolate(times, map_hist, stamps))
             else:
-                source.integrate(joints[0], joints[1][:, 12:18],
+                source.integrate(joints[0], joints[1][:, 2 * self.joints:3 * self.joints],
                                  np.einsum('nab,nb->na', dyn['mass'], v), dyn['coriolis'],
                                  dyn['jacobian'], dyn['mass'], self.shift)
                 k, rest_i, walk = source.at(stamps)

@@ -175,15 +175,15 @@ def accuracy_from(values) -> AccuracySpec | None:
     return AccuracySpec(*values)
 
 
-def config_from(params: Mapping) -> EstimatorConfig:
-    """The estimator's configuration from the node's parameters (DEFAULTS where absent): the
-    preset's sensor noise unless `wrench_sigma` / `effort_sigma` state it ([-1.0]: the
-    preset's); ValueError naming a bad value."""
+def config_from(params: Mapping, joints: int = 6) -> EstimatorConfig:
+    """The estimator's configuration from the node's parameters (DEFAULTS where absent) for
+    a robot of `joints` joints: the preset's sensor noise unless `wrench_sigma` /
+    `effort_sigma` state it ([-1.0]: the preset's); ValueError naming a bad value."""
     p = {**DEFAULTS, **params}
     stated = {key: tuple(float(v) for v in p[key]) for key in ('wrench_sigma', 'effort_sigma')
               if [float(v) for v in p[key]] != [-1.0]}
-    return preset_config(p['noise'], tuple(p['sources']), p['rows'], block=p['block'],
-                         **stated)
+    return preset_config(p['noise'], tuple(p['sources']), p['rows'], joints,
+                         block=p['block'], **stated)
 
 
 def session_from(robot, params: Mapping, estimator=None) -> EstimationSession:
@@ -192,8 +192,8 @@ def session_from(robot, params: Mapping, estimator=None) -> EstimationSession:
     p = {**DEFAULTS, **params}
     if not p['publish_period'] > 0:
         raise ValueError(f"publish_period: must be > 0 s (got {p['publish_period']!r})")
-    estimator = estimator if estimator is not None else MomentumEstimator(robot,
-                                                                          config_from(p))
+    estimator = estimator if estimator is not None else MomentumEstimator(
+        robot, config_from(p, len(robot.joint_names)))
     return EstimationSession(estimator, to_ns(p['publish_period']),
                              accuracy_from(p['accuracy']))
 

@@ -64,6 +64,17 @@ class Frames:
 DEFAULT_FRAMES = Frames()
 
 
+def prefixed(frames: Frames, prefix: str) -> Frames:
+    """`frames` with `prefix` before each (a graph's own frames: `servicer/world`)."""
+    return Frames(prefix + frames.world, prefix + frames.base, prefix + frames.target)
+
+
+def frame_prefix_of(namespace: str) -> str:
+    """The frame prefix of a namespace: `servicer/` for `/servicer`, none at the root."""
+    name = namespace.strip('/')
+    return f'{name}/' if name else ''
+
+
 def frames_from(params) -> Frames:
     """The frames a node's `world_frame`, `base_frame`, `target_frame` parameters name (the
     defaults where absent)."""

@@ -97,10 +97,10 @@ def fill_joint_state(msg, ns: int, names, position, velocity, effort) -> None:
     msg.effort = _doubles(effort)
 
 
-def tf_message(readings, message_class):
-    """/tf of the odometry among `readings`: world -> base_link and world -> target, each
-    stamped and posed as its odometry message (`message_class` is tf2_msgs' TFMessage,
-    where it imports); None when there is none."""
+def tf_message(readings, message_class, frames: contract.Frames = contract.DEFAULT_FRAMES):
+    """/tf of the odometry among `readings`: world -> base and world -> target (`frames`),
+    each stamped and posed as its odometry message (`message_class` is tf2_msgs'
+    TFMessage, where it imports); None when there is none."""
     from geometry_msgs.msg import TransformStamped
 
     transforms = []
@@ -109,8 +109,8 @@ def tf_message(readings, message_class):
             continue
         prefix = reading.sensor.split('_')[0]
         t = TransformStamped()
-        set_stamp(t.header, reading.stamp_ns, contract.WORLD_FRAME)
-        t.child_frame_id = contract.BASE_FRAME if prefix == 'base' else contract.TARGET_FRAME
+        set_stamp(t.header, reading.stamp_ns, frames.world)
+        t.child_frame_id = frames.base if prefix == 'base' else frames.target
         _set_vec(t.transform.translation, reading.values[f'{prefix}_position'])
         r = t.transform.rotation
         r.x, r.y, r.z, r.w = (float(x) for x in reading.values[f'{prefix}_orientation'])
@@ -119,8 +119,8 @@ def tf_message(readings, message_class):
 
 
 def fill_odometry(msg, ns: int, child: str, position, orientation, twist,
-                  pose_sigma=None, twist_sigma=None) -> None:
-    set_stamp(msg.header, ns, contract.WORLD_FRAME)
+                  pose_sigma=None, twist_sigma=None, world: str = contract.WORLD_FRAME) -> None:
+    set_stamp(msg.header, ns, world)
     msg.child_frame_id = child
     _set_vec(msg.pose.pose.position, position)
     o = msg.pose.pose.orientation
@@ -139,22 +139,23 @@ def fill_wrench(msg, ns: int, frame: str, wrench) -> None:
     _set_vec(msg.wrench.torque, wrench[3:])
 
 
-def reading_message(reading: Reading, joint_names, msg) -> None:
+def reading_message(reading: Reading, joint_names, msg,
+                    frames: contract.Frames = contract.DEFAULT_FRAMES) -> None:
     """Fill the message of one sensor's reading (JointState, base Odometry, base
-    WrenchStamped or target Odometry), stamped with the time it measured."""
+    WrenchStamped or target Odometry) in `frames`, stamped with the time it measured."""
     ns, v = reading.stamp_ns, reading.values
     if reading.sensor == 'joint_states':
         fill_joint_state(msg, ns, joint_names, v['joint_position'], v['joint_velocity'],
                          v['joint_effort'])
     elif reading.sensor == 'base_odom':
-        fill_odometry(msg, ns, contract.BASE_FRAME, v['base_position'],
-                      v['base_orientation'], v['base_twist'])
+        fill_odometry(msg, ns, frames.base, v['base_position'],
+                      v['base_orientation'], v['base_twist'], world=frames.world)
     elif reading.sensor == 'base_wrench':
-        fill_wrench(msg, ns, contract.BASE_FRAME, v['base_wrench'])
+        fill_wrench(msg, ns, frames.base, v['base_wrench'])
     else:
-        fill_odometry(msg, ns, contract.TARGET_FRAME, v['target_position'],
+        fill_odometry(msg, ns, frames.target, v['target_position'],
                       v['target_orientation'], v['target_twist'], v['target_pose_sigma'],
-                      v['target_twist_sigma'])
+                      v['target_twist_sigma'], frames.world)
 
 
 # a reading's numbers by the message field they start at and how many (`Wire.view`; None:
@@ -184,8 +185,10 @@ class SensorWires:
     """The four measurement messages kept serialised (wire.py): `serialized(reading)` is
     what `reading_message` fills, as the bytes rclpy would publish for it."""
 
-    def __init__(self, joint_names, messages: dict) -> None:
-        """`messages`: an empty message of each measurement topic, by topic."""
+    def __init__(self, joint_names, messages: dict,
+                 frames: contract.Frames = contract.DEFAULT_FRAMES) -> None:
+        """`messages`: an empty message of each measurement topic, by topic; `frames`: the
+        frames they are in."""
         self.wires, self.fields = {}, {}
         for sensor, fields in _SENSOR_FIELDS.items():
             # a prototype with distinct numbers in every field (its layout is checked)
@@ -196,7 +199,7 @@ class SensorWires:
                 if key.endswith('orientation'):
                     values[key] = np.array([0.5, 0.5, 0.5, 0.5])
             msg = messages[contract.SENSOR_TOPICS[sensor]]
-            reading_message(Reading(sensor, 1, values), joint_names, msg)
+            reading_message(Reading(sensor, 1, values), joint_names, msg, frames)
             wire = self.wires[sensor] = Wire(msg)
             self.fields[sensor] = [(wire.view(path, count), key) for path, key, count in
                                    _SENSOR_FIELDS[sensor]]
@@ -209,11 +212,13 @@ class SensorWires:
         return wire.data()
 
 
-def measurement_messages(m: Measurement, ns: int, joint_names, msgs: dict) -> dict:
+def measurement_messages(m: Measurement, ns: int, joint_names, msgs: dict,
+                         frames: contract.Frames = contract.DEFAULT_FRAMES) -> dict:
     """Fill the four measurement messages (passed in `msgs` by topic) of a measurement of
-    every sensor stamped `ns`."""
+    every sensor stamped `ns`, in `frames`."""
     for reading in readings_of(m, ns):
-        reading_message(reading, joint_names, msgs[contract.SENSOR_TOPICS[reading.sensor]])
+        reading_message(reading, joint_names, msgs[contract.SENSOR_TOPICS[reading.sensor]],
+                        frames)
     return msgs
 
 
@@ -306,20 +311,23 @@ def reading_from_message(topic: str, msg, joint_names, require_effort: bool = Tr
 
 
 # ------------------------------------------------------------------ commands
-def command_messages(command: Command, ns: int, joint_names, joint_msg, wrench_msg) -> None:
-    """Fill the two command messages, stamped with the measurement time they answer."""
+def command_messages(command: Command, ns: int, joint_names, joint_msg, wrench_msg,
+                     base_frame: str = contract.BASE_FRAME) -> None:
+    """Fill the two command messages (the wrench in `base_frame`), stamped with the
+    measurement time they answer."""
     fill_joint_state(joint_msg, ns, joint_names, [], [], command.joint_torque)
-    fill_wrench(wrench_msg, ns, contract.BASE_FRAME, command.base_wrench)
+    fill_wrench(wrench_msg, ns, base_frame, command.base_wrench)
 
 
 class CommandWires:
     """The two command messages kept serialised (wire.py): `serialized(command, ns)` gives
     the bytes of what `command_messages` fills."""
 
-    def __init__(self, joint_names, joint_msg, wrench_msg) -> None:
+    def __init__(self, joint_names, joint_msg, wrench_msg,
+                 base_frame: str = contract.BASE_FRAME) -> None:
         """`joint_msg`, `wrench_msg`: an empty JointState and WrenchStamped."""
         probe = Command(0, 0.0, _probe(len(joint_names)), _probe(6) + 9)
-        command_messages(probe, 1, joint_names, joint_msg, wrench_msg)
+        command_messages(probe, 1, joint_names, joint_msg, wrench_msg, base_frame)
         self.joint, self.wrench = Wire(joint_msg), Wire(wrench_msg)
         self._torque = self.joint.view('effort')
         self._wrench = self.wrench.view('wrench.force.x', 6)
@@ -354,16 +362,19 @@ def joint_command_from_message(msg, joint_names) -> tuple[int, np.ndarray]:
     return stamp_ns(msg.header), _array('effort', msg.effort, len(joint_names))
 
 
-def wrench_command_from_message(msg) -> tuple[int, np.ndarray]:
-    _frame('base/wrench_command', msg.header.frame_id, contract.BASE_FRAME)
+def wrench_command_from_message(msg, base_frame: str = contract.BASE_FRAME
+                                ) -> tuple[int, np.ndarray]:
+    _frame('base/wrench_command', msg.header.frame_id, base_frame)
     wrench = np.concatenate([_vec(msg.wrench.force), _vec(msg.wrench.torque)])
     return stamp_ns(msg.header), _finite('base/wrench_command', wrench)
 
 
 # ------------------------------------------------------------------ inertia
-def fill_inertia(msg, ns: int, mass: float, com, inertia) -> None:
-    """geometry_msgs/InertiaStamped: mass, CoM in `target`, inertia about the CoM."""
-    set_stamp(msg.header, ns, contract.TARGET_FRAME)
+def fill_inertia(msg, ns: int, mass: float, com, inertia,
+                 frame: str = contract.TARGET_FRAME) -> None:
+    """geometry_msgs/InertiaStamped: mass, CoM in the target's `frame`, inertia about the
+    CoM."""
+    set_stamp(msg.header, ns, frame)
     i = np.asarray(inertia, float)
     msg.inertia.m = float(mass)
     _set_vec(msg.inertia.com, com)
@@ -379,18 +390,44 @@ def inertia_from_message(msg) -> TargetTruth:
     return TargetTruth(float(n.m), _vec(n.com), inertia)
 
 
+COVARIANCE_STAMP = 'stamp_ns='  # the label of the covariance's leading dimension, + the ns
+
+
 def fill_covariance(msg, covariance: np.ndarray, layout_dim_factory,
-                    labels: tuple[str, ...] | None = None) -> None:
+                    labels: tuple[str, ...] | None = None, stamp_ns: int | None = None) -> None:
     """std_msgs/Float64MultiArray holding a row-major square matrix, with its layout; each
-    dimension's label lists what its rows (columns) are, comma-separated, when given."""
+    dimension's label lists what its rows (columns) are, comma-separated, when given. With
+    `stamp_ns`, the matrix is a (1, n, n) array whose leading dimension is labelled with the
+    stamp of the estimate it belongs to (`stamp_ns=<ns>`): a reader pairs the two by it."""
     covariance = np.asarray(covariance, float)
     n = covariance.shape[0]
     if labels is not None and len(labels) != n:
         raise ValueError(f'labels: {len(labels)} for a {n} x {n} covariance')
     names = ','.join(labels) if labels is not None else ''
+    dims = []
+    if stamp_ns is not None:
+        stamp = layout_dim_factory()
+        stamp.label, stamp.size, stamp.stride = f'{COVARIANCE_STAMP}{int(stamp_ns)}', 1, n * n
+        dims.append(stamp)
     rows, cols = layout_dim_factory(), layout_dim_factory()
     rows.label, rows.size, rows.stride = names or 'row', n, n * n
     cols.label, cols.size, cols.stride = names or 'column', n, n
-    msg.layout.dim = [rows, cols]
+    msg.layout.dim = [*dims, rows, cols]
     msg.layout.data_offset = 0
     msg.data = [x if math.isfinite(x) else float('inf') for x in covariance.ravel().tolist()]
+
+
+def covariance_from_message(msg) -> tuple[int | None, tuple[str, ...], np.ndarray]:
+    """(stamp ns or None, row labels, n x n matrix) of a covariance fill_covariance wrote;
+    MessageError if the layout is not a square matrix."""
+    dims = list(msg.layout.dim)
+    stamp = None
+    if dims and dims[0].label.startswith(COVARIANCE_STAMP) and dims[0].size == 1:
+        stamp = int(dims.pop(0).label[len(COVARIANCE_STAMP):])
+    if len(dims) != 2 or dims[0].size != dims[1].size or \
+            len(msg.data) != dims[0].size ** 2 + msg.layout.data_offset:
+        raise MessageError('covariance', f'layout {[d.label for d in msg.layout.dim]} is not '
+                           'a square matrix')
+    n = dims[0].size
+    matrix = np.asarray(msg.data[msg.layout.data_offset:], float).reshape(n, n)
+    return stamp, tuple(dims[0].label.split(',')), matrix

@@ -97,6 +97,9 @@ PARAMS = (
     Param('realtime_priority', 0, 'SCHED_FIFO priority of every thread of the sim (1-99; 0: '
           'normal scheduling); needs root, CAP_SYS_NICE or an rtprio limit', low=0,
           high=PRIORITY_MAX),
+    Param('frame_prefix', '', 'put before every frame the sim names (world, base_link, '
+          'target, tool: headers and /tf), so that two graphs never share a frame; the run '
+          "configuration gives the namespace's (servicer/ under /servicer)"),
 )
 EXIT = {'diverged': ExitCode.DIVERGED, 'no_controller': ExitCode.NO_PEER}
 
@@ -129,6 +132,7 @@ class SimNode(Node):
         self.stepper = Lockstep(self.sim, self.policy, on_step=self._on_step,
                                 acknowledged=self._acknowledged)
         self.joint_names = self.robot.joint_names
+        self.frames = contract.prefixed(contract.DEFAULT_FRAMES, p['frame_prefix'])
         self.exit_code = ExitCode.OK
         self.finished = False
         self.message_rejected: dict[str, int] = {}
@@ -149,9 +153,10 @@ class SimNode(Node):
                      for topic, msg in self._msgs.items()}
         # what the sim publishes every step, serialised once and its numbers rewritten
         # (wire.py: rclpy publishes bytes as they are, a message it converts field by field)
-        self._sensor_wires = SensorWires(self.joint_names, self._msgs)
+        self._sensor_wires = SensorWires(self.joint_names, self._msgs, self.frames)
         self._clock_wire = Wire(Clock(), stamp='clock')
-        self._contact_wire = WrenchWire(WrenchStamped(), contract.TOOL_FRAME)
+        self._contact_wire = WrenchWire(WrenchStamped(),
+                                        p['frame_prefix'] + contract.TOOL_FRAME)
         self.clock_pub = self.create_publisher(Clock, contract.CLOCK,
                                                profile(contract.CLOCK_QOS))
         self.contact_pub = self.create_publisher(WrenchStamped, contract.SIM_CONTACT, qos)
@@ -199,7 +204,7 @@ class SimNode(Node):
     def _publish_static(self) -> None:
         truth = InertiaStamped()
         t = self.sim.truth
-        fill_inertia(truth, 0, t.mass, t.com, t.inertia)
+        fill_inertia(truth, 0, t.mass, t.com, t.inertia, self.frames.target)
         self.truth_pub.publish(truth)
         self.description_pub.publish(String(data=urdf_path().read_text()))
 
@@ -265,7 +270,7 @@ class SimNode(Node):
 
     def _on_wrench_command(self, msg: WrenchStamped) -> None:
         try:
-            stamp, wrench = wrench_command_from_message(msg)
+            stamp, wrench = wrench_command_from_message(msg, self.frames.base)
         except MessageError as exc:
             self._reject(exc.reason, str(exc))
             return
@@ -306,7 +311,7 @@ class SimNode(Node):
                 self.pubs[contract.SENSOR_TOPICS[reading.sensor]],
                 self._sensor_wires.serialized(reading))
             self.published[reading.sensor] += 1
-        tf = tf_message(readings, TFMessage) if self.tf_pub is not None else None
+        tf = tf_message(readings, TFMessage, self.frames) if self.tf_pub is not None else None
         if tf is not None:
             self.backpressure += publish_reliably(self.tf_pub, tf)
         period = self.params['marker_period']
@@ -321,7 +326,7 @@ class SimNode(Node):
         sample = self.sim.last_contact
         markers = sim_markers(ns, self.sim.target_placement(), self.scenario.target.size,
                               self.sim.fingertip_positions(), self.sim.fingertip_radius,
-                              sample.points, sample.forces)
+                              sample.points, sample.forces, self.frames.world)
         self.backpressure += publish_reliably(self.marker_pub, markers)
 
     def _check_end(self) -> None:

@@ -10,6 +10,10 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 from space_id_common.paths import config_dir
+from space_id_common.robot import urdf_path
+
+# the estimator's robot as a parameter, for a test that feeds it without a sim or a bag
+ROBOT_PARAMS = {'robot_description': urdf_path().read_text()}
 
 
 def short_scenario(tmp: Path, duration: float, noise: str = 'nominal',
@@ -78,10 +82,12 @@ class SideNode:
         while time.monotonic() - since < stall:
             result = self.call(Trigger, 'estimator/solve')
             answer = json.loads(result.message) if result else None
-            if answer and answer['samples'] >= samples:
+            # (an answer without samples: it still waits for the robot)
+            taken = answer.get('samples', 0) if answer else 0
+            if taken >= samples:
                 break
-            if answer and answer['samples'] > count:
-                count, since = answer['samples'], time.monotonic()
+            if taken > count:
+                count, since = taken, time.monotonic()
             time.sleep(0.2)
         return answer
 

@@ -4,11 +4,12 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from space_id_bringup.bags.writer import BagWriter, TopicSpec
 from space_id_bringup.closed_loop import LoopResult, run_closed_loop
 from space_id_common.measurements import measurement_of
-from space_id_common.robot import load_robot_model
+from space_id_common.robot import load_robot_model, urdf_path
 from space_id_common.scenario import load_scenario
 from space_id_common.timebase import to_ns
 from space_id_ros import contract
@@ -58,12 +59,16 @@ def write_measurement_bag(path, scenario_path, names: dict | None = None,
     scenario = load_scenario(scenario_path)
     robot = load_robot_model()
     samples, _ = record_measurements(scenario, robot)
-    names = {t: (names or {}).get(t, '/' + t) for t in MEASUREMENT_TYPES}
+    names = {t: (names or {}).get(t, '/' + t)
+             for t in (*MEASUREMENT_TYPES, contract.ROBOT_DESCRIPTION)}
     with BagWriter(path) as writer:
         for topic in contract.GRAPH_TOPICS:
-            if topic.name in MEASUREMENT_TYPES:
+            if topic.name in names:
                 writer.add_topic(TopicSpec(names[topic.name], topic.msgtype,
                                            topic.qos.as_dict()))
+        # the robot, latched at the start as the sim (robot_state_publisher) publishes it
+        writer.write(names[contract.ROBOT_DESCRIPTION], to_ns(samples[0][0].stamp),
+                     serialize_message(String(data=urdf_path().read_text())))
         for m, _ in samples:
             ns = to_ns(m.stamp)
             msgs = measurement_messages(m, ns, robot.joint_names,

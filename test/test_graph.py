@@ -14,7 +14,7 @@ from bagtools import mcap_topic_counts, topic_counts
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from rclpy.qos import QoSProfile
-from rosgraph import SideNode, short_scenario
+from rosgraph import ROBOT_PARAMS, SideNode, short_scenario
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
@@ -85,20 +85,24 @@ def test_graph_gives_the_in_process_estimate(recorded):
 
 
 def test_the_covariance_is_of_the_published_quantities_and_says_so(recorded):
-    from space_id_common.parameters import KEYS
+    """In InertiaStamped's field order, each axis labelled with those fields, and paired
+    with its estimate by the stamp in its layout."""
+    from space_id_common.parameters import INERTIA_FIELD_INDEX, INERTIA_FIELDS, KEYS
+    from space_id_ros.conversions import covariance_from_message
 
     assert len(recorded['covariances']) >= 17
     msg = recorded['covariances'][-1]
-    rows, cols = msg.layout.dim
-    names = [label.split(' [')[0] for label in rows.label.split(',')]
-    assert names == list(KEYS) and cols.label == rows.label
-    assert rows.label.startswith('mass [kg],com_x [m]')
-    matrix = np.asarray(msg.data).reshape(rows.size, cols.size)
+    stamp, labels, matrix = covariance_from_message(msg)
+    assert labels == INERTIA_FIELDS and msg.layout.dim[2].label == msg.layout.dim[1].label
+    stamps = {m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+              for m in recorded['received']}
+    assert stamp in stamps  # its estimate, by stamp
     np.testing.assert_allclose(matrix, matrix.T)
     # its diagonal is the reported uncertainty of mass, CoM and inertia about the CoM, not
     # that of the parameters about the frame origin (their inertia variances differ)
     std = recorded['report']['estimate']['std_physical']
-    np.testing.assert_allclose(np.sqrt(np.diag(matrix)), [std[k] for k in KEYS], rtol=0.05)
+    np.testing.assert_allclose(np.sqrt(np.diag(matrix)),
+                               [std[KEYS[i]] for i in INERTIA_FIELD_INDEX], rtol=0.05)
 
 
 def test_bag_is_complete_for_both_readers(recorded):
@@ -130,9 +134,10 @@ def test_bag_tf_is_the_odometry_pose(recorded):
                                                   p.orientation.x, p.orientation.w)
         elif topic == '/tf' and len(transforms) < 200:
             transforms += msg.transforms
-    assert {t.child_frame_id for t in transforms} == {'base_link', 'target'}
+    # the graph's frames carry its namespace: two graphs never share a frame
+    assert {t.child_frame_id for t in transforms} == {'servicer/base_link', 'servicer/target'}
     for t in transforms:
-        assert t.header.frame_id == 'world'
+        assert t.header.frame_id == 'servicer/world'
         stamp = t.header.stamp.sec * 10**9 + t.header.stamp.nanosec
         r, q = t.transform.translation, t.transform.rotation
         assert poses[(stamp, t.child_frame_id)] == (r.x, r.y, r.z, q.x, q.w)
@@ -426,7 +431,7 @@ def test_a_measurement_subscription_takes_a_qos_override(tmp_path):
     override = {f'qos_overrides.{topic}.subscription.reliability': 'best_effort'}
     try:
         with Graph(private_environment(domain), tmp_path / 'logs') as graph:
-            graph.start('estimator', override, NAMESPACE)
+            graph.start('estimator', {**override, **ROBOT_PARAMS}, NAMESPACE)
             deadline = time.monotonic() + 30.0
             infos = []
             while not infos and time.monotonic() < deadline:
@@ -484,7 +489,8 @@ def _thinned_bag(source, path) -> dict:
     from space_id_ros import contract
 
     keep = {'target/odom': lambda k: k % 10 == 0, 'joint_states': lambda k: k % 2 == 1,
-            'base/odom': lambda k: k % 2 == 1, 'base/wrench': lambda k: True}
+            'base/odom': lambda k: k % 2 == 1, 'base/wrench': lambda k: True,
+            'robot_description': lambda k: True}
     names = {f'{NAMESPACE}/{t}': t for t in keep}
     qos = {t.name: t.qos.as_dict() for t in contract.GRAPH_TOPICS}
     seen, kept = dict.fromkeys(keep, 0), dict.fromkeys(keep, 0)
@@ -506,7 +512,10 @@ def _replayed(bag, tmp, samples: int) -> dict:
     side = SideNode('replay_client', domain, namespace=NAMESPACE)
     try:
         with Graph(private_environment(domain), tmp) as graph:
-            graph.start('estimator', {'noise': 'nominal'}, NAMESPACE)
+            # the frames of the graph that recorded it (its namespace's: run_config.py)
+            frames = {key: f'{NAMESPACE.strip("/")}/{name}' for key, name in (
+                ('world_frame', 'world'), ('base_frame', 'base_link'), ('target_frame', 'target'))}
+            graph.start('estimator', {'noise': 'nominal', **frames}, NAMESPACE)
             graph.start('bag_player', {'bag': str(bag), 'rate': 0.0}, NAMESPACE)
             graph.expected_exit.add('bag_player')
             assert graph.wait('bag_player', timeout=180) == 0, graph.tail('bag_player')

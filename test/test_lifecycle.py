@@ -3,12 +3,19 @@ configure made, so configure after cleanup makes the same again; shutdown stops 
 an inactive estimator publishes nothing; the node classes compose (rclpy Node keyword
 arguments)."""
 
+import json
+
 import pytest
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from std_msgs.msg import String
 
+from space_id_common.robot import urdf_path
 from space_id_control.node import ControllerNode
-from space_id_estimator.node import EstimatorNode
+from space_id_estimator.node import WAITING, EstimatorNode
+from space_id_ros import contract
+from space_id_ros.qos import profile
 
 
 def _counts(node) -> dict[str, int]:
@@ -34,9 +41,13 @@ def _node(cls, context, **overrides):
     return cls(context=context, namespace='/lifecycle_test', parameter_overrides=params)
 
 
+ROBOT = urdf_path().read_text()
+
+
 def test_configure_cleanup_configure_leaves_the_same_counts(context):
-    for cls in (EstimatorNode, ControllerNode):
-        node = _node(cls, context)
+    for cls, overrides in ((EstimatorNode, {}), (EstimatorNode, {'robot_description': ROBOT}),
+                           (ControllerNode, {})):
+        node = _node(cls, context, **overrides)
         bare = _counts(node)
         node.trigger_configure()
         configured = _counts(node)
@@ -96,3 +107,43 @@ def test_an_unwritable_state_file_fails_configure_and_leaves_nothing_made(contex
     assert 'is not a folder' in node.startup_error
     assert _counts(node) == bare
     node.destroy_node()
+
+
+def test_the_robot_from_the_latched_topic_after_a_bad_one(context):
+    """No robot_description parameter: the node waits for the topic (saying so on ~/solve),
+    counts a description it cannot use and keeps waiting, then builds on a good one; its
+    measurement readers exist only from then."""
+    node = _node(EstimatorNode, context)
+    node.trigger_configure()
+    assert node.waiting and node.session is None
+    assert _counts(node)['reader_subscriptions'] == 0
+    request = type('Request', (), {})()
+    answer = type('Response', (), {'success': None, 'message': ''})()
+    node._on_solve(request, answer)
+    assert answer.success is False and json.loads(answer.message)['error'] == WAITING
+    publisher_node = rclpy.create_node('robot_state_publisher', context=context,
+                                       namespace='/lifecycle_test')
+    publisher = publisher_node.create_publisher(String, contract.ROBOT_DESCRIPTION,
+                                                profile(contract.LATCHED_QOS))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(publisher_node)
+    publisher.publish(String(data='<robot name="broken">'))
+    for _ in range(200):
+        executor.spin_once(timeout_sec=0.05)
+        if node.description_rejected:
+            break
+    assert node.description_rejected == 1 and node.session is None
+    publisher.publish(String(data=ROBOT))
+    for _ in range(200):
+        executor.spin_once(timeout_sec=0.05)
+        if node.session is not None:
+            break
+    assert node.session is not None and not node.waiting
+    assert node.robot.joint_names == ('joint1', 'joint2', 'joint3', 'joint4', 'joint5',
+                                      'joint6')
+    assert _counts(node)['reader_subscriptions'] == 4
+    executor.shutdown()
+    node.trigger_cleanup()
+    node.destroy_node()
+    publisher_node.destroy_node()

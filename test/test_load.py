@@ -18,7 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
-from rosgraph import SideNode, short_scenario
+from rosgraph import ROBOT_PARAMS, SideNode, short_scenario
 from sensor_msgs.msg import JointState
 from streams import record_measurements
 
@@ -88,7 +88,7 @@ def test_ten_times_the_nominal_rate_for_a_minute(tmp_path):
     rss = []
     try:
         with Graph(private_environment(domain), tmp_path / 'logs') as graph:
-            graph.start('estimator', {'noise': 'nominal'})
+            graph.start('estimator', {'noise': 'nominal', **ROBOT_PARAMS})
             pid = graph.procs['estimator'][0].pid
             assert side.wait_for(lambda: all(p.get_subscription_count() >= 1
                                              for p in pubs.values()), 30)

@@ -16,7 +16,7 @@ from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-from rosgraph import SideNode, short_scenario
+from rosgraph import ROBOT_PARAMS, SideNode, short_scenario
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from streams import record_measurements, write_measurement_bag
@@ -183,7 +183,7 @@ def test_solve_answers_within_a_second_while_ten_seconds_of_measurements_queue(t
     queued = 8000  # ten seconds of the four topics at 200 Hz
     try:
         with Graph(private_environment(domain), tmp_path / 'logs') as graph:
-            graph.start('estimator', {'noise': 'nominal'})
+            graph.start('estimator', {'noise': 'nominal', **ROBOT_PARAMS})
             assert side.wait_for(lambda: all(p.get_subscription_count() >= 1
                                              for p in pubs.values()), 30)
             assert side.call(Trigger, 'estimator/solve') is not None  # the service is up

@@ -9,7 +9,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from rosgraph import SideNode, short_scenario
+from rosgraph import ROBOT_PARAMS, SideNode, short_scenario
 from sensor_msgs.msg import JointState
 from test_bad_messages import _measurement as clean_measurement
 
@@ -96,7 +96,7 @@ def test_measurement_consumers_refuse_bad_input_and_keep_running(tmp_path, node)
         with Graph(private_environment(domain), tmp_path / 'logs') as graph:
             params = {'scenario': str(scenario), 'diagnostics_period': 0.05,
                       'wait_for_command_readers': 0} \
-                if node == 'contact_controller' else {'publish_period': 0.05}
+                if node == 'contact_controller' else {'publish_period': 0.05, **ROBOT_PARAMS}
             graph.start(node, params)
             assert side.wait_for(lambda: all(p.get_subscription_count() >= 1
                                              for p in pubs.values()), 30)

@@ -100,9 +100,15 @@ def test_the_demo_and_the_launch_file_give_every_node_the_same_parameters(
         monkeypatch, tmp_path, scenario, mode):
     path = _sources_scenario(tmp_path) if scenario == 'sources' else scenario_path(scenario)
     bag = str(tmp_path / 'bag')
-    demo = graph_parameters(path, mode, Path(bag), 'sqlite3')
+    demo = graph_parameters(path, mode, Path(bag), 'sqlite3', '/servicer')
     launched = _launched(monkeypatch, str(path), mode, bag, 'sqlite3')
     assert launched == demo
+    # the graph's frames carry its namespace: the sim names them so, the others expect it
+    assert demo['sim']['frame_prefix'] == 'servicer/'
+    for node in ('estimator', 'contact_controller'):
+        assert (demo[node]['world_frame'], demo[node]['base_frame'],
+                demo[node]['target_frame']) == ('servicer/world', 'servicer/base_link',
+                                                 'servicer/target')
     assert set(demo) == {'sim', 'contact_controller', 'estimator', 'bag_recorder'}
     loaded = load_scenario(path)
     # what changes a node reaches it: sources, noise, accuracy, the scenario's own file

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 import rclpy
-from rosgraph import SideNode, short_scenario
+from rosgraph import ROBOT_PARAMS, SideNode, short_scenario
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from streams import MEASUREMENT_TYPES, write_measurement_bag
@@ -147,7 +147,7 @@ def test_a_signal_ends_an_idle_node_cleanly(tmp_path, bag, name, signum, status)
     snapshot, the recorder closes its bag, in a folder made at start-up)."""
     state = tmp_path / 'estimator.state'
     output = tmp_path / 'new' / 'recorded'
-    params = {'estimator': {'state_file': str(state), 'autostart': True},
+    params = {'estimator': {'state_file': str(state), 'autostart': True, **ROBOT_PARAMS},
               'bag_recorder': {'output': str(output)},
               'bag_player': {'bag': str(bag)}}.get(name, {})
     with Graph(private_environment(random_domain()), tmp_path / 'logs') as graph:

@@ -142,3 +142,22 @@ def test_a_wire_is_the_same_bytes_in_every_process():
     assert data == Wire(marker).data()
     offset = 4 + 8 + 4 + len('target') + 1  # the frame id's end: padding to 4 follows
     assert data[offset:offset + 1] == b'\x00'
+
+
+def test_a_covariance_goes_out_in_inertia_order_labelled_and_stamped_and_reads_back():
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    from space_id_common.parameters import INERTIA_FIELDS
+    from space_id_ros.conversions import MessageError, covariance_from_message, fill_covariance
+
+    matrix = np.arange(100.0).reshape(10, 10)
+    msg = Float64MultiArray()
+    fill_covariance(msg, matrix, MultiArrayDimension, INERTIA_FIELDS, 1_234_000_000_007)
+    assert [d.size for d in msg.layout.dim] == [1, 10, 10]
+    assert msg.layout.dim[0].label == 'stamp_ns=1234000000007'
+    stamp, labels, back = covariance_from_message(msg)
+    assert stamp == 1_234_000_000_007 and labels == INERTIA_FIELDS
+    np.testing.assert_array_equal(back, matrix)
+    msg.data = msg.data[:-1]
+    with pytest.raises(MessageError, match='square'):
+        covariance_from_message(msg)

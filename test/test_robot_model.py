@@ -1,0 +1,62 @@
+"""A stack's robot from its URDF: any free-floating tree, one-degree-of-freedom joints, the
+contact link by name; the same dynamics as ours when given ours; clear refusals."""
+
+import foreign_stack as stack
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from space_id_common.robot import load_robot_model, robot_from_urdf, urdf_path
+from space_id_estimator.estimator import MomentumEstimator, preset_config
+from space_id_estimator.session import session_from
+
+
+def test_our_urdf_as_a_stacks_gives_the_same_model():
+    ours = load_robot_model()
+    theirs = robot_from_urdf(urdf_path().read_text(), 'tool')
+    assert theirs.joint_names == ours.joint_names
+    np.testing.assert_array_equal(theirs.arm_v_index, ours.arm_v_index)
+    assert theirs.last_body_joint == ours.last_body_joint
+    q = ours.start_configuration()
+    v = np.linspace(-0.2, 0.3, ours.model.nv)
+    def dynamics(robot):
+        data = robot.model.createData()
+        return (pin.crba(robot.model, data, q).copy(),
+                pin.computeCentroidalMap(robot.model, data, q).copy(),
+                pin.nle(robot.model, data, q, v).copy())
+
+    for a, b in zip(dynamics(ours), dynamics(theirs), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_two_joint_arm_with_its_contact_link():
+    robot = robot_from_urdf(stack.URDF, 'pad')
+    assert robot.joint_names == ('shoulder_yaw', 'elbow_pitch')
+    assert robot.model.frames[robot.base_frame].name == 'chaser_body'
+    assert robot.model.names[robot.last_body_joint] == 'elbow_pitch'
+    assert robot.fingertip_frames == () and len(robot.spheres.radius) == 0
+
+
+@pytest.mark.parametrize(('xml', 'contact', 'message'), [
+    ('', None, 'robot_description: empty'),
+    ('<robot name="x">', None, 'not a URDF that pinocchio reads'),
+    (stack.URDF, 'gripper', "contact_link: 'gripper' is not a link"),
+    (stack.URDF.replace('type="revolute"', 'type="continuous"', 1), None,
+     r"joints \['shoulder_yaw \(JointModelRUBZ\)'\]"),
+])
+def test_a_bad_robot_is_refused_naming_what(xml, contact, message):
+    with pytest.raises(ValueError, match=message):
+        robot_from_urdf(xml, contact)
+
+
+def test_the_estimator_sizes_its_noise_by_the_robot_and_refuses_effort_rows_it_cannot_make():
+    robot = robot_from_urdf(stack.URDF, 'pad')
+    session = session_from(robot, {'sources': ['base_wrench']})
+    assert len(session.estimator.config.effort_sigma) == 2
+    assert len(session.estimator.config.state_sigma) == 9 + 2
+    with pytest.raises(ValueError, match=r'joint_effort .* 6 joints \(this robot has 2'):
+        session_from(robot, {'sources': ['base_wrench', 'joint_effort']})
+    with pytest.raises(ValueError, match='effort_sigma: needs one value per joint'):
+        session_from(robot, {'sources': ['base_wrench'], 'effort_sigma': [0.1] * 6})
+    with pytest.raises(ValueError, match='effort_sigma: needs one value per joint'):
+        MomentumEstimator(robot, preset_config('nominal'))  # ours: six
