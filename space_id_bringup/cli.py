@@ -165,7 +165,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         print(f'space-id: bag {args.bag}: {result.note}', file=sys.stderr)
     report = {'bag': str(args.bag), 'samples': result.samples, 'noise': result.noise,
               'passes': args.passes, 'recovered': result.note or None, 'robot': result.robot,
-              'sources': list(result.sources),
+              'sources': list(result.sources), 'navigation_noise': result.navigation_noise,
               'rejected': result.rejected,
               **estimate_report(result.estimate, result.truth)}
     if args.json:

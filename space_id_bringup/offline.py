@@ -13,7 +13,7 @@ robot_description (bag_robot); frames not named are those of a graph of ours rec
 the bag's namespace (servicer/world under /servicer). No rclpy is needed.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from space_id_bringup.bags.reader import BagReader, BagReadError
@@ -52,6 +52,8 @@ class BagEstimate:
     sim_status: dict | None = None  # the last diagnostics of the sim (its final state)
     sources: tuple[str, ...] = ()  # the row sources the estimate used
     robot: str = ''  # where the robot model came from
+    # navigation samples weighed by their message's covariance or by the stated figures
+    navigation_noise: dict = field(default_factory=dict)
 
 
 def _namespace_of(topics) -> str:
@@ -268,7 +270,8 @@ def estimate_bag(path: str | Path, noise: str | None = None,
         final = estimator.solve() if passes == 1 else estimator.final()
         return BagEstimate(final, estimator.samples, rejected, truth, run.noise,
                            namespace, run.history, reader.note, sim_status,
-                           tuple(estimator.config.sources), robot_source)
+                           tuple(estimator.config.sources), robot_source,
+                           dict(estimator.noise_from))
 
 
 # what a user's estimator parameters file may hold: the node's parameters (its own list,

@@ -1,4 +1,5 @@
-"""The linearised Cramér-Rao bound of a run's rows: the floor no estimator beats.
+"""The linearised Cramér-Rao bound of a run's rows: the floor no estimator beats
+(docs/estimator.md, Equations, E10).
 
 The rows of every configured source (rows.py), each sample its own, weighted with the
 exact inverse covariance of its noise at a given theta (the truth in experiments, the
@@ -13,17 +14,16 @@ import numpy as np
 
 from space_id_common.measurements import Reading
 from space_id_common.robot import RobotModel
-from space_id_estimator.estimator import EstimatorConfig, error_bounds
+from space_id_estimator.estimator import EstimatorConfig, RowSetup, error_bounds
 from space_id_estimator.information import (
     Block,
-    Layout,
-    Normal,
+    NormalEquations,
     block_information,
     row_covariance,
     walk,
     walk_step,
 )
-from space_id_estimator.rows import RowBuilder, carry_left_out
+from space_id_estimator.rows import carry_left_out
 
 BATCH = 0.5  # s of navigation samples turned into rows at a time
 
@@ -32,17 +32,13 @@ class InformationBound:
     """Accumulates the exact per-sample Fisher information of the rows at `theta`."""
 
     def __init__(self, robot: RobotModel, config: EstimatorConfig, theta: np.ndarray) -> None:
-        config.check()
+        setup = RowSetup.of(robot, config)  # the estimator's own
         self.config = config
         self.theta = np.asarray(theta, float)
-        self.layout = lay = Layout(len(config.sources), config.estimate_scale)
-        force, torque = config.wrench_sigma
-        self.builder = RowBuilder(robot, config.sources, np.repeat([force, torque], 3),
-                                  np.asarray(config.effort_sigma, float), config.max_gap)
-        lin, ang = config.row_floor
-        self._floor = np.diag([lin**2] * 3 + [ang**2] * 3)
-        self._state_sigma = np.asarray(config.state_sigma, float)
-        self.normal = Normal.zero(lay.n)
+        self.layout = lay = setup.layout
+        self.builder = setup.builder()
+        self._floor, self._state_sigma = setup.floor, setup.state_sigma
+        self.normal = NormalEquations.zero(lay.n)
         self._pending_walk = np.zeros((lay.s, 6, 6))
         self._pending_broken = np.zeros(lay.s, bool)
         self.samples = 0
@@ -90,9 +86,10 @@ class InformationBound:
         estimated, marginalised at their nominal value 1)."""
         self._flush()
         lay = self.layout
-        full = np.linalg.pinv(self.normal.a, hermitian=True)[:lay.n_static, :lay.n_static]
+        static_covariance = np.linalg.pinv(self.normal.a, hermitian=True)[
+            :lay.n_static, :lay.n_static]
         x = np.concatenate([self.theta, np.ones(lay.n_scales)])
-        return lay.physical(x, full)[1]
+        return lay.physical(x, static_covariance)[1]
 
     def bounds(self) -> dict:
         """The RMS errors the bound allows: relative mass, CoM (m), relative Frobenius

@@ -1,4 +1,5 @@
-"""Physically consistent inertia parameters: the pseudo-inertia must be positive definite.
+"""Physically consistent inertia parameters: the pseudo-inertia must be positive definite
+(docs/estimator.md, Equations, E9).
 
 The linear estimate theta_hat (information matrix A) is projected onto the set of real
 rigid bodies by minimising (theta(phi) - theta_hat)^T A (theta(phi) - theta_hat) over

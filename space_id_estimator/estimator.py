@@ -1,4 +1,5 @@
-"""Momentum-conservation estimator of the target's inertia, in information form.
+"""Momentum-conservation estimator of the target's inertia, in information form
+(docs/estimator.md, Equations: the whole of E1-E9).
 
 Row sources (rows.py) turn each sample into six equations per source in the ten inertia
 parameters theta (and a scale per source when a scale bias is estimated); information.py
@@ -45,7 +46,7 @@ from space_id_estimator.information import (
     N_THETA,
     Block,
     Layout,
-    Normal,
+    NormalEquations,
     block_information,
     h_start,
     h_step,
@@ -58,7 +59,7 @@ from space_id_estimator.information import (
 from space_id_estimator.rows import SOURCES, RowBatch, RowBuilder, carry_left_out
 
 ROW_SELECTIONS = ('all', 'contact_only')
-SNAPSHOT_VERSION = 4
+SNAPSHOT_VERSION = 5
 MIN_BLOCKS = 3  # closed blocks before a first estimate
 ROUGH_EVALUATIONS = 40  # of a projection for the weights (a published one: MAX_EVALUATIONS)
 # the largest share of the information about theta the bias correction may take in any
@@ -276,36 +277,63 @@ def _state_size(obj) -> tuple[int, int]:
     return sum(n for n, _ in sizes), entries + sum(e for _, e in sizes)
 
 
+@dataclass(frozen=True)
+class RowSetup:
+    """What the rows of a configuration take, for the estimator and the bound alike: the
+    unknowns' layout, the row builder's sensor sigmas, the row noise floor and prior (6 x 6
+    covariances) and the robot state's sigmas (docs/estimator.md, Equations)."""
+
+    robot: RobotModel
+    config: EstimatorConfig
+    layout: Layout
+    wrench_sigma: np.ndarray  # (6,) force, torque
+    effort_sigma: np.ndarray  # (joints,)
+    floor: np.ndarray
+    prior: np.ndarray
+    state_sigma: np.ndarray
+
+    @classmethod
+    def of(cls, robot: RobotModel, config: EstimatorConfig) -> 'RowSetup':
+        """ValueError naming a bad field of `config`, or a noise sized for another robot."""
+        config.check()
+        joints = len(robot.arm_v_index)
+        if len(config.effort_sigma) != joints:
+            raise ValueError(f'effort_sigma: needs one value per joint of the robot ({joints}: '
+                             f'{list(robot.joint_names)}; got {len(config.effort_sigma)})')
+        force, torque = config.wrench_sigma
+        (floor_lin, floor_ang), (prior_lin, prior_ang) = config.row_floor, config.row_prior
+        return cls(robot, config, Layout(len(config.sources), config.estimate_scale),
+                   np.repeat([force, torque], 3), np.asarray(config.effort_sigma, float),
+                   np.diag([floor_lin**2] * 3 + [floor_ang**2] * 3),
+                   np.diag([prior_lin**2] * 3 + [prior_ang**2] * 3),
+                   np.asarray(config.state_sigma, float))
+
+    def builder(self) -> RowBuilder:
+        """A fresh row builder of the configured sources."""
+        return RowBuilder(self.robot, self.config.sources, self.wrench_sigma,
+                          self.effort_sigma, self.config.max_gap)
+
+
 class MomentumEstimator:
     """Accumulates momentum-balance rows from measurements; solves on demand."""
 
     def __init__(self, robot: RobotModel, config: EstimatorConfig | None = None) -> None:
         self.robot = robot
         self.config = config or EstimatorConfig()
-        self.config.check()
-        joints = len(robot.arm_v_index)
-        if len(self.config.effort_sigma) != joints:
-            raise ValueError(f'effort_sigma: needs one value per joint of the robot ({joints}: '
-                             f'{list(robot.joint_names)}; got {len(self.config.effort_sigma)})')
-        self.layout = Layout(len(self.config.sources), self.config.estimate_scale)
-        force, torque = self.config.wrench_sigma
-        lin, ang = self.config.row_floor
-        self._floor = np.diag([lin**2] * 3 + [ang**2] * 3)
-        lin, ang = self.config.row_prior
-        self._prior = np.diag([lin**2] * 3 + [ang**2] * 3)
-        self._state_sigma = np.asarray(self.config.state_sigma, float)
-        self._builder_args = (np.repeat([force, torque], 3),
-                              np.asarray(self.config.effort_sigma, float))
+        self.setup = RowSetup.of(robot, self.config)
+        self.layout = self.setup.layout
+        self._floor, self._prior = self.setup.floor, self.setup.prior
+        self._state_sigma = self.setup.state_sigma
         self.reset()
 
     def reset(self) -> None:
         """Forget every row (the reference point is chosen again from the next sample)."""
-        cfg, lay = self.config, self.layout
-        self.builder = RowBuilder(self.robot, cfg.sources, *self._builder_args, cfg.max_gap)
+        lay = self.layout
+        self.builder = self.setup.builder()
         # navigation noise components weighed by their message's covariance, or by the
         # stated figures (an empty covariance)
         self.noise_from: Counter = Counter()
-        self.prefix = Normal.zero(lay.n)
+        self.prefix = NormalEquations.zero(lay.n)
         self.window: deque[Block] = deque()
         self.total = self.prefix  # prefix and window, each block at its cached weight
         self._pending_walk = np.zeros((lay.s, 6, 6))
@@ -342,6 +370,7 @@ class MomentumEstimator:
         """Everything learnt so far, without the robot model (rebuilt on load)."""
         state = dict(self.__dict__)
         state.pop('robot')
+        state.pop('setup')  # the configuration's (rebuilt with the robot on load)
         state.pop('_cache')  # derived
         state['builder'] = None
         builder = self.builder
@@ -411,14 +440,14 @@ class MomentumEstimator:
         """The navigation sample with the noise it is weighed by: its own sigma where it
         has one (a message's filled covariance, the sim's), else (None: a message whose
         covariance was empty) the configured `navigation_sigma`; counted in `noise_from`
-        (message / stated)."""
+        (pose_message, pose_stated, twist_message, twist_stated: samples of each)."""
         v = reading.values
         stated = np.asarray(self.config.navigation_sigma, float)
         filled = {}
-        for key, fallback in (('target_pose_sigma', stated[:6]),
-                              ('target_twist_sigma', stated[6:])):
+        for part, key, fallback in (('pose', 'target_pose_sigma', stated[:6]),
+                                    ('twist', 'target_twist_sigma', stated[6:])):
             empty = v.get(key) is None
-            self.noise_from['stated' if empty else 'message'] += 1
+            self.noise_from[f'{part}_{"stated" if empty else "message"}'] += 1
             if empty:
                 filled[key] = fallback
         return Reading(reading.sensor, reading.stamp_ns, {**v, **filled}) if filled else reading
@@ -521,7 +550,7 @@ class MomentumEstimator:
         block.weight = 0.5 * (weight + weight.T)
         block.contribution = block_information(block, block.weight, self.layout)
 
-    def _step(self, acc: Normal, block: Block) -> Normal:
+    def _step(self, acc: NormalEquations, block: Block) -> NormalEquations:
         """`acc` walked to the block and the block's rows added (its cached weight)."""
         return walk(acc, block.step, self.layout) + block.contribution
 
@@ -602,16 +631,18 @@ class MomentumEstimator:
         if not (np.all(np.isfinite(x[:ns])) and np.all(np.isfinite(info))):
             return None  # nothing identifiable yet (e.g. no excitation at all)
         try:
-            full = np.linalg.inv(info)
+            static_covariance = np.linalg.inv(info)  # of theta' and the scale unknowns
         except np.linalg.LinAlgError:
             return None  # some direction not seen at all yet
-        theta_lin, bare, scales, scales_std = lay.physical(x[:ns], full)
-        if not (np.all(np.isfinite(theta_lin)) and np.all(np.isfinite(bare))):
+        # theta's covariance from the information alone (before the residual widens it)
+        theta_lin, information_covariance, scales, scales_std = lay.physical(
+            x[:ns], static_covariance)
+        if not (np.all(np.isfinite(theta_lin)) and np.all(np.isfinite(information_covariance))):
             return None
         try:
-            theta_info = np.linalg.inv(bare)
+            theta_info = np.linalg.inv(information_covariance)
         except np.linalg.LinAlgError:
-            theta_info = np.linalg.pinv(bare, hermitian=True)
+            theta_info = np.linalg.pinv(information_covariance, hermitian=True)
         theta_info = 0.5 * (theta_info + theta_info.T)
         budget = ROUGH_EVALUATIONS if rough else MAX_EVALUATIONS
         theta = theta_lin if is_physical(theta_lin) else \
@@ -628,13 +659,14 @@ class MomentumEstimator:
         chi2 = total.residual(x)
         chi2_dof = chi2 / max(self._dof, 1)
         inflation = max(chi2_dof, 1.0)  # a residual too large widens, never narrows
-        covariance = inflation * bare
+        covariance = inflation * information_covariance
         std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
         cfg = self.config
         converged = bool(condition < cfg.max_condition and np.all(eig > 0)
                          and is_converged(theta, covariance, cfg.converged_rel_std))
         return Estimate(self.stamp, self.samples, theta, theta_lin, covariance, std,
-                        condition, converged, is_physical(theta), chi2_dof, bare, scales,
+                        condition, converged, is_physical(theta), chi2_dof,
+                        information_covariance, scales,
                         np.sqrt(inflation) * scales_std)
 
 
@@ -645,5 +677,5 @@ def _schur(a: np.ndarray, m: int) -> np.ndarray:
     return 0.5 * (info + info.T)
 
 
-__all__ = ['Estimate', 'EstimatorConfig', 'MomentumEstimator', 'RowBatch', 'error_bounds',
-           'is_converged', 'preset_config']
+__all__ = ['Estimate', 'EstimatorConfig', 'MomentumEstimator', 'RowBatch', 'RowSetup',
+           'error_bounds', 'is_converged', 'preset_config']

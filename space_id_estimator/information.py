@@ -1,4 +1,5 @@
-"""Information-form accumulation of the row sources (rows.py) with walking momenta.
+"""Information-form accumulation of the row sources (rows.py) with walking momenta
+(docs/estimator.md, Equations, E1 and E3-E7).
 
 The unknowns are x = [theta' (10), the scale unknowns, H (6 per source)]. Rows are grouped
 in blocks within which every H is held constant; between blocks each H takes a random-walk
@@ -9,7 +10,7 @@ formed for any row weight and linearisation point, and a block can be weighted a
 linearised again when the estimate they come from improves (estimator.py re-linearises a
 window).
 
-Scales. Without them a row of source a is Y theta - H_a = K_a + L_a. A sensor's scale
+Scales. Without them a row of source a is Y_k theta - H_a = K_a,k + L_a,k (E2). A sensor's scale
 bias b (measured = (1 + b) acting) is estimated by dividing each row by c = 1 / (1 + b) of
 the reference source (the base wrench, if used): Y theta' - d L_a - H'_a = K_a, with
 theta' = theta / c and d = 1 / c, so that the measured impulse K, whose integrated noise is
@@ -117,10 +118,10 @@ class Block:
         self.walk = rows.walk.sum(axis=0)
         self.broken = rows.broken[0].copy()  # before this block
         self.step = None  # its `walk_step`, made by the estimator
-        # set by the estimator: the row weight, the block's Normal with it, and the
-        # errors-in-variables bias that Normal carries (`theta_bias`)
+        # set by the estimator: the row weight, the block's NormalEquations with it, and the
+        # errors-in-variables bias that NormalEquations carries (`theta_bias`)
         self.weight: np.ndarray | None = None
-        self.contribution: Normal | None = None
+        self.contribution: NormalEquations | None = None
         self.bias = np.zeros((N_THETA, N_THETA))
 
     def per_sample_walk(self) -> np.ndarray:
@@ -153,8 +154,8 @@ def row_covariance(basis: np.ndarray, sigma: np.ndarray, theta: np.ndarray | Non
     return 0.5 * (cov + cov.T)
 
 
-class Normal:
-    """Normal equations A x = g over x = [theta', scales, H] of rows with walking H, and
+class NormalEquations:
+    """NormalEquations equations A x = g over x = [theta', scales, H] of rows with walking H, and
     y'Wy (the residual at any x)."""
 
     __slots__ = ('a', 'g', 'rr')
@@ -163,18 +164,18 @@ class Normal:
         self.a, self.g, self.rr = a, g, rr
 
     @classmethod
-    def zero(cls, n: int) -> 'Normal':
+    def zero(cls, n: int) -> 'NormalEquations':
         return cls(np.zeros((n, n)), np.zeros(n), 0.0)
 
-    def __add__(self, other: 'Normal') -> 'Normal':
-        return Normal(self.a + other.a, self.g + other.g, self.rr + other.rr)
+    def __add__(self, other: 'NormalEquations') -> 'NormalEquations':
+        return NormalEquations(self.a + other.a, self.g + other.g, self.rr + other.rr)
 
     def residual(self, x: np.ndarray) -> float:
         """The weighted residual of the rows (and walks) at x."""
         return max(float(x @ self.a @ x - 2 * x @ self.g + self.rr), 0.0)
 
 
-def block_information(block: Block, weight: np.ndarray, layout: Layout) -> Normal:
+def block_information(block: Block, weight: np.ndarray, layout: Layout) -> NormalEquations:
     """The block's n rows (its mean row n times) with row weight `weight` (R, R).
 
     Row (a, i) of source a is f_i @ design_a on the static unknowns, -1 on H_a, and
@@ -194,7 +195,7 @@ def block_information(block: Block, weight: np.ndarray, layout: Layout) -> Norma
     a[ns:, ns:] = n * weight
     g[ns:] = -n * np.einsum('aibj,jb->ai', w4, rhs).ravel()
     rr = n * float(np.einsum('ia,aibj,jb->', rhs, w4, rhs))
-    return Normal(a, g, rr)
+    return NormalEquations(a, g, rr)
 
 
 def _eliminate(a: np.ndarray, g: np.ndarray, qi: np.ndarray,
@@ -238,7 +239,7 @@ def walk_step(covariance: np.ndarray, broken: np.ndarray, layout: Layout) -> tup
     return tuple(moving), qi
 
 
-def walk(normal: Normal, step: tuple | None, layout: Layout) -> Normal:
+def walk(normal: NormalEquations, step: tuple | None, layout: Layout) -> NormalEquations:
     """Every H takes its random-walk step (`walk_step`) and the old ones are marginalised."""
     if step is None:
         return normal
@@ -263,7 +264,7 @@ def walk(normal: Normal, step: tuple | None, layout: Layout) -> Normal:
 
     a, g, taken = _eliminate(ordered(normal.a), ordered(normal.g), qi, m)
     a = back(a)
-    return Normal(0.5 * (a + a.T), back(g), normal.rr - taken)
+    return NormalEquations(0.5 * (a + a.T), back(g), normal.rr - taken)
 
 
 # ------------------------------------------------- the errors-in-variables bias

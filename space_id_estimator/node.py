@@ -97,10 +97,11 @@ PARAMS = (
 
 
 def estimate_json(estimate: Estimate | None, samples: int, last_stamp_ns: int | None,
-                  received: dict | None = None) -> str:
+                  received: dict | None = None, navigation_noise: dict | None = None) -> str:
     """The estimate as the JSON answer of ~/solve (and for tests and the demo), with the
-    valid messages received by topic."""
-    out = {'samples': samples, 'last_stamp_ns': last_stamp_ns, 'received': received or {}}
+    valid messages received by topic and whose noise the navigation was weighed by."""
+    out = {'samples': samples, 'last_stamp_ns': last_stamp_ns, 'received': received or {},
+           'navigation_noise': navigation_noise or {}}
     if estimate is not None:
         out.update({'mass': estimate.mass, 'com': estimate.com.tolist(),
                     'inertia': estimate.inertia_about_com.tolist(),
@@ -345,6 +346,9 @@ class EstimatorNode(ManagedNode):
                   'numerical_failures': self.session.numerical_failures,
                   'active': self.active, 'inactive_measurements': self.inactive_inputs,
                   **{f'received_{k}': v for k, v in sorted(self.stream.received.items())},
+                  # whose noise the navigation samples were weighed by: their message's
+                  # covariance, or the stated figures (an empty one)
+                  **{f'navigation_noise_{k}': v for k, v in sorted(e.noise_from.items())},
                   **{f'rejected_{k}': v for k, v in sorted(rejected.items())},
                   **self.stream.input.values()}
         if estimate is not None:
@@ -385,7 +389,8 @@ class EstimatorNode(ManagedNode):
             response.success = report.estimate is not None
             response.message = estimate_json(report.estimate, session.samples,
                                              session.last_stamp_ns,
-                                             dict(self.stream.received))
+                                             dict(self.stream.received),
+                                             dict(session.estimator.noise_from))
         return response
 
     def _on_reset(self, request, response):

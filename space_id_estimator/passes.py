@@ -25,6 +25,11 @@ class TwoPassEstimator:
     def samples(self) -> int:
         return self.live.samples
 
+    @property
+    def noise_from(self):
+        """Whose noise the navigation samples were weighed by (the first pass's count)."""
+        return self.live.noise_from
+
     def ingest(self, m: Measurement, in_contact: bool = True) -> None:
         for reading in readings_of(m):
             self.ingest_reading(reading, in_contact)

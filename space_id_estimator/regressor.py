@@ -1,4 +1,5 @@
-"""Momentum regressors: what each measurement contributes to the momentum balance.
+"""Momentum regressors: what each measurement contributes to the momentum balance
+(docs/estimator.md, Equations, E2 and E4).
 
 Target spatial momentum about a fixed reference point, world axes, is linear in the ten
 inertia parameters theta (pinocchio's order): h_T = Y(oMt, v_T) theta with

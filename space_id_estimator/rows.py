@@ -1,14 +1,15 @@
 """Row sources: what the measurements contribute to the momentum balance of the target.
 
 With momenta and impulses about a fixed reference point c0 (the target's first measured
-position) in world axes, every navigation sample n gives, for each source a, six equations
+position) in world axes, every navigation sample k gives, for each source a, six equations
+(docs/estimator.md, Equations, E2)
 
-    Y_n theta - c_a K_a,n - H_a = L_a,n
+    Y_k theta - H_a = c_a K_a,k + L_a,k
 
-in the ten inertia parameters theta (pinocchio's order), where Y_n theta is the target's
-momentum (regressor.py), K_a,n the source's measured impulse since the start, c_a its
+in the ten inertia parameters theta (pinocchio's order), where Y_k theta is the target's
+momentum (regressor.py), K_a,k the source's measured impulse since the start, c_a its
 scale (1 unless a scale bias is estimated), H_a the unknown constant of the source (it
-walks with the noise integrated into K_a) and L_a,n the rest of the source's balance:
+walks with the noise integrated into K_a, E5) and L_a,k the rest of the source's balance:
 
 - `base_wrench` (docs/design.md, the paper's rows): robot + target, the base control wrench
   the only external wrench. K = the measured base-wrench impulse, L = -h_R, the robot's

@@ -361,7 +361,9 @@ def test_the_navigation_noise_is_the_messages_covariance_or_else_the_stated_figu
             msgs[contract.TARGET_ODOM].twist.covariance = [0.0] * 36
         for topic, msg in msgs.items():
             assembler.add(topic, msg)
-    assert estimator.noise_from['message'] == 2 * 10 and estimator.noise_from['stated'] >= 18
+    n = estimator.noise_from  # samples of each part (pose, twist) by where its noise came from
+    assert n['pose_message'] == n['twist_message'] == 10
+    assert n['pose_stated'] == n['twist_stated'] >= 9
     bad = _messages(20)[contract.TARGET_ODOM]
     covariance = list(bad.pose.covariance)
     covariance[1] = 1e-6  # (0, 1) without (1, 0)

@@ -109,6 +109,9 @@ def test_a_stack_of_its_own_robot_gives_one_estimate_offline_and_live_with_the_t
     assert offline['robot'] == f'--robot {urdf}'
     navigation = counts[stack.TOPICS[contract.TARGET_ODOM]]
     assert offline['samples'] == navigation
+    # every navigation sample weighed by the covariance its message carries
+    assert offline['navigation_noise'] == {'pose_message': navigation,
+                                           'twist_message': navigation}
 
     # the truth within the reported 3 sigma, parameter by parameter
     estimate = estimate_bag(bag, params=load_parameters(params), remaps=remaps,
@@ -135,3 +138,4 @@ def test_a_stack_of_its_own_robot_gives_one_estimate_offline_and_live_with_the_t
         side.close()
     assert answer is not None and answer['samples'] == navigation, answer
     assert answer['theta'] == offline['estimate']['theta']
+    assert answer['navigation_noise'] == offline['navigation_noise']
