@@ -124,19 +124,40 @@ def _from_xml(xml: str, contact_link: str | None, source: str) -> RobotModel:
         fingertip_frames=(), last_body_joint=joint)
 
 
-def load_robot_model(path: Path | None = None, *, lock_arm: bool = False) -> RobotModel:
-    """Build the robot model from the URDF, free-flyer root, zero gravity (orbital free fall).
+def load_robot_model(path: Path | None = None, *, lock_arm: bool = False,
+                     description: str = '') -> RobotModel:
+    """Build the robot model from the URDF (the packaged one, the file `path`, or the XML
+    `description`: a variant of this robot, with its six arm joints, fingertip spheres and
+    `tool` frame), free-flyer root, zero gravity (orbital free fall); ValueError naming
+    what a description lacks.
 
     `lock_arm` freezes every arm joint at the start pose (pinocchio's reduced model): the
     robot is then one rigid body, as when its joints are braked.
     """
+    if description:
+        return _load(description, lock_arm, 'robot_description')
     return _load(str(path or urdf_path()), lock_arm)
 
 
 @lru_cache(maxsize=4)
-def _load(path: str, lock_arm: bool) -> RobotModel:
-    model = pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())
-    geometry = pin.buildGeomFromUrdf(model, path, pin.GeometryType.COLLISION)
+def _load(path: str, lock_arm: bool, xml: str = '') -> RobotModel:
+    """`path` a URDF file, or the URDF's XML itself when `xml` names where it came from."""
+    if xml:
+        try:
+            model = pin.buildModelFromXML(path, pin.JointModelFreeFlyer())
+            geometry = pin.buildGeomFromUrdfString(model, path, pin.GeometryType.COLLISION)
+        except (RuntimeError, ValueError) as exc:
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise ValueError(f'{xml}: not a URDF that pinocchio reads ({first})') from None
+        path = xml  # (what the errors below name)
+    else:
+        model = pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())
+        geometry = pin.buildGeomFromUrdf(model, path, pin.GeometryType.COLLISION)
+    missing = [n for n in (*ARM_JOINTS,) if not model.existJointName(n)] + \
+        [n for n in (*FINGERTIPS, TOOL_FRAME, BASE_FRAME) if not model.existFrame(n)]
+    if missing:
+        raise ValueError(f'{path}: this robot needs the joints {list(ARM_JOINTS)} and the '
+                         f'frames {[*FINGERTIPS, TOOL_FRAME, BASE_FRAME]}; missing {missing}')
     arm_names = ARM_JOINTS
     if lock_arm:
         q_ref = pin.neutral(model)

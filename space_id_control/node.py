@@ -38,6 +38,7 @@ from space_id_ros.node_tools import (
     STEADY,
     ManagedNode,
     Param,
+    StartupError,
     frames_from,
     publish_reliably,
     run,
@@ -49,6 +50,8 @@ from space_id_ros.realtime import PRIORITY_MAX, log_scheduling, use_realtime
 
 PARAMS = (
     Param('scenario', 'paper_cube', 'scenario YAML whose controller section gives the gains'),
+    Param('robot_description', '', 'URDF (XML) of a variant of this robot (its six arm '
+          'joints, fingertip spheres and tool frame); empty: the packaged one'),
     Param('diagnostics_period', 1.0, 'simulated seconds between diagnostics', low=0.01,
           dynamic=True),
     Param('wait_for_command_readers', 1, 'readers of each command topic (sim, recorder) to '
@@ -85,7 +88,10 @@ class ControllerNode(ManagedNode):
 
     def _configure(self) -> None:
         self.scenario = scenario_from_parameter(self.params['scenario'])
-        self.robot = load_robot_model()
+        try:
+            self.robot = load_robot_model(description=self.params['robot_description'])
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
         self.controller = ContactController(self.robot, controller_config(self.scenario),
                                             self.scenario.control_dt)
         self.failure: str | None = None

@@ -67,6 +67,9 @@ REALTIME_CATCH_UP = 2  # realtime: polls per control period, and most steps one 
 
 PARAMS = (
     Param('scenario', 'paper_cube', 'scenario YAML: a path, or a name under config/scenarios'),
+    Param('robot_description', '', 'URDF (XML) of a variant of this robot (its six arm '
+          'joints, fingertip spheres and tool frame); empty: the packaged one; published '
+          'on robot_description'),
     Param('mode', _POLICY.mode, 'lockstep: wait for both commands of every step; realtime: '
           'wall-clock rate, zero-order hold', choices=MODES),
     Param('command_timeout', _POLICY.command_timeout, 'lockstep: wall seconds to wait for '
@@ -115,7 +118,11 @@ class SimNode(Node):
         super().__init__(kwargs.pop('node_name', self.NODE_NAME), **kwargs)
         self.params = p = declare(self, PARAMS)
         self.scenario = scenario_from_parameter(p['scenario'])
-        self.robot = load_robot_model()
+        self.description = p['robot_description'] or urdf_path().read_text()
+        try:
+            self.robot = load_robot_model(description=p['robot_description'])
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
         try:
             self.sim = Simulator(self.scenario, self.robot, max_penetration=p['max_penetration'])
         except ValueError as exc:
@@ -206,7 +213,7 @@ class SimNode(Node):
         t = self.sim.truth
         fill_inertia(truth, 0, t.mass, t.com, t.inertia, self.frames.target)
         self.truth_pub.publish(truth)
-        self.description_pub.publish(String(data=urdf_path().read_text()))
+        self.description_pub.publish(String(data=self.description))
 
     def _graph_ready(self) -> bool:
         wanted = self.params['wait_for_subscribers']

@@ -60,3 +60,33 @@ def test_the_estimator_sizes_its_noise_by_the_robot_and_refuses_effort_rows_it_c
         session_from(robot, {'sources': ['base_wrench'], 'effort_sigma': [0.1] * 6})
     with pytest.raises(ValueError, match='effort_sigma: needs one value per joint'):
         MomentumEstimator(robot, preset_config('nominal'))  # ours: six
+
+
+def test_a_variant_of_our_robot_for_the_sim_and_controller_or_a_clear_refusal():
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from space_id_control.node import ControllerNode
+
+    ours = urdf_path().read_text()
+    heavier = ours.replace('<link name="link6">\n    <inertial>\n      <origin xyz="0.12 0 0" '
+                           'rpy="0 0 0"/>\n      <mass value="10"/>',
+                           '<link name="link6">\n    <inertial>\n      <origin xyz="0.12 0 0" '
+                           'rpy="0 0 0"/>\n      <mass value="12"/>')
+    assert heavier != ours
+    variant = load_robot_model(description=heavier)  # a heavier wrist
+    assert variant.joint_names == load_robot_model().joint_names
+    assert variant.model.inertias[7].mass == 12.0
+    with pytest.raises(ValueError, match=r"missing \['fingertip_2'\]"):
+        load_robot_model(description=ours.replace('fingertip_2', 'pad_2'))
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = ControllerNode(context=context, parameter_overrides=[
+            Parameter('autostart', value=False),
+            Parameter('robot_description', value=stack.URDF)])
+        node.trigger_configure()
+        assert 'robot_description: this robot needs the joints' in node.startup_error
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
