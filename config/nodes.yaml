@@ -45,7 +45,8 @@
     sources: [base_wrench, joint_effort]  # both, fused; or either alone
     noise: nominal           # preset whose sensor sigmas are assumed
     wrench_sigma: [-1.0]     # [force N, torque N m] per sample; [-1.0]: the preset's
-    effort_sigma: [-1.0]     # six joint-effort sigmas, N m; [-1.0]: the preset's
+    effort_sigma: [-1.0]     # one joint-effort sigma per joint, N m; [-1.0]: the preset's
+    state_sigma: [-1.0]      # base position (3), twist (6), joint rates; [-1.0]: the preset's
     control_dt: 0.005
     accuracy: [0.0]          # 3 sigma asked for [mass rel, CoM m, inertia rel]; [0.0]: none
     block: 0.5

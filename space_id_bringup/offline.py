@@ -277,6 +277,7 @@ def estimate_bag(path: str | Path, noise: str | None = None,
 # what a user's estimator parameters file may hold: the node's parameters (its own list,
 # space_id_estimator/node.py PARAMS, the test holds the two equal) and the standard ones
 ESTIMATOR_PARAMETERS = ('rows', 'noise', 'sources', 'wrench_sigma', 'effort_sigma',
+                        'state_sigma',
                         'control_dt', 'block', 'publish_period', 'final_after', 'accuracy',
                         'diagnostics_period', 'world_frame', 'base_frame', 'target_frame',
                         'robot_description', 'contact_link', 'state_file', 'autostart',

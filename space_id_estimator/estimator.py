@@ -152,6 +152,11 @@ def preset_config(noise: str, sources: tuple[str, ...] = ('base_wrench',),
     if stated is not None and len(stated) != joints:
         raise ValueError(f'effort_sigma: needs one value per joint of the robot ({joints}; '
                          f'got {len(stated)})')
+    stated = overrides.get('state_sigma')
+    if stated is not None and len(stated) != STATE_BASE + joints:
+        raise ValueError(f'state_sigma: needs {STATE_BASE} values (base position m, linear '
+                         f'm/s and angular rad/s velocity, 3 each) and one per joint rate '
+                         f'({STATE_BASE} + {joints}; got {len(stated)})')
     config = EstimatorConfig(**{**values, **overrides})
     config.check()
     return config

@@ -72,6 +72,9 @@ PARAMS = (
     Param('effort_sigma', DEFAULTS['effort_sigma'], 'per-sample noise of the measured joint '
           "efforts, N m, one per joint (a JointState has no covariance); [-1]: the noise "
           "preset's"),
+    Param('state_sigma', DEFAULTS['state_sigma'], "per-sample noise of the robot's own "
+          'state: base position (3, m), base linear (3, m/s) and angular (3, rad/s) velocity, '
+          "then one joint rate (rad/s) per joint; [-1]: the noise preset's"),
     Param('control_dt', 0.005, 'nominal joint_states period, s (the input-overload check)',
           low=1e-6),
     Param('block', DEFAULTS['block'], 's of rows averaged into one block (held at one '

@@ -160,7 +160,7 @@ class EstimationSession:
 # declares them with these; the in-process loop and the offline estimate read the same keys)
 DEFAULTS = {'noise': 'nominal', 'sources': ['base_wrench', 'joint_effort'], 'rows': 'all',
             'block': EstimatorConfig.block, 'publish_period': 1.0, 'accuracy': [0.0],
-            'wrench_sigma': [-1.0], 'effort_sigma': [-1.0]}
+            'wrench_sigma': [-1.0], 'effort_sigma': [-1.0], 'state_sigma': [-1.0]}
 
 
 def accuracy_from(values) -> AccuracySpec | None:
@@ -178,9 +178,11 @@ def accuracy_from(values) -> AccuracySpec | None:
 def config_from(params: Mapping, joints: int = 6) -> EstimatorConfig:
     """The estimator's configuration from the node's parameters (DEFAULTS where absent) for
     a robot of `joints` joints: the preset's sensor noise unless `wrench_sigma` /
-    `effort_sigma` state it ([-1.0]: the preset's); ValueError naming a bad value."""
+    `effort_sigma` / `state_sigma` state it ([-1.0]: the preset's); ValueError naming a bad
+    value."""
     p = {**DEFAULTS, **params}
-    stated = {key: tuple(float(v) for v in p[key]) for key in ('wrench_sigma', 'effort_sigma')
+    stated = {key: tuple(float(v) for v in p[key])
+              for key in ('wrench_sigma', 'effort_sigma', 'state_sigma')
               if [float(v) for v in p[key]] != [-1.0]}
     return preset_config(p['noise'], tuple(p['sources']), p['rows'], joints,
                          block=p['block'], **stated)

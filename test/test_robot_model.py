@@ -60,6 +60,11 @@ def test_the_estimator_sizes_its_noise_by_the_robot_and_refuses_effort_rows_it_c
         session_from(robot, {'sources': ['base_wrench'], 'effort_sigma': [0.1] * 6})
     with pytest.raises(ValueError, match='effort_sigma: needs one value per joint'):
         MomentumEstimator(robot, preset_config('nominal'))  # ours: six
+    stated = [1e-4] * 3 + [2e-5] * 6 + [3e-4] * 2  # a stack's own base navigation, joints
+    session = session_from(robot, {'sources': ['base_wrench'], 'state_sigma': stated})
+    assert list(session.estimator.config.state_sigma) == stated
+    with pytest.raises(ValueError, match=r'state_sigma: needs 9 values .* \(9 \+ 2; got 15\)'):
+        session_from(robot, {'sources': ['base_wrench'], 'state_sigma': [1e-4] * 15})
 
 
 def test_a_variant_of_our_robot_for_the_sim_and_controller_or_a_clear_refusal():
