@@ -123,6 +123,16 @@ class _BagEstimator:
         self.assembler.add(topic, msg)
 
 
+def _first_message(reader: BagReader, topic: str):
+    """The first message of `topic` in the bag, deserialized (None: none, or unreadable)."""
+    if topic not in reader.topics:
+        return None
+    messages = reader.messages({topic})
+    first = next(messages, None)
+    messages.close()
+    return reader.deserialize(first) if first is not None else None
+
+
 def bag_sources(reader: BagReader, recorded: dict[str, str]) -> tuple[str, ...]:
     """Every row source whose inputs the bag carries (`recorded`: the bag's name of each
     measurement topic): base_wrench where it has the base wrench, joint_effort where its
@@ -132,10 +142,7 @@ def bag_sources(reader: BagReader, recorded: dict[str, str]) -> tuple[str, ...]:
     if wrench in reader.topics:
         sources.append('base_wrench')
     joints = recorded[contract.JOINT_STATES]
-    messages = reader.messages({joints})
-    first = next(messages, None)
-    messages.close()
-    msg = reader.deserialize(first) if first is not None else None
+    msg = _first_message(reader, joints)
     if msg is not None and len(msg.effort) == len(msg.name) > 0:
         sources.append('joint_effort')
     if not sources:
@@ -161,12 +168,7 @@ def bag_robot(reader: BagReader, recorded: dict[str, str], params: dict,
         xml, source = params['robot_description'], 'robot_description parameter'
     else:
         topic = recorded[contract.ROBOT_DESCRIPTION]
-        first = None
-        if topic in reader.topics:
-            messages = reader.messages({topic})
-            first = next(messages, None)
-            messages.close()
-        msg = reader.deserialize(first) if first is not None else None
+        msg = _first_message(reader, topic)
         if msg is None:
             return load_robot_model(), f'the packaged space robot (no {topic} in the bag)'
         xml, source = msg.data, f'{topic} in the bag'

@@ -89,15 +89,23 @@ def robot_from_urdf(xml: str, contact_link: str | None = None,
     return _from_xml(xml, contact_link, source)
 
 
-@lru_cache(maxsize=8)
-def _from_xml(xml: str, contact_link: str | None, source: str) -> RobotModel:
+def _read_xml(xml: str, source: str, geometry: bool = False) -> tuple:
+    """(model, collision geometry or None) of URDF XML, free-flyer root; ValueError naming
+    `source` for an empty or unreadable one."""
     if not xml.strip():
         raise ValueError(f'{source}: empty (no URDF)')
     try:
         model = pin.buildModelFromXML(xml, pin.JointModelFreeFlyer())
+        return model, (pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)
+                       if geometry else None)
     except (RuntimeError, ValueError) as exc:
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise ValueError(f'{source}: not a URDF that pinocchio reads ({first})') from None
+
+
+@lru_cache(maxsize=8)
+def _from_xml(xml: str, contact_link: str | None, source: str) -> RobotModel:
+    model, _ = _read_xml(xml, source)
     model.gravity = pin.Motion.Zero()
     arm = tuple(range(2, model.njoints))
     odd = [f'{model.names[j]} ({model.joints[j].shortname()})' for j in arm
@@ -143,12 +151,7 @@ def load_robot_model(path: Path | None = None, *, lock_arm: bool = False,
 def _load(path: str, lock_arm: bool, xml: str = '') -> RobotModel:
     """`path` a URDF file, or the URDF's XML itself when `xml` names where it came from."""
     if xml:
-        try:
-            model = pin.buildModelFromXML(path, pin.JointModelFreeFlyer())
-            geometry = pin.buildGeomFromUrdfString(model, path, pin.GeometryType.COLLISION)
-        except (RuntimeError, ValueError) as exc:
-            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-            raise ValueError(f'{xml}: not a URDF that pinocchio reads ({first})') from None
+        model, geometry = _read_xml(path, xml, geometry=True)
         path = xml  # (what the errors below name)
     else:
         model = pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())

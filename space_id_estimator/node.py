@@ -53,6 +53,7 @@ from space_id_ros.node_tools import (
 from space_id_ros.qos import profile
 from space_id_ros.reader_thread import ReaderThread
 
+PER_JOINT = ('effort_sigma', 'state_sigma')  # parameters sized by the robot's joints
 # what the services and diagnostics say before the robot came (configured, no robot yet)
 WAITING = f'waiting for the robot on {contract.ROBOT_DESCRIPTION}'
 # the rows (and columns) of target/inertia/covariance: target/inertia's fields, in their order
@@ -146,7 +147,9 @@ class EstimatorNode(ManagedNode):
         try:
             if self.state_file is not None:
                 check_writable('state_file', self.state_file, exists_ok=True)
-            config_from(self.params, joints=6)  # the robot-independent values, now
+            # the values that do not depend on the robot, checked now (the per-joint ones
+            # once the robot is known)
+            config_from({k: v for k, v in self.params.items() if k not in PER_JOINT})
         except (ValueError, OSError) as exc:
             raise StartupError(str(exc)) from None
         self.unpublished = False  # readings taken since the last estimate published

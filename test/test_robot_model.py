@@ -95,3 +95,28 @@ def test_a_variant_of_our_robot_for_the_sim_and_controller_or_a_clear_refusal():
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+def test_the_estimator_node_takes_a_stacks_robot_with_its_per_joint_noise():
+    """The per-joint figures are checked once the robot is known, not against ours."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from space_id_estimator.node import EstimatorNode
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = EstimatorNode(context=context, parameter_overrides=[
+            Parameter('autostart', value=False), Parameter('robot_description', value=stack.URDF),
+            Parameter('contact_link', value='pad'), Parameter('sources', value=['base_wrench']),
+            Parameter('effort_sigma', value=[0.1, 0.2]),
+            Parameter('state_sigma', value=[1e-4] * 9 + [2e-4, 3e-4])])
+        node.trigger_configure()
+        assert node.startup_error is None
+        config = node.session.estimator.config
+        assert config.effort_sigma == (0.1, 0.2) and config.state_sigma[-2:] == (2e-4, 3e-4)
+        node.trigger_cleanup()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
