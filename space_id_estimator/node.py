@@ -35,7 +35,13 @@ from space_id_common.paths import check_writable
 from space_id_common.robot import robot_from_urdf
 from space_id_common.status import IdentificationReport
 from space_id_estimator.estimator import Estimate, MomentumEstimator
-from space_id_estimator.session import DEFAULTS, EstimateReport, config_from, session_from
+from space_id_estimator.session import (
+    DEFAULTS,
+    EstimateReport,
+    config_from,
+    session_from,
+    stated_joints,
+)
 from space_id_ros import contract
 from space_id_ros.conversions import fill_covariance, fill_inertia
 from space_id_ros.diagnostics import OK, WARN, diagnostic_array
@@ -53,7 +59,6 @@ from space_id_ros.node_tools import (
 from space_id_ros.qos import profile
 from space_id_ros.reader_thread import ReaderThread
 
-PER_JOINT = ('effort_sigma', 'state_sigma')  # parameters sized by the robot's joints
 # what the services and diagnostics say before the robot came (configured, no robot yet)
 WAITING = f'waiting for the robot on {contract.ROBOT_DESCRIPTION}'
 # the rows (and columns) of target/inertia/covariance: target/inertia's fields, in their order
@@ -147,9 +152,8 @@ class EstimatorNode(ManagedNode):
         try:
             if self.state_file is not None:
                 check_writable('state_file', self.state_file, exists_ok=True)
-            # the values that do not depend on the robot, checked now (the per-joint ones
-            # once the robot is known)
-            config_from({k: v for k, v in self.params.items() if k not in PER_JOINT})
+            # checked now for the joints they state (against the robot once it is known)
+            config_from(self.params, stated_joints(self.params) or 6)
         except (ValueError, OSError) as exc:
             raise StartupError(str(exc)) from None
         self.unpublished = False  # readings taken since the last estimate published

@@ -22,6 +22,7 @@ from space_id_common.merge import ReadingMerger
 from space_id_common.scenario import SENSORS, AccuracySpec
 from space_id_common.timebase import to_ns
 from space_id_estimator.estimator import (
+    STATE_BASE,
     Estimate,
     EstimatorConfig,
     MomentumEstimator,
@@ -186,6 +187,17 @@ def config_from(params: Mapping, joints: int = 6) -> EstimatorConfig:
               if [float(v) for v in p[key]] != [-1.0]}
     return preset_config(p['noise'], tuple(p['sources']), p['rows'], joints,
                          block=p['block'], **stated)
+
+
+def stated_joints(params: Mapping) -> int | None:
+    """The joint count the per-joint noise parameters state (`effort_sigma`, else
+    `state_sigma` less its STATE_BASE values); None where both are the preset's."""
+    p = {**DEFAULTS, **params}
+    for key, base in (('effort_sigma', 0), ('state_sigma', STATE_BASE)):
+        values = [float(v) for v in p[key]]
+        if values != [-1.0]:
+            return max(len(values) - base, 0)
+    return None
 
 
 def session_from(robot, params: Mapping, estimator=None) -> EstimationSession:
