@@ -31,7 +31,6 @@ from space_id_ros.conversions import inertia_from_message
 from space_id_ros.diagnostics import values_of
 
 DEFAULT_NOISE = 'nominal'
-FRAME_KEYS = ('world_frame', 'base_frame', 'target_frame')
 NOISE_WAIT_NS = 1_000_000_000  # log time to wait for the sim's diagnostics before the default
 
 
@@ -239,9 +238,7 @@ def estimate_bag(path: str | Path, noise: str | None = None,
         # frames not named: those of a graph of ours recorded under that namespace
         graph_frames = contract.prefixed(contract.DEFAULT_FRAMES,
                                          contract.frame_prefix_of(namespace))
-        for key, frame in zip(FRAME_KEYS, (graph_frames.world, graph_frames.base,
-                                           graph_frames.target), strict=True):
-            params.setdefault(key, frame)
+        params = {**contract.frame_parameters(graph_frames), **params}
         model, robot_source = bag_robot(reader, recorded, params, robot)
         run = _BagEstimator(path, params, model, passes)
         if 'noise' in params:

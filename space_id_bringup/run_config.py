@@ -56,8 +56,7 @@ def node_parameters(scenario: Scenario, path: str | Path,
     prefix = contract.frame_prefix_of(options.namespace)
     frames = contract.prefixed(contract.DEFAULT_FRAMES, prefix)
     # the frames the sim names, as the controller and the estimator expect them
-    framed = {'world_frame': frames.world, 'base_frame': frames.base,
-              'target_frame': frames.target}
+    framed = contract.frame_parameters(frames)
     estimator = {**parameters_for(scenario), **framed}
     readers = 3 if options.record else 2  # of every measurement topic: controller, estimator
     params = {

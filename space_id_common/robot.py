@@ -148,15 +148,15 @@ def load_robot_model(path: Path | None = None, *, lock_arm: bool = False,
 
 
 @lru_cache(maxsize=4)
-def _load(path: str, lock_arm: bool, xml: str = '') -> RobotModel:
-    """`path` a URDF file, or the URDF's XML itself when `xml` names where it came from."""
-    if xml:
-        model, geometry = _read_xml(path, xml, geometry=True)
-        path = xml  # (what the errors below name)
+def _load(urdf: str, lock_arm: bool, label: str = '') -> RobotModel:
+    """`urdf` a URDF file's path, or, with `label` (where it came from), the XML itself."""
+    if label:
+        model, geometry = _read_xml(urdf, label, geometry=True)
     else:
-        model = pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())
-        geometry = pin.buildGeomFromUrdf(model, path, pin.GeometryType.COLLISION)
-    missing = [n for n in (*ARM_JOINTS,) if not model.existJointName(n)] + \
+        model = pin.buildModelFromUrdf(urdf, pin.JointModelFreeFlyer())
+        geometry = pin.buildGeomFromUrdf(model, urdf, pin.GeometryType.COLLISION)
+    path = label or urdf  # what the errors below name
+    missing = [n for n in ARM_JOINTS if not model.existJointName(n)] + \
         [n for n in (*FINGERTIPS, TOOL_FRAME, BASE_FRAME) if not model.existFrame(n)]
     if missing:
         raise ValueError(f'{path}: this robot needs the joints {list(ARM_JOINTS)} and the '
@@ -186,9 +186,7 @@ def _load(path: str, lock_arm: bool, xml: str = '') -> RobotModel:
     )
     if spheres.is_fingertip.sum() != len(FINGERTIPS):
         raise ValueError(f'{path}: expected one collision sphere per fingertip')
-    arm_ids = tuple(model.getJointId(name) for name in arm_names)
-    if any(j >= model.njoints for j in arm_ids):
-        raise ValueError(f'{path}: missing arm joints {arm_names}')
+    arm_ids = tuple(model.getJointId(name) for name in arm_names)  # (each there: missing)
     tool_frame = model.getFrameId(TOOL_FRAME)
     return RobotModel(
         model=model,

@@ -81,6 +81,13 @@ def frames_from(params) -> Frames:
     return Frames(params.get('world_frame', WORLD_FRAME), params.get('base_frame', BASE_FRAME),
                   params.get('target_frame', TARGET_FRAME))
 
+
+def frame_parameters(frames: Frames) -> dict[str, str]:
+    """The `world_frame`, `base_frame`, `target_frame` parameters that name `frames` (what
+    frames_from reads back)."""
+    return {'world_frame': frames.world, 'base_frame': frames.base,
+            'target_frame': frames.target}
+
 MEASUREMENT_TOPICS = (JOINT_STATES, BASE_ODOM, BASE_WRENCH, TARGET_ODOM)
 # the sensor (scenario `sensors`, measurements.FIELDS) each measurement topic carries
 SENSOR_TOPICS = dict(zip(SENSORS, MEASUREMENT_TOPICS, strict=True))

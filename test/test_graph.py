@@ -508,13 +508,15 @@ def _thinned_bag(source, path) -> dict:
 
 def _replayed(bag, tmp, samples: int) -> dict:
     """The answer of ~/solve of a live estimator fed `bag` by bag_player."""
+    from space_id_ros import contract
+
     domain = random_domain()
     side = SideNode('replay_client', domain, namespace=NAMESPACE)
     try:
         with Graph(private_environment(domain), tmp) as graph:
             # the frames of the graph that recorded it (its namespace's: run_config.py)
-            frames = {key: f'{NAMESPACE.strip("/")}/{name}' for key, name in (
-                ('world_frame', 'world'), ('base_frame', 'base_link'), ('target_frame', 'target'))}
+            frames = contract.frame_parameters(contract.prefixed(
+                contract.DEFAULT_FRAMES, contract.frame_prefix_of(NAMESPACE)))
             graph.start('estimator', {'noise': 'nominal', **frames}, NAMESPACE)
             graph.start('bag_player', {'bag': str(bag), 'rate': 0.0}, NAMESPACE)
             graph.expected_exit.add('bag_player')
