@@ -12,12 +12,14 @@ import bench_dds  # noqa: E402
 import bench_estimator  # noqa: E402
 import bench_graph  # noqa: E402
 import bench_physics  # noqa: E402
+import bench_pose_only  # noqa: E402
 import bench_realtime  # noqa: E402
 
 BENCHMARKS = {
     'physics': bench_physics.main,
     'closed_loop': bench_closed_loop.main,
     'estimator': bench_estimator.main,
+    'pose_only': bench_pose_only.main,
     'graph': bench_graph.main,
     'realtime': bench_realtime.main,
     'dds': bench_dds.main,
@@ -37,7 +39,10 @@ def summary(results: dict) -> dict:
                   'priority': graph['priority'],
                   'real_time_factor_at_priority': graph['graph_rtf_priority']},
         'estimator': {'samples_per_s': estimator['ingest_samples_per_s'],
-                      'solve_ms': estimator['solve_ms']},
+                      'solve_ms': estimator['solve_ms'],
+                      # the live motion model on a pose-only stream, both row sources
+                      'pose_only_rtf': results['pose_only']['pose_only_rtf'],
+                      'pose_only_target': results['pose_only']['target_rtf']},
         'realtime': {'busy_share': results['realtime']['busy_share'],
                      'target': results['realtime']['target_busy'],
                      'deadline_misses': results['realtime']['deadline_misses'],

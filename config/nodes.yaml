@@ -43,6 +43,9 @@
     use_sim_time: true
     rows: all
     sources: [base_wrench, joint_effort]  # both, fused; or either alone
+    navigation: target_odom  # target/odom (pose + twist) | target_pose (target/pose, pose only)
+    model: auto              # momentum | motion | auto: motion for target_pose
+    window: 10.0             # s re-weighted (momentum) or refitted (motion) before folded
     noise: nominal           # preset whose sensor sigmas are assumed
     wrench_sigma: [-1.0]     # [force N, torque N m] per sample; [-1.0]: the preset's
     effort_sigma: [-1.0]     # one joint-effort sigma per joint, N m; [-1.0]: the preset's

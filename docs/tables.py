@@ -41,6 +41,11 @@ MEASUREMENTS: dict[str, list[str]] = {
     'calibration_realistic_30': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
                                  'realistic', '--seeds', '30', '--targets', 'target_a',
                                  'target_c', '--json'],
+    'calibration_pose_only': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
+                              'pose_only', '--sets', 'fused', '--json'],
+    'calibration_realistic_motion': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
+                                     'realistic', '--model', 'motion', '--sets', 'fused',
+                                     '--targets', 'target_a', '--json'],
     'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
     'excitation': [*SPACE_ID, 'experiment', 'excitation', '--seeds', '10', '--json'],
     'navigation': [*SPACE_ID, 'experiment', 'navigation', '--json'],
@@ -375,6 +380,10 @@ def bench_table() -> str | None:
          '≥ 20,000'],
         ['estimator solve', f"{e['solve_ms']:.1f} ms", '≤ 50 ms'],
     ]
+    if 'pose_only_rtf' in e:  # the motion model, live, on a pose-only stream
+        rows.append(['motion-model estimator, pose-only stream, both row sources, '
+                     'simulated s / wall s', f"{e['pose_only_rtf']:.1f}×",
+                     f"≥ {e['pose_only_target']:g}×"])
     if 'realtime' in r:  # realtime mode: the busiest node's CPU share of the wall time
         t = r['realtime']
         rows.append(['realtime graph, busiest node (CPU / wall time)',
@@ -484,6 +493,11 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'calibration_errors': lambda: _calibration_errors_table('calibration'),
     'calibration_harsh': lambda: _calibration_table('calibration_harsh'),
     'calibration_harsh_errors': lambda: _calibration_errors_table('calibration_harsh'),
+    'calibration_pose_only': lambda: _calibration_table('calibration_pose_only'),
+    'calibration_pose_only_errors': lambda: _calibration_errors_table('calibration_pose_only'),
+    'calibration_realistic_motion': lambda: _calibration_table('calibration_realistic_motion'),
+    'calibration_realistic_motion_errors':
+        lambda: _calibration_errors_table('calibration_realistic_motion'),
     'streams': streams_table,
     'streams_more_seeds': streams_more_seeds_table,
     'envelope': envelope_table,

@@ -3,9 +3,10 @@
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
-from space_id_bringup.experiments.identification import TARGETS
+from space_id_bringup.experiments.identification import SOURCE_SETS, TARGETS
 from space_id_bringup.reports import efficiency, estimate_report, results_table
 from space_id_common.exit_codes import ExitCode, describe
 from space_id_common.paths import scenario_path
@@ -66,26 +67,43 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return ExitCode.OK
 
 
+MODEL_CHOICES = ('auto', 'momentum', 'motion')
+
+
+def with_model(config, model: str | None):
+    """The estimator configuration with the model asked for (None, auto: as it is);
+    CliError where the navigation cannot take it."""
+    if model in (None, 'auto'):
+        return config
+    try:
+        changed = replace(config, model=model)
+        changed.check()
+    except ValueError as exc:
+        raise CliError(f'--model: {exc}') from None
+    return changed
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from space_id_bringup.closed_loop import estimator_config, run_closed_loop
     from space_id_bringup.plots import plot_estimates, plot_runs
     from space_id_common.measurements import TargetTruth
     from space_id_common.robot import load_robot_model
-    from space_id_estimator.bound import InformationBound
-    from space_id_estimator.estimator import MomentumEstimator
+    from space_id_estimator.session import bound_of, estimator_of
 
     scenario = with_overrides(_load(args.scenario), noise=args.noise, seed=args.seed,
                               duration=args.duration, sources=_sources(args.sources),
                               sensors=args.sensors)
     robot = load_robot_model()
     _start(args.scenario, scenario, robot)
-    config = estimator_config(scenario)
-    estimator = MomentumEstimator(robot, config)
+    config = with_model(estimator_config(scenario), args.model)
+    estimator = estimator_of(robot, config)
     truth = TargetTruth.of(scenario.target)
-    bound = InformationBound(robot, config, truth.theta)
+    bound = bound_of(robot, config, truth.theta)
     result = run_closed_loop(scenario, robot, estimator=estimator, progress=not args.json,
                              bound=bound)
-    floor = bound.bounds()
+    # no navigation sample reached the bound (an estimator that does not take the run's
+    # navigation): no floor, rather than the zero of no information
+    floor = bound.bounds() if bound.samples else None
     report = {'scenario': scenario.name, 'sources': list(config.sources), **result.estimate,
               'bound': floor, 'efficiency': efficiency(result.estimate['errors'], floor),
               'contact': result.contact, 'controller': result.controller,
@@ -222,7 +240,9 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         return ExitCode.OK
     report = identification.run_calibration(out, args.seeds, args.duration, args.jobs,
                                             targets, noise=args.noise or 'nominal',
-                                            sensors=args.sensors)
+                                            sensors=args.sensors,
+                                            source_sets=tuple(args.sets or SOURCE_SETS),
+                                            model=args.model)
     print(json.dumps(report) if args.json else identification.format_calibration(report))
     return ExitCode.OK
 
@@ -249,9 +269,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--duration', type=float, help="override the scenario's duration, s")
     run.add_argument('--sources', help="override the estimator's row sources, "
                      'comma-separated: base_wrench, joint_effort')
+    run.add_argument('--model', choices=MODEL_CHOICES,
+                     help="the estimator's model: momentum rows (a twist needed) or the "
+                     "target's motion fitted to the poses (default auto: motion for "
+                     'pose-only navigation)')
     run.add_argument('--sensors', help="override the scenario's sensor streams with a set: "
                      'ideal (every sensor at every control step), realistic (navigation '
-                     'at 10 Hz, 100 ms late; joints 500 Hz; base 100 Hz; wrench 200 Hz)')
+                     'at 10 Hz, 100 ms late; joints 500 Hz; base 100 Hz; wrench 200 Hz), '
+                     'pose_only (as realistic, the navigation a pose alone at 5 Hz, 100 ms '
+                     'late, on target/pose)')
     run.set_defaults(func=_cmd_run)
 
     demo = sub.add_parser('demo', help='the node graph as separate processes over DDS, '
@@ -312,9 +338,15 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument('--sensors', choices=sorted(SENSOR_PRESETS),
                             help="calibration, navigation: a set of sensor streams instead "
                             "of the scenarios' (realistic: navigation at 10 Hz, 100 ms "
-                            'late; navigation defaults to it)')
+                            'late; navigation defaults to it; pose_only: a pose alone at '
+                            '5 Hz, 100 ms late)')
     experiment.add_argument('--rows', choices=['all', 'contact_only'], default='all',
                             help='targets: row selection of the estimator')
+    experiment.add_argument('--sets', nargs='+', choices=list(SOURCE_SETS),
+                            help='calibration: the row-source sets estimated (default all)')
+    experiment.add_argument('--model', choices=MODEL_CHOICES,
+                            help="calibration: the estimator's model (default auto: the "
+                            'motion model for pose-only navigation, momentum rows otherwise)')
     experiment.set_defaults(func=_cmd_experiment)
     return parser
 

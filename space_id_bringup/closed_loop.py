@@ -114,6 +114,15 @@ def _max_after(history: dict, first_contact: float | None) -> float | None:
     return float(after.max()) if after.size else None
 
 
+def _final_solve(estimator):
+    """The estimator's estimate at the end of the run; None where that solve fails (as the
+    session reports a numerical failure: not identified)."""
+    try:
+        return estimator.solve()
+    except (ArithmeticError, ValueError):
+        return None
+
+
 def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
                     config: ControllerConfig | None = None, estimator=None,
                     progress: bool = True, bound=None) -> LoopResult:
@@ -133,7 +142,10 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
     # merge, its schedule of estimates); the bound the noise-free ones in the same order
     session = (EstimationSession(estimator, to_ns(ESTIMATE_PERIOD), scenario.estimator.accuracy)
                if estimator is not None else None)
-    truth_merger = ReadingMerger()
+    # the bound takes the noise-free streams the estimator takes (a run's own: its one
+    # navigation sensor), merged as the session merges them
+    truth_sensors = session.sensors if session is not None else scenario.streams
+    truth_merger = ReadingMerger(truth_sensors)
     history = History()
     start_pose = pin.XYZQUATToSE3(sim.world.q[:7])
     bar = Progress(scenario.duration, scenario.name) if progress else None
@@ -164,6 +176,8 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
                 in_contact = controller.status.phase == 'maintain'
                 if bound is not None:
                     for _, truth in items:
+                        if truth.sensor not in truth_sensors:
+                            continue
                         for reading in truth_merger.add(truth):
                             bound.ingest_reading(reading, in_contact)
                 if session is not None:
@@ -220,7 +234,7 @@ def run_closed_loop(scenario: Scenario, robot: RobotModel | None = None,
         'max_base_torque': float(np.linalg.norm(arrays['base_torque'], axis=1).max()),
     }
     timing = {'sim_s': sim.time, 'wall_s': wall, 'real_time_factor': sim.time / wall}
-    estimate = (estimate_report(estimator.solve(), sim.truth) if estimator is not None
+    estimate = (estimate_report(_final_solve(estimator), sim.truth) if estimator is not None
                 else None)
     return LoopResult(scenario, arrays, contact, ctrl, timing, estimate,
                       _estimate_history(estimates) if estimator is not None else None,

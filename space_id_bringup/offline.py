@@ -89,8 +89,11 @@ class _BagEstimator:
         self.noise = noise
         params = {**self.params, 'noise': noise}
         try:
-            estimator = None if self.passes == 1 else TwoPassEstimator(
-                self.robot, config_from(params, len(self.robot.joint_names)))
+            config = config_from(params, len(self.robot.joint_names))
+            if self.passes == 2 and config.model != 'momentum':
+                raise ValueError('passes: 2 weighs the momentum rows at a first pass; the '
+                                 'motion model fits the whole stream (give passes 1)')
+            estimator = None if self.passes == 1 else TwoPassEstimator(self.robot, config)
             self.session = session_from(self.robot, params, estimator)
         except ValueError as exc:
             raise BagError(str(exc)) from None
@@ -130,6 +133,16 @@ def _first_message(reader: BagReader, topic: str):
     first = next(messages, None)
     messages.close()
     return reader.deserialize(first) if first is not None else None
+
+
+def bag_navigation(reader: BagReader, recorded: dict[str, str]) -> str:
+    """The bag's navigation sensor (`recorded`: the bag's name of each measurement topic):
+    target_pose where it holds poses on target/pose and no target/odom message (a
+    pose-only run), else target_odom."""
+    if reader.counts.get(recorded[contract.TARGET_POSE], 0) and \
+            not reader.counts.get(recorded[contract.TARGET_ODOM], 0):
+        return 'target_pose'
+    return 'target_odom'
 
 
 def bag_sources(reader: BagReader, recorded: dict[str, str]) -> tuple[str, ...]:
@@ -225,13 +238,15 @@ def estimate_bag(path: str | Path, noise: str | None = None,
         except ValueError as exc:
             raise BagError(str(exc)) from None
         names = {bag_name: t for t, bag_name in recorded.items()}
+        navigation = bag_navigation(reader, recorded)
         for source in chosen:
-            needed = [recorded[t] for t in contract.SOURCE_TOPICS[source]]
+            needed = [recorded[t] for t in contract.topics_of(sensors_for((source,),
+                                                                          navigation))]
             lacking = [t for t in needed if t not in reader.topics]
             if lacking:
                 raise BagError(f'{path}: sources: {source} needs {lacking}, missing from the '
                                'bag' + (f' ({reader.note})' if reader.note else ''))
-        read = {contract.SENSOR_TOPICS[s] for s in sensors_for(chosen)}
+        read = set(contract.topics_of(sensors_for(chosen, navigation)))
         names = {topic: name for topic, name in names.items()
                  if topic in reader.topics and name in read}
         truth_topic = contract.resolve(namespace, contract.TARGET_TRUTH)
@@ -239,6 +254,7 @@ def estimate_bag(path: str | Path, noise: str | None = None,
         graph_frames = contract.prefixed(contract.DEFAULT_FRAMES,
                                          contract.frame_prefix_of(namespace))
         params = {**contract.frame_parameters(graph_frames), **params}
+        params.setdefault('navigation', navigation)  # the bag's, unless the parameters say
         model, robot_source = bag_robot(reader, recorded, params, robot)
         run = _BagEstimator(path, params, model, passes)
         if 'noise' in params:
@@ -266,7 +282,10 @@ def estimate_bag(path: str | Path, noise: str | None = None,
         for reason, count in session.rejected.items():
             rejected[reason] = rejected.get(reason, 0) + count
         estimator = session.estimator
-        final = estimator.solve() if passes == 1 else estimator.final()
+        # the end of the stream: the motion model's fit to convergence, the momentum rows'
+        # estimate of every row (or the second pass's)
+        final = estimator.final() if passes == 2 else \
+            getattr(estimator, 'final_fit', estimator.solve)()
         return BagEstimate(final, estimator.samples, rejected, truth, run.noise,
                            namespace, run.history, reader.note, sim_status,
                            tuple(estimator.config.sources), robot_source,
@@ -276,7 +295,7 @@ def estimate_bag(path: str | Path, noise: str | None = None,
 # what a user's estimator parameters file may hold: the node's parameters (its own list,
 # space_id_estimator/node.py PARAMS, the test holds the two equal) and the standard ones
 ESTIMATOR_PARAMETERS = ('rows', 'noise', 'sources', 'wrench_sigma', 'effort_sigma',
-                        'state_sigma',
+                        'state_sigma', 'navigation', 'model', 'window',
                         'control_dt', 'block', 'publish_period', 'final_after', 'accuracy',
                         'diagnostics_period', 'world_frame', 'base_frame', 'target_frame',
                         'robot_description', 'contact_link', 'state_file', 'autostart',

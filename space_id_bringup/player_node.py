@@ -172,11 +172,13 @@ class PlayerNode(Node):
     def _missing_readers(self) -> list[str]:
         """The measurement topics with fewer readers matched than `wait_for_subscribers`,
         each with its count (a reliable writer only keeps what it sends for readers it has
-        matched, so playing starts once this is empty)."""
+        matched, so playing starts once this is empty); a topic the bag holds no message of
+        is none (the navigation a run did not have: target/odom or target/pose)."""
         wanted = self.params['wait_for_subscribers']
         missing = []
         for topic, pub in self.pubs.items():
-            if any(contract.is_topic(topic, t) for t in contract.MEASUREMENT_TOPICS):
+            if self.reader.counts.get(topic, 0) and \
+                    any(contract.is_topic(topic, t) for t in contract.MEASUREMENT_TOPICS):
                 count = pub.get_subscription_count()
                 if count < wanted:
                     missing.append(f'{pub.topic_name} ({count} of {wanted})')

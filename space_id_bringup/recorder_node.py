@@ -12,8 +12,10 @@ path is checked at start-up (not there yet, in a folder that exists or can be ma
 writable): a bad one is a one-line error naming the parameter, exit status 2.
 """
 
+import functools
 import importlib.util
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -21,7 +23,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
 from space_id_bringup.bags.cdr import STAMPED_FIRST, leading_stamp_ns
-from space_id_bringup.bags.tf import TF_TYPE, tf_from_odometry
+from space_id_bringup.bags.tf import TF_TYPE, tf_from_odometry, tf_from_pose
 from space_id_bringup.bags.writer import STORAGES, BagWriter, TopicSpec
 from space_id_common.exit_codes import ExitCode
 from space_id_common.paths import check_writable
@@ -66,21 +68,28 @@ class RecorderNode(Node):
         self.exit_code = ExitCode.OK
         self._closed = False
         self.received = 0  # messages taken (the drain on stop watches it)
-        self.tf_failures = 0  # odometry that gave no /tf (malformed)
+        self.tf_failures = 0  # poses that gave no /tf (malformed)
         self.sim_time_ns: int | None = None
         namespace = self.get_namespace()
         self.topics = {}
         # /tf: recorded as the sim publishes it where tf2_msgs imports, else made here from
-        # the odometry (bags/tf.py)
+        # the odometry and the target's poses (bags/tf.py)
         live_tf = importlib.util.find_spec('tf2_msgs') is not None
         topics = contract.GRAPH_TOPICS + ((contract.TF_TOPIC,) if live_tf else ())
+        # the pose-only navigation names no child frame: the target frame of a graph of
+        # ours under this namespace (the sim's frame_prefix, run_config.py)
+        target_frame = contract.frame_prefix_of(namespace) + contract.TARGET_FRAME
         for topic in topics:
             name = contract.resolve(namespace, topic.name)
             self.writer.add_topic(TopicSpec(name, topic.msgtype, topic.qos.as_dict()))
             self.topics[name] = topic
             kind = contract.message_class(topic.msgtype)
             stamped = topic.msgtype in STAMPED_FIRST
-            tf = (not live_tf and topic.name in (contract.BASE_ODOM, contract.TARGET_ODOM))
+            tf = None
+            if not live_tf and topic.name in (contract.BASE_ODOM, contract.TARGET_ODOM):
+                tf = tf_from_odometry
+            elif not live_tf and topic.name == contract.TARGET_POSE:
+                tf = functools.partial(tf_from_pose, child_frame=target_frame)
             # every message kept until taken, the latched ones too (their writers keep the
             # latest only: a reader of depth 1 that fell behind lost estimates)
             self.create_subscription(kind, topic.name, self._writer_for(name, stamped, tf),
@@ -94,7 +103,10 @@ class RecorderNode(Node):
         self.create_timer(self.params['diagnostics_period'], self._publish_diagnostics)
         self.get_logger().info(f'recording {len(self.topics)} topics to {self.path}')
 
-    def _writer_for(self, name: str, stamped: bool, tf: bool = False):
+    def _writer_for(self, name: str, stamped: bool,
+                    tf: Callable[[bytes], bytes] | None = None) -> Callable[[bytes], None]:
+        """The callback that writes `name`'s messages; `tf` (serialized message -> a
+        serialized TFMessage) also writes the /tf it states."""
         def write(data: bytes) -> None:
             if self._closed:
                 return
@@ -105,9 +117,9 @@ class RecorderNode(Node):
             else:
                 stamp = self.sim_time_ns or 0
             self.writer.write(name, stamp, data)
-            if tf:
+            if tf is not None:
                 try:
-                    self.writer.write(contract.TF_TOPIC.name, stamp, tf_from_odometry(data))
+                    self.writer.write(contract.TF_TOPIC.name, stamp, tf(data))
                 except (ValueError, IndexError, KeyError, AssertionError) as exc:
                     self.tf_failures += 1
                     self.get_logger().warn(f'no /tf from {name}: {exc}',

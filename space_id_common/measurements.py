@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 
 from space_id_common.parameters import physical_vector, theta_of
-from space_id_common.scenario import SENSORS
+from space_id_common.scenario import NAVIGATION_SENSORS, SENSORS
 from space_id_common.timebase import to_ns, to_seconds
 
 
@@ -44,7 +44,8 @@ class Measurement:
     base_orientation: np.ndarray  # (4,) x, y, z, w
     base_twist: np.ndarray  # (6,) [v, w] in base_link
     base_wrench: np.ndarray  # (6,) [f, tau] in base_link about its origin, period ending at stamp
-    # the target's (None in the controller's input before the first navigation sample)
+    # the target's (None in the controller's input before the first navigation sample;
+    # the twist and its sigma None in a pose-only run's, whose navigation has no twist)
     target_position: np.ndarray | None  # (3,) target frame origin, world
     target_orientation: np.ndarray | None  # (4,) x, y, z, w
     target_twist: np.ndarray | None  # (6,) [v, w] of the target frame, in target axes
@@ -80,18 +81,36 @@ FIELDS = {
     'base_wrench': ('base_wrench',),
     'target_odom': ('target_position', 'target_orientation', 'target_twist',
                     'target_pose_sigma', 'target_twist_sigma'),
+    # pose-only navigation: no twist
+    'target_pose': ('target_position', 'target_orientation', 'target_pose_sigma'),
 }
 SENSOR_ORDER = {name: i for i, name in enumerate(SENSORS)}  # ties of equal stamps: this order
 assert tuple(FIELDS) == SENSORS
 # the sensors each row source of the estimator reads: base-wrench rows the whole robot and
-# its base wrench, joint-effort rows the arm's efforts (in the joint states) and no wrench
+# its base wrench, joint-effort rows the arm's efforts (in the joint states) and no wrench;
+# each either navigation (a run has one: Scenario.navigation)
 SOURCE_SENSORS = {'base_wrench': SENSORS,
-                  'joint_effort': ('joint_states', 'base_odom', 'target_odom')}
+                  'joint_effort': ('joint_states', 'base_odom', *NAVIGATION_SENSORS)}
 
 
-def sensors_for(sources) -> tuple[str, ...]:
-    """The sensors the row sources `sources` read, in sensor order."""
-    return tuple(s for s in SENSORS if any(s in SOURCE_SENSORS[name] for name in sources))
+def streams_of(navigation: str = 'target_odom') -> tuple[str, ...]:
+    """The sensors of a run whose navigation is `navigation` (Scenario.streams), in sensor
+    order: the robot's and that one navigation sensor."""
+    if navigation not in NAVIGATION_SENSORS:
+        raise ValueError(f'navigation: must be one of {", ".join(NAVIGATION_SENSORS)} '
+                         f'(got {navigation!r})')
+    return tuple(s for s in SENSORS if s not in NAVIGATION_SENSORS or s == navigation)
+
+
+ODOMETRY_STREAMS = streams_of('target_odom')  # the four of a run with odometry (the default)
+
+
+def sensors_for(sources, navigation: str = 'target_odom') -> tuple[str, ...]:
+    """The sensors the row sources `sources` read, in sensor order, with the one
+    navigation sensor `navigation` (a stream merge waits for every sensor it is given, so
+    never for a navigation that does not exist)."""
+    streams = streams_of(navigation)
+    return tuple(s for s in streams if any(s in SOURCE_SENSORS[name] for name in sources))
 
 
 @dataclass(frozen=True)
@@ -119,17 +138,20 @@ class Reading:
 
 
 def readings_of(m: Measurement, stamp_ns: int | None = None,
-                sensors: tuple[str, ...] = tuple(FIELDS)) -> list[Reading]:
+                sensors: tuple[str, ...] = ODOMETRY_STREAMS) -> list[Reading]:
     """The messages of `sensors` that a measurement of every sensor at one stamp makes
-    (stamped `stamp_ns`, by default the measurement's own)."""
+    (stamped `stamp_ns`, by default the measurement's own; by default those of an
+    odometry run: a pose-only run's names its streams)."""
     ns = to_ns(m.stamp) if stamp_ns is None else stamp_ns
     return [Reading(name, ns, {f: getattr(m, f) for f in FIELDS[name]})
             for name in sensors]
 
 
 def measurement_of(readings: list[Reading], step: int) -> Measurement:
-    """The measurement of every sensor at one stamp, from its four readings."""
-    values = {f: value for r in readings for f, value in r.values.items()}
+    """The measurement of every sensor at one stamp, from its four readings (a pose-only
+    run's: its twist fields None)."""
+    values = dict.fromkeys(FIELDS['target_odom'])
+    values.update((f, value) for r in readings for f, value in r.values.items())
     return Measurement(step=step, stamp=readings[0].stamp, **values)
 
 

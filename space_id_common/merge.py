@@ -7,24 +7,33 @@ sensor order of measurements.py. Whatever order the streams interleave in on arr
 fed by it gives the same numbers live, replayed and in-process. A stream silent for more
 than `max_wait_ns` of the others' stamps stops holding them back (a dead sensor delays, it
 does not stop, the estimate); a reading older than one already released is refused as
-stale, and one not after the last of its own stream as duplicate or out of order.
+stale, and one not after the last of its own stream as duplicate or out of order. The two
+navigation sensors are alternatives (a run has target_odom or target_pose): a merge given
+both waits for the one that has spoken, never for the other.
 """
 
 import heapq
 from collections import Counter
 
-from space_id_common.measurements import SENSOR_ORDER, Reading
+from space_id_common.measurements import ODOMETRY_STREAMS, Reading
+from space_id_common.scenario import NAVIGATION_SENSORS
 
 MAX_WAIT_NS = 30_000_000_000  # stamps a silent (or far behind) stream may hold the others back
 MAX_PENDING = 50_000  # readings waiting, whatever the input
 
 
 class ReadingMerger:
-    """Collects readings of `sensors`; `add` returns those it releases, in merge order."""
+    """Collects readings of `sensors` (by default an odometry run's four; a pose-only run's
+    are Scenario.streams); `add` returns those it releases, in merge order."""
 
-    def __init__(self, sensors=tuple(SENSOR_ORDER), max_wait_ns: int = MAX_WAIT_NS,
+    def __init__(self, sensors=ODOMETRY_STREAMS, max_wait_ns: int = MAX_WAIT_NS,
                  max_pending: int = MAX_PENDING) -> None:
         self.sensors = tuple(sensors)
+        # the streams that each hold the merge back, and the navigation alternatives of
+        # which the furthest does (given both: a stand-in that takes every sensor)
+        navigation = tuple(s for s in self.sensors if s in NAVIGATION_SENSORS)
+        self._alternatives = navigation if len(navigation) > 1 else ()
+        self._streams = tuple(s for s in self.sensors if s not in self._alternatives)
         self.max_wait_ns = max_wait_ns
         self.max_pending = max_pending
         self.rejected: Counter = Counter()
@@ -61,7 +70,11 @@ class ReadingMerger:
         heapq.heappush(self._heap, (reading.key, reading))
         # every stream has delivered up to `floor` (each reading's own stream reaches its
         # stamp): a reading at or before it can be released
-        floor = min(self._last.get(s, -1) for s in self.sensors)
+        last = self._last
+        floor = min(last.get(s, -1) for s in self._streams) if self._streams else \
+            reading.stamp_ns
+        if self._alternatives:
+            floor = min(floor, max(last.get(s, -1) for s in self._alternatives))
         late = self._newest - self.max_wait_ns
         out = []
         heap = self._heap

@@ -112,7 +112,11 @@ class EstimatorSpec:
     accuracy: AccuracySpec | None = None  # None: no accuracy asked for
 
 
-SENSORS = ('joint_states', 'base_odom', 'base_wrench', 'target_odom')
+SENSORS = ('joint_states', 'base_odom', 'base_wrench', 'target_odom', 'target_pose')
+# the target's relative navigation, one of two: nav_msgs/Odometry (pose and twist, the
+# default) or a pose alone (geometry_msgs/PoseWithCovarianceStamped: what vision or lidar
+# navigation of a noncooperative target measures); a run simulates and publishes one
+NAVIGATION_SENSORS = ('target_odom', 'target_pose')
 
 
 @dataclass(frozen=True)
@@ -132,11 +136,15 @@ PHYSICS_DT = 0.001
 
 # named sets of sensor streams (scenario `sensors: NAME`, `space-id run --sensors NAME`):
 # ideal, every sensor at every control step (the default); realistic, a servicer's
-# relative navigation at 10 Hz arriving 100 ms late, joint states at 500 Hz
+# relative navigation at 10 Hz arriving 100 ms late, joint states at 500 Hz; pose_only,
+# the same robot streams with a navigation that measures the target's pose alone, at 5 Hz
+# and 100 ms late (docs/graph.md)
+_ROBOT_STREAMS = {'joint_states': SensorSpec(500.0), 'base_odom': SensorSpec(100.0),
+                  'base_wrench': SensorSpec(200.0)}
 SENSOR_PRESETS = {
     'ideal': {},
-    'realistic': {'joint_states': SensorSpec(500.0), 'base_odom': SensorSpec(100.0),
-                  'base_wrench': SensorSpec(200.0), 'target_odom': SensorSpec(10.0, 0.1)},
+    'realistic': {**_ROBOT_STREAMS, 'target_odom': SensorSpec(10.0, 0.1)},
+    'pose_only': {**_ROBOT_STREAMS, 'target_pose': SensorSpec(5.0, 0.1)},
 }
 
 
@@ -152,8 +160,22 @@ class Scenario:
     contact: ContactSpec = field(default_factory=ContactSpec)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     estimator: EstimatorSpec = field(default_factory=EstimatorSpec)
-    # by sensor (SENSORS); a sensor left out samples at every control step, no latency
+    # by sensor (SENSORS); a sensor left out samples at every control step, no latency;
+    # naming target_pose makes the navigation pose only (no target_odom)
     sensors: dict = field(default_factory=dict)
+
+    @property
+    def navigation(self) -> str:
+        """The target's navigation sensor: 'target_pose' when `sensors` names it (pose
+        only), else 'target_odom' (pose and twist)."""
+        return 'target_pose' if 'target_pose' in self.sensors else 'target_odom'
+
+    @property
+    def streams(self) -> tuple[str, ...]:
+        """The sensors a run of this scenario simulates and publishes, in SENSORS order:
+        the robot's and its one navigation sensor."""
+        return tuple(s for s in SENSORS
+                     if s not in NAVIGATION_SENSORS or s == self.navigation)
 
     def sensor(self, name: str) -> SensorSpec:
         """The stream of one sensor, its rate filled in (the control rate by default)."""
@@ -398,6 +420,9 @@ def _sensors(value: Any, physics_dt: float) -> dict:
         raise _fail('sensors', value, 'must be a preset name or a mapping of sensor to '
                     '{rate, latency}')
     _check_keys(value, set(SENSORS), 'sensors.')
+    if set(NAVIGATION_SENSORS) <= set(value):
+        raise _fail('sensors', value, 'target_odom and target_pose are alternatives (the '
+                    'navigation with a twist, or pose only): give one')
     physics_rate = 1.0 / physics_dt
     out = {}
     for name, spec in value.items():

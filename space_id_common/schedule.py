@@ -9,7 +9,7 @@ when the estimator's report of a stamp can exist. All in integer nanoseconds.
 
 from dataclasses import dataclass
 
-from space_id_common.scenario import SENSORS, Scenario
+from space_id_common.scenario import Scenario
 from space_id_common.timebase import to_ns
 
 
@@ -22,14 +22,17 @@ class Stream:
 
 
 class SensorSchedule:
-    """The sampling and publishing times of every sensor of a scenario."""
+    """The sampling and publishing times of every sensor of a scenario (its streams: the
+    robot's and its one navigation sensor)."""
 
     def __init__(self, scenario: Scenario) -> None:
         self.control_ns = to_ns(scenario.control_dt)
         self.physics_ns = to_ns(scenario.physics_dt)
+        self.navigation = scenario.navigation  # target_odom, or target_pose (pose only)
+        self.sensors = scenario.streams
         self.streams = {name: Stream(to_ns(1.0 / scenario.sensor(name).rate),
                                      to_ns(scenario.sensor(name).latency))
-                        for name in SENSORS}
+                        for name in self.sensors}
         # every sensor samples at every control step (the default streams): the simulator
         # asks at every step which do, and the answer is then always the same
         self._every_step = all(s.period_ns == self.control_ns for s in self.streams.values())
@@ -49,7 +52,7 @@ class SensorSchedule:
     def samples_at(self, stamp_ns: int) -> tuple[str, ...]:
         """The sensors that sample at `stamp_ns` (in SENSORS order)."""
         if self._every_step and stamp_ns % self.control_ns == 0:
-            return SENSORS
+            return self.sensors
         return tuple(name for name, s in self.streams.items() if stamp_ns % s.period_ns == 0)
 
     def instants_between(self, start_ns: int, end_ns: int) -> list[int]:
@@ -77,16 +80,18 @@ class SensorSchedule:
         following = 0 if last_ns is None else last_ns + self.streams[sensor].period_ns
         return self.publish_ns(sensor, following) - self.control_ns
 
-    def available_ns(self, stamp_ns: int, sensors=SENSORS) -> int:
-        """The control step from which every one of `sensors` has published a sample
-        stamped at or after `stamp_ns`: when a stamp-ordered merge of them (merge.py) can
-        release it, and so when the estimator's report of that stamp can exist."""
-        return max(self.publish_ns(s, self.first_sample_from(s, stamp_ns)) for s in sensors)
+    def available_ns(self, stamp_ns: int, sensors=None) -> int:
+        """The control step from which every one of `sensors` (None: every stream) has
+        published a sample stamped at or after `stamp_ns`: when a stamp-ordered merge of
+        them (merge.py) can release it, and so when the estimator's report of that stamp can
+        exist."""
+        return max(self.publish_ns(s, self.first_sample_from(s, stamp_ns))
+                   for s in (self.sensors if sensors is None else sensors))
 
     def report_ns(self, stamp_ns: int) -> int:
         """The control step at which the estimator, fed in merge order, solves its estimate
         of `stamp_ns`: it does so at its first navigation sample from that stamp on."""
-        return self.available_ns(self.first_sample_from('target_odom', stamp_ns))
+        return self.available_ns(self.first_sample_from(self.navigation, stamp_ns))
 
 
 __all__ = ['SensorSchedule', 'Stream']

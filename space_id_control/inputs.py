@@ -5,10 +5,12 @@ Each stream comes at its own rate and latency (docs/design.md, "Time"). The
 controller runs at its own period on the latest of each, predicted over its age: the joints
 by their rates, the base and the target by their body twists (a constant-twist screw; the
 target is in free flight or pushed softly, so over a navigation latency of 0.1 s the error
-is well under a millimetre). A message as fresh as the step is used as it is. Before the
-first navigation sample the target fields are None: the controller holds the arm (with
-nothing to hold it, the actuation noise alone would set the tip moving, and that motion
-would read as the first contact).
+is well under a millimetre). A message as fresh as the step is used as it is. A pose-only
+navigation (target/pose) has no twist: a twist and a pose are fitted to the latest poses
+(pose_twist.py) and used as the odometry's would be. Before the first navigation sample
+(with poses alone, before the second: one pose tells no motion) the target fields are None:
+the controller holds the arm (with nothing to hold it, the actuation noise alone would set
+the tip moving, and that motion would read as the first contact).
 """
 
 import bisect
@@ -19,6 +21,7 @@ import pinocchio as pin
 from space_id_common.measurements import FIELDS, Measurement, Reading
 from space_id_common.schedule import SensorSchedule
 from space_id_common.timebase import to_seconds
+from space_id_control.pose_twist import PoseTwistFilter
 
 NEEDED = ('joint_states', 'base_odom')  # the law needs these; the target and the wrench not
 
@@ -32,10 +35,13 @@ def _screw(position: np.ndarray, orientation: np.ndarray, twist: np.ndarray,
 
 
 class ControllerInputs:
-    """The latest reading of each sensor; `measurement` gives the controller's input."""
+    """The latest reading of each sensor; `measurement` gives the controller's input. The
+    target's motion comes from target_odom where it comes, else from the target_pose
+    readings through `poses` (a twist fitted to them)."""
 
-    def __init__(self) -> None:
+    def __init__(self, poses: PoseTwistFilter | None = None) -> None:
         self.latest: dict[str, Reading] = {}
+        self.poses = poses or PoseTwistFilter()
 
     def refusal(self, reading: Reading) -> str | None:
         """Why `reading` would be refused (not after the last of its sensor), or None."""
@@ -50,7 +56,25 @@ class ControllerInputs:
         reason = self.refusal(reading)
         if reason is None:
             self.latest[reading.sensor] = reading
+            if reading.sensor == 'target_pose':
+                self.poses.add(reading.stamp_ns, reading.target_position,
+                               reading.target_orientation)
         return reason
+
+    def _target(self) -> tuple | None:
+        """(stamp ns, position, orientation, twist, pose sigma, twist sigma) of the target:
+        the latest odometry's, else (pose only) the pose and twist fitted to the latest
+        poses at the latest one's stamp, with no twist sigma; None before there is one."""
+        odometry = self.latest.get('target_odom')
+        if odometry is not None:
+            return (odometry.stamp_ns, odometry.target_position, odometry.target_orientation,
+                    odometry.target_twist, odometry.target_pose_sigma,
+                    odometry.target_twist_sigma)
+        pose, fit = self.latest.get('target_pose'), self.poses
+        if pose is None or fit.twist is None:
+            return None
+        return (pose.stamp_ns, fit.position, fit.orientation, fit.twist,
+                pose.target_pose_sigma, None)
 
     def measurement(self, step: int, stamp_ns: int) -> Measurement | None:
         """Every sensor's latest, predicted to `stamp_ns`; None before the robot's own
@@ -68,18 +92,16 @@ class ControllerInputs:
         if age > 0:
             base_position, base_orientation = _screw(base_position, base_orientation,
                                                      base.base_twist, age)
-        target = self.latest.get('target_odom')
         fields = dict.fromkeys(FIELDS['target_odom'])
+        target = self._target()
         if target is not None:
-            position_t, orientation_t = target.target_position, target.target_orientation
-            age = to_seconds(stamp_ns - target.stamp_ns)
+            measured_ns, position_t, orientation_t, twist, pose_sigma, twist_sigma = target
+            age = to_seconds(stamp_ns - measured_ns)
             if age > 0:
-                position_t, orientation_t = _screw(position_t, orientation_t,
-                                                   target.target_twist, age)
+                position_t, orientation_t = _screw(position_t, orientation_t, twist, age)
             fields.update(target_position=position_t, target_orientation=orientation_t,
-                          target_twist=target.target_twist,
-                          target_pose_sigma=target.target_pose_sigma,
-                          target_twist_sigma=target.target_twist_sigma)
+                          target_twist=twist, target_pose_sigma=pose_sigma,
+                          target_twist_sigma=twist_sigma)
         wrench = self.latest.get('base_wrench')
         return Measurement(
             step=step, stamp=to_seconds(stamp_ns), joint_position=position,

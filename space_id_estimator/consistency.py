@@ -21,6 +21,21 @@ def theta_from_log_cholesky(phi: np.ndarray) -> np.ndarray:
     return pin.LogCholeskyParameters(phi).toDynamicParameters()
 
 
+def log_cholesky_of(theta: np.ndarray) -> np.ndarray:
+    """pinocchio's log-Cholesky parameters [alpha, d1, d2, d3, s12, s23, s13, t1, t2, t3] of
+    a physical theta (the inverse of theta_from_log_cholesky): the pseudo-inertia J = U U^T,
+    U = e^alpha [[e^d1, s12, s13, t1], [0, e^d2, s23, t2], [0, 0, e^d3, t3], [0, 0, 0, 1]]
+    upper triangular; LinAlgError if theta is no rigid body."""
+    matrix = pin.PseudoInertia.FromDynamicParameters(np.asarray(theta, float)).toMatrix()
+    flip = np.eye(4)[::-1]
+    lower = np.linalg.cholesky(flip @ (0.5 * (matrix + matrix.T)) @ flip)
+    upper = flip @ lower @ flip  # J = upper upper^T
+    scale = upper[3, 3]
+    u = upper / scale
+    return np.array([np.log(scale), np.log(u[0, 0]), np.log(u[1, 1]), np.log(u[2, 2]),
+                     u[0, 1], u[1, 2], u[0, 2], u[0, 3], u[1, 3], u[2, 3]])
+
+
 def is_physical(theta: np.ndarray, tol: float = 0.0) -> bool:
     """Pseudo-inertia positive definite (m > 0, triangle inequalities, CoM consistent)."""
     matrix = pin.PseudoInertia.FromDynamicParameters(np.asarray(theta, float)).toMatrix()

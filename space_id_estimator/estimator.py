@@ -41,6 +41,7 @@ from space_id_common.parameters import (
     principal_moments_std,
 )
 from space_id_common.robot import RobotModel
+from space_id_common.scenario import NAVIGATION_SENSORS
 from space_id_estimator.consistency import MAX_EVALUATIONS, is_physical, project
 from space_id_estimator.information import (
     N_THETA,
@@ -59,7 +60,11 @@ from space_id_estimator.information import (
 from space_id_estimator.rows import SOURCES, RowBatch, RowBuilder, carry_left_out
 
 ROW_SELECTIONS = ('all', 'contact_only')
-SNAPSHOT_VERSION = 5
+# the estimator's models of the navigation (scenario.NAVIGATION_SENSORS: an odometry with a
+# twist, or poses only): the momentum rows (E2, a twist needed) or the motion model
+# (E11-E13, motion.py)
+MODELS = ('momentum', 'motion')
+SNAPSHOT_VERSION = 6
 MIN_BLOCKS = 3  # closed blocks before a first estimate
 ROUGH_EVALUATIONS = 40  # of a projection for the weights (a published one: MAX_EVALUATIONS)
 # the largest share of the information about theta the bias correction may take in any
@@ -102,9 +107,22 @@ class EstimatorConfig:
     # first estimates move fast, later ones hardly: every block is re-weighted at least
     # once while in the window)
     relinearise: float = 1.0
+    navigation: str = 'target_odom'  # NAVIGATION_SENSORS
+    model: str = 'momentum'  # MODELS; poses only take the motion model
+    knot_step: float = 0.02  # s between the motion model's knots (docs/estimator.md)
 
     def check(self) -> None:
         """ValueError naming the first bad field."""
+        if self.navigation not in NAVIGATION_SENSORS:
+            raise ValueError(f'navigation: must be one of {", ".join(NAVIGATION_SENSORS)} '
+                             f'(got {self.navigation!r})')
+        if self.model not in MODELS:
+            raise ValueError(f'model: must be one of {", ".join(MODELS)} (got {self.model!r})')
+        if self.navigation == 'target_pose' and self.model != 'motion':
+            raise ValueError('model: navigation target_pose (poses only, no twist) takes the '
+                             f'motion model (got {self.model!r})')
+        if not self.knot_step > 0:
+            raise ValueError(f'knot_step: must be > 0 s (got {self.knot_step!r})')
         if self.rows not in ROW_SELECTIONS:
             raise ValueError(f'rows: must be one of {ROW_SELECTIONS} (got {self.rows!r})')
         bad = [s for s in self.sources if s not in SOURCES]
@@ -160,6 +178,28 @@ def preset_config(noise: str, sources: tuple[str, ...] = ('base_wrench',),
     config = EstimatorConfig(**{**values, **overrides})
     config.check()
     return config
+
+
+def navigation_noise(reading: Reading, config: 'EstimatorConfig',
+                     counts: Counter) -> Reading:
+    """The navigation sample with the noise it is weighed by: its own sigma where it has one
+    (a message's filled covariance, the sim's), else (None: a message whose covariance was
+    empty) the configured `navigation_sigma`; counted in `counts` (pose_message,
+    pose_stated, twist_message, twist_stated: samples of each; a pose-only sample has no
+    twist part)."""
+    v = reading.values
+    stated = np.asarray(config.navigation_sigma, float)
+    filled = {}
+    parts = (('pose', 'target_pose_sigma', stated[:6]),
+             ('twist', 'target_twist_sigma', stated[6:]))
+    for part, key, fallback in parts:
+        if part == 'twist' and v.get('target_twist') is None:
+            continue
+        empty = v.get(key) is None
+        counts[f'{part}_{"stated" if empty else "message"}'] += 1
+        if empty:
+            filled[key] = fallback
+    return Reading(reading.sensor, reading.stamp_ns, {**v, **filled}) if filled else reading
 
 
 @dataclass(frozen=True)
@@ -319,7 +359,65 @@ class RowSetup:
                           self.effort_sigma, self.config.max_gap)
 
 
-class MomentumEstimator:
+class Snapshots:
+    """Saving and resuming an estimator (its `robot`, `setup` and `builder` rebuilt on
+    load): the state file of the node, the tests' equality of states."""
+
+    model = 'momentum'
+
+    # ------------------------------------------------------------------ snapshots
+    def __getstate__(self) -> dict:
+        """Everything learnt so far, without the robot model (rebuilt on load)."""
+        state = dict(self.__dict__)
+        state.pop('robot')
+        state.pop('setup')  # the configuration's (rebuilt with the robot on load)
+        state.pop('_cache')  # derived
+        state['builder'] = None
+        builder = self.builder
+        state['_builder_state'] = {k: v for k, v in vars(builder).items()
+                                   if k not in ('robot', 'model', 'data')}
+        return state
+
+    def snapshot(self) -> bytes:
+        """Everything learnt so far, serialised: what `save` writes. Equal snapshots mean
+        an identical state (the tests compare them)."""
+        return pickle.dumps({'version': SNAPSHOT_VERSION, 'model': self.model,
+                             'estimator': self.__getstate__()})
+
+    def state_size(self) -> tuple[int, int]:
+        """Bytes of the arrays and entries of the containers the estimator holds (constant
+        memory: neither grows once the window is full)."""
+        return _state_size(self.__getstate__())
+
+    def save(self, path: str | Path) -> None:
+        """Write a snapshot (atomically: a crash while saving keeps the previous one)."""
+        path = Path(path)
+        tmp = path.with_suffix(path.suffix + '.tmp')
+        tmp.write_bytes(self.snapshot())
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path, robot: RobotModel):
+        """An estimator that continues from a snapshot written by `save`."""
+        with Path(path).open('rb') as f:
+            snapshot = pickle.load(f)  # noqa: S301 - our own file
+        if snapshot.get('version') != SNAPSHOT_VERSION or \
+                snapshot.get('model', 'momentum') != cls.model:
+            raise ValueError(f'{path}: snapshot version {snapshot.get("version")!r} of the '
+                             f'{snapshot.get("model", "momentum")} model, expected '
+                             f'{SNAPSHOT_VERSION} of the {cls.model} model')
+        state = snapshot['estimator']
+        estimator = cls(robot, state['config'])
+        builder_state = state.pop('_builder_state')
+        state['_cache'] = None
+        builder = estimator.builder
+        state['builder'] = builder
+        estimator.__dict__.update(state)
+        builder.__dict__.update(builder_state)
+        return estimator
+
+
+class MomentumEstimator(Snapshots):
     """Accumulates momentum-balance rows from measurements; solves on demand."""
 
     def __init__(self, robot: RobotModel, config: EstimatorConfig | None = None) -> None:
@@ -370,54 +468,6 @@ class MomentumEstimator:
         """Navigation samples waiting for their block (less than a block's worth)."""
         return len(self.builder.pending())
 
-    # ------------------------------------------------------------------ snapshots
-    def __getstate__(self) -> dict:
-        """Everything learnt so far, without the robot model (rebuilt on load)."""
-        state = dict(self.__dict__)
-        state.pop('robot')
-        state.pop('setup')  # the configuration's (rebuilt with the robot on load)
-        state.pop('_cache')  # derived
-        state['builder'] = None
-        builder = self.builder
-        state['_builder_state'] = {k: v for k, v in vars(builder).items()
-                                   if k not in ('robot', 'model', 'data')}
-        return state
-
-    def snapshot(self) -> bytes:
-        """Everything learnt so far, serialised: what `save` writes. Equal snapshots mean
-        an identical state (the tests compare them)."""
-        return pickle.dumps({'version': SNAPSHOT_VERSION, 'estimator': self.__getstate__()})
-
-    def state_size(self) -> tuple[int, int]:
-        """Bytes of the arrays and entries of the containers the estimator holds (constant
-        memory: neither grows once the window is full)."""
-        return _state_size(self.__getstate__())
-
-    def save(self, path: str | Path) -> None:
-        """Write a snapshot (atomically: a crash while saving keeps the previous one)."""
-        path = Path(path)
-        tmp = path.with_suffix(path.suffix + '.tmp')
-        tmp.write_bytes(self.snapshot())
-        tmp.replace(path)
-
-    @classmethod
-    def load(cls, path: str | Path, robot: RobotModel) -> 'MomentumEstimator':
-        """An estimator that continues from a snapshot written by `save`."""
-        with Path(path).open('rb') as f:
-            snapshot = pickle.load(f)  # noqa: S301 - our own file
-        if snapshot.get('version') != SNAPSHOT_VERSION:
-            raise ValueError(f'{path}: snapshot version {snapshot.get("version")!r}, '
-                             f'expected {SNAPSHOT_VERSION}')
-        state = snapshot['estimator']
-        estimator = cls(robot, state['config'])
-        builder_state = state.pop('_builder_state')
-        state['_cache'] = None
-        builder = estimator.builder
-        state['builder'] = builder
-        estimator.__dict__.update(state)
-        builder.__dict__.update(builder_state)
-        return estimator
-
     # ------------------------------------------------------------------ ingest
     def ingest(self, m: Measurement, in_contact: bool = True) -> None:
         """Add one sample of every sensor at one stamp (readings_of); ValueError if it does
@@ -433,29 +483,16 @@ class MomentumEstimator:
         contact_only, the rows of navigation samples out of contact are left out (their
         impulses still count: the balance needs every input). ValueError if it is not
         after the last of its sensor (nothing is changed then)."""
-        if reading.sensor == 'target_odom':
-            reading = self._navigation_noise(reading)
+        navigation = reading.sensor == self.config.navigation
+        if navigation:
+            reading = navigation_noise(reading, self.config, self.noise_from)
+        elif reading.sensor in NAVIGATION_SENSORS:
+            return  # the other navigation: not the one configured
         self.builder.add_reading(reading, in_contact)
-        if reading.sensor == 'target_odom':
+        if navigation:
             self.samples += 1
         self.stamp = max(self.stamp, reading.stamp)
         self._process()
-
-    def _navigation_noise(self, reading: Reading) -> Reading:
-        """The navigation sample with the noise it is weighed by: its own sigma where it
-        has one (a message's filled covariance, the sim's), else (None: a message whose
-        covariance was empty) the configured `navigation_sigma`; counted in `noise_from`
-        (pose_message, pose_stated, twist_message, twist_stated: samples of each)."""
-        v = reading.values
-        stated = np.asarray(self.config.navigation_sigma, float)
-        filled = {}
-        for part, key, fallback in (('pose', 'target_pose_sigma', stated[:6]),
-                                    ('twist', 'target_twist_sigma', stated[6:])):
-            empty = v.get(key) is None
-            self.noise_from[f'{part}_{"stated" if empty else "message"}'] += 1
-            if empty:
-                filled[key] = fallback
-        return Reading(reading.sensor, reading.stamp_ns, {**v, **filled}) if filled else reading
 
     def _process(self) -> None:
         """Make the rows of every block's worth of navigation samples the streams cover."""

@@ -33,8 +33,10 @@ from space_id_common.noise import PRESETS
 from space_id_common.parameters import INERTIA_FIELD_INDEX, INERTIA_FIELDS
 from space_id_common.paths import check_writable
 from space_id_common.robot import robot_from_urdf
+from space_id_common.scenario import NAVIGATION_SENSORS
 from space_id_common.status import IdentificationReport
-from space_id_estimator.estimator import Estimate, MomentumEstimator
+from space_id_estimator.estimator import MODELS, Estimate, MomentumEstimator
+from space_id_estimator.motion import MotionEstimator
 from space_id_estimator.session import (
     DEFAULTS,
     EstimateReport,
@@ -81,6 +83,16 @@ PARAMS = (
     Param('state_sigma', DEFAULTS['state_sigma'], "per-sample noise of the robot's own "
           'state: base position (3, m), base linear (3, m/s) and angular (3, rad/s) velocity, '
           "then one joint rate (rad/s) per joint; [-1]: the noise preset's"),
+    Param('navigation', DEFAULTS['navigation'], "the target's relative navigation: "
+          'target_odom (nav_msgs/Odometry on target/odom, pose and twist) or target_pose '
+          '(geometry_msgs/PoseWithCovarianceStamped on target/pose, pose only)',
+          choices=NAVIGATION_SENSORS),
+    Param('model', DEFAULTS['model'], 'momentum (rows of the measured twist), motion (the '
+          "target's motion fitted to the poses jointly with the inertia; the twist, if any, "
+          'one more measurement), or auto: motion for target_pose, momentum otherwise',
+          choices=('auto', *MODELS)),
+    Param('window', DEFAULTS['window'], 's of the latest samples re-weighted (momentum) or '
+          'refitted before they are marginalised (motion)', low=1e-3),
     Param('control_dt', 0.005, 'nominal joint_states period, s (the input-overload check)',
           low=1e-6),
     Param('block', DEFAULTS['block'], 's of rows averaged into one block (held at one '
@@ -213,7 +225,8 @@ class EstimatorNode(ManagedNode):
         config = config_from(params, len(self.robot.joint_names))
         estimator = None
         if self.state_file is not None and self.state_file.is_file():
-            estimator = MomentumEstimator.load(self.state_file, self.robot)
+            kind = MotionEstimator if config.model == 'motion' else MomentumEstimator
+            estimator = kind.load(self.state_file, self.robot)
             if estimator.config != config:
                 raise ValueError(f'{self.state_file}: the snapshot was made with '
                                  f'{estimator.config}, not {config}')

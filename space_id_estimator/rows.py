@@ -47,6 +47,7 @@ ROUGHNESS_GAIN = 0.02  # per sample, of the running mean square of a held input'
 MIN_SINGULAR = 1e-3
 EFFORT_JOINTS = 6  # joint-effort rows invert the contact Jacobian: a 6-joint arm
 _POSITION, _TWIST = slice(0, 3), slice(7, 13)  # of a base sample [p, quat, twist]
+_NO_TWIST = np.zeros(6)  # the twist and its sigma of a pose-only navigation sample
 
 
 @dataclass
@@ -65,6 +66,13 @@ class RowBatch:
     # (n, S, 6, 15): d L_a / d(base position, base twist, joint rates): how the noise of
     # the robot's own measurements enters each source's rows
     state_map: np.ndarray
+    # the navigation of each row: [position, quaternion] (n, 7), body twist (n, 6);
+    # `measured`: a navigation sample (False: a knot of the motion model, rows(knot_step));
+    # `has_twist`: its twist was measured (False: pose-only navigation, twist zero)
+    pose: np.ndarray
+    twist: np.ndarray
+    measured: np.ndarray
+    has_twist: np.ndarray
 
     def __len__(self) -> int:
         return len(self.stamp)
@@ -428,11 +436,14 @@ class RowBuilder:
                                    v['base_twist'])
         elif reading.sensor == 'base_wrench':
             name, value = 'wrench', v['base_wrench']
-        else:
+        else:  # target_odom, or target_pose (no twist: zeros, flagged)
+            twist = v.get('target_twist')
+            has_twist = twist is not None
             name, value = 'navigation', (v['target_position'], v['target_orientation'],
-                                         v['target_twist'], v['target_pose_sigma'],
-                                         v['target_twist_sigma'],
-                                         (1.0 if in_contact else 0.0,))
+                                         twist if has_twist else _NO_TWIST,
+                                         v['target_pose_sigma'],
+                                         v['target_twist_sigma'] if has_twist else _NO_TWIST,
+                                         (1.0 if in_contact else 0.0, float(has_twist)))
         stream = self.streams[name]
         last = stream.last
         stream.push(reading.stamp, value)
@@ -492,9 +503,12 @@ class RowBuilder:
                    coriolis=np.einsum('nja,nj->na', coriolis, v))  # (C^T v) arm rows
         return out
 
-    def rows(self, until: float) -> RowBatch | None:
+    def rows(self, until: float, knot_step: float | None = None) -> RowBatch | None:
         """The rows of every navigation sample up to `until` (every stream must cover it:
-        `ready`), integrating what the streams hold up to there."""
+        `ready`), integrating what the streams hold up to there; with `knot_step`, also
+        rows (impulses and rests, no regressor: `measured` False) at the multiples of it
+        since the last row, the knots the motion model integrates the target's momentum
+        over (docs/estimator.md, E11)."""
         nav = self.streams['navigation']
         count = sum(1 for t in nav.times if t <= until + 1e-12)
         if not count or self.c0 is None:
@@ -513,6 +527,20 @@ class RowBuilder:
                 if not len(stamps):
                     return None
         end = stamps[-1]
+        measured = np.ones(len(stamps), bool)
+        if knot_step is not None:
+            start = stamps[0] if self.row_stamp is None else self.row_stamp
+            grid = np.arange(np.floor(start / knot_step) + 1, np.floor(end / knot_step) + 1)
+            grid = grid * knot_step
+            grid = grid[(grid > start + 1e-9) & (grid < end - 1e-9)]
+            grid = grid[np.min(np.abs(grid[:, None] - stamps[None]), axis=1) > 1e-9] \
+                if len(grid) else grid
+            every = np.concatenate([stamps, grid])
+            order = np.argsort(every, kind='stable')
+            measured = np.concatenate([measured, np.zeros(len(grid), bool)])[order]
+            filler = np.repeat(navigation[-1:], len(grid), axis=0)
+            navigation = np.concatenate([navigation, filler])[order]
+            stamps = every[order]
         joints = self.streams['joints'].take_through(end)
         wrench = self.streams['wrench'].take_through(end) if 'wrench' in self._needs() \
             else None
@@ -521,7 +549,7 @@ class RowBuilder:
         if self._base_tail is not None:  # the last base sample before: for interpolation
             base = (np.concatenate([[self._base_tail[0]], base[0]]),
                     np.vstack([self._base_tail[1], base[1]]))
-        self._base_tail = (base[0][-1], base[1][-1])
+        self._base_tail = (float(base[0][-1]), base[1][-1].copy())
         q, v = self._robot_states(joints, base)
         dyn = self.dynamics(q, v)
         # the robot's momentum about c0 at the joint samples, and how its noise enters
@@ -557,13 +585,19 @@ class RowBuilder:
             source.walk_at_row = walk[-1]
             broken.append(source.broken_between(self.row_stamp, stamps))
         self.row_stamp = end
-        duals = dual_actions(navigation[:, :3] - self.c0, navigation[:, 3:7])
         twists = navigation[:, 7:13]
-        return RowBatch(stamps, momentum_regressors(duals, twists),
-                        noise_bases(duals, twists),
+        has_twist = navigation[:, 26].astype(bool) & measured
+        regressor, basis = np.zeros((len(stamps), 6, 10)), np.zeros((len(stamps), 12, 6, 10))
+        if has_twist.any():  # (the momentum rows need a measured twist)
+            duals = dual_actions(navigation[has_twist, :3] - self.c0,
+                                 navigation[has_twist, 3:7])
+            regressor[has_twist] = momentum_regressors(duals, twists[has_twist])
+            basis[has_twist] = noise_bases(duals, twists[has_twist])
+        return RowBatch(stamps, regressor, basis,
                         navigation[:, 13:25], np.stack(impulses, 1), np.stack(rests, 1),
                         np.stack(walks, 1), np.stack(broken, 1),
-                        navigation[:, 25].astype(bool), np.stack(maps, 1))
+                        navigation[:, 25].astype(bool), np.stack(maps, 1),
+                        navigation[:, :7], twists, measured, has_twist)
 
     @staticmethod
     def _joined(history: tuple | None, new: tuple) -> tuple:

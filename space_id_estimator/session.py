@@ -30,8 +30,6 @@ from space_id_estimator.estimator import (
     preset_config,
 )
 
-NAVIGATION = 'target_odom'  # the sensor whose readings make rows (and estimates)
-
 
 @dataclass(frozen=True)
 class EstimateReport:
@@ -60,7 +58,10 @@ class EstimationSession:
         # wrench and joint-effort rows alone)
         # (a stand-in without a configuration, a recorder of the streams, takes them all)
         config = getattr(estimator, 'config', None)
-        self.sensors = sensors_for(config.sources) if config is not None else SENSORS
+        # the sensor whose readings make rows (and estimates)
+        self.navigation = getattr(config, 'navigation', 'target_odom')
+        self.sensors = sensors_for(config.sources, self.navigation) if config is not None \
+            else SENSORS
         self.merger = ReadingMerger(self.sensors)
         self.rejected: Counter = Counter()  # stale, duplicate, out_of_order readings
         self.numerical_failures = 0
@@ -109,7 +110,7 @@ class EstimationSession:
         self.last_stamp_ns = ns
         if self.next_ns is None:
             self.next_ns = ns + self.period_ns
-        if reading.sensor != NAVIGATION:
+        if reading.sensor != self.navigation:
             return None
         self.last_navigation = reading
         if ns < self.next_ns:
@@ -117,12 +118,15 @@ class EstimationSession:
         self.next_ns += self.period_ns
         return self.report(ns, self.next_ns)
 
-    def report(self, ns: int, next_ns: int | None = None) -> EstimateReport:
-        """Solve now and report at stamp `ns`; a numerical failure of one solve is counted,
+    def report(self, ns: int, next_ns: int | None = None,
+               final: bool = False) -> EstimateReport:
+        """Solve now and report at stamp `ns` (`final`: the end of a stream, an estimator's
+        fit to convergence where it has one); a numerical failure of one solve is counted,
         never fatal (the rows are kept), and reported as not identified."""
         failure = ''
+        solve = getattr(self.estimator, 'final_fit', None) if final else None
         try:
-            estimate = self.estimator.solve()
+            estimate = (solve or self.estimator.solve)()
         except (ArithmeticError, ValueError) as exc:  # LinAlgError is a ValueError
             self.numerical_failures += 1
             estimate, failure = None, str(exc)
@@ -142,7 +146,7 @@ class EstimationSession:
         came since the last report (it stands) or nothing came at all."""
         if self.last_stamp_ns is None or self.last_stamp_ns == self.reported_ns:
             return None
-        return self.report(self.last_stamp_ns)
+        return self.report(self.last_stamp_ns, final=True)
 
     def reset(self) -> None:
         """Forget every row and reading: a new session on the same configuration."""
@@ -161,7 +165,8 @@ class EstimationSession:
 # declares them with these; the in-process loop and the offline estimate read the same keys)
 DEFAULTS = {'noise': 'nominal', 'sources': ['base_wrench', 'joint_effort'], 'rows': 'all',
             'block': EstimatorConfig.block, 'publish_period': 1.0, 'accuracy': [0.0],
-            'wrench_sigma': [-1.0], 'effort_sigma': [-1.0], 'state_sigma': [-1.0]}
+            'wrench_sigma': [-1.0], 'effort_sigma': [-1.0], 'state_sigma': [-1.0],
+            'navigation': 'target_odom', 'model': 'auto', 'window': EstimatorConfig.window}
 
 
 def accuracy_from(values) -> AccuracySpec | None:
@@ -185,8 +190,13 @@ def config_from(params: Mapping, joints: int = 6) -> EstimatorConfig:
     stated = {key: tuple(float(v) for v in p[key])
               for key in ('wrench_sigma', 'effort_sigma', 'state_sigma')
               if [float(v) for v in p[key]] != [-1.0]}
+    navigation = p['navigation']
+    model = p['model']
+    if model == 'auto':  # the motion model where the navigation has no twist
+        model = 'motion' if navigation == 'target_pose' else 'momentum'
     return preset_config(p['noise'], tuple(p['sources']), p['rows'], joints,
-                         block=p['block'], **stated)
+                         block=p['block'], navigation=navigation, model=model,
+                         window=float(p['window']), **stated)
 
 
 def stated_joints(params: Mapping) -> int | None:
@@ -200,13 +210,31 @@ def stated_joints(params: Mapping) -> int | None:
     return None
 
 
+def estimator_of(robot, config: EstimatorConfig):
+    """The estimator of a configuration's model: MomentumEstimator or MotionEstimator."""
+    if config.model == 'motion':
+        from space_id_estimator.motion import MotionEstimator
+        return MotionEstimator(robot, config)
+    return MomentumEstimator(robot, config)
+
+
+def bound_of(robot, config: EstimatorConfig, theta):
+    """The Cramér-Rao bound of a configuration's model at theta: InformationBound (the
+    momentum rows') or MotionBound (the motion model's)."""
+    if config.model == 'motion':
+        from space_id_estimator.motion import MotionBound
+        return MotionBound(robot, config, theta)
+    from space_id_estimator.bound import InformationBound
+    return InformationBound(robot, config, theta)
+
+
 def session_from(robot, params: Mapping, estimator=None) -> EstimationSession:
     """The session the node's parameters describe (a fresh MomentumEstimator unless one is
     given, e.g. resumed from a snapshot); ValueError naming a bad value."""
     p = {**DEFAULTS, **params}
     if not p['publish_period'] > 0:
         raise ValueError(f"publish_period: must be > 0 s (got {p['publish_period']!r})")
-    estimator = estimator if estimator is not None else MomentumEstimator(
+    estimator = estimator if estimator is not None else estimator_of(
         robot, config_from(p, len(robot.joint_names)))
     return EstimationSession(estimator, to_ns(p['publish_period']),
                              accuracy_from(p['accuracy']))
@@ -220,6 +248,7 @@ def parameters_for(scenario) -> dict:
     accuracy = scenario.estimator.accuracy
     return {'noise': scenario.noise, 'sources': list(scenario.estimator.sources),
             'rows': scenario.estimator.rows, 'control_dt': scenario.control_dt,
+            'navigation': scenario.navigation,
             'publish_period': DEFAULTS['publish_period'],
             'accuracy': ([accuracy.mass, accuracy.com, accuracy.inertia] if accuracy
                          else [0.0])}

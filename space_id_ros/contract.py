@@ -20,6 +20,8 @@ JOINT_STATES = 'joint_states'
 BASE_ODOM = 'base/odom'
 BASE_WRENCH = 'base/wrench'
 TARGET_ODOM = 'target/odom'
+# pose-only relative navigation (scenario sensors: target_pose): the target's pose alone
+TARGET_POSE = 'target/pose'
 SIM_CONTACT = 'sim/contact'
 TARGET_TRUTH = 'sim/target_truth'
 JOINT_COMMAND = 'arm/joint_command'
@@ -88,13 +90,20 @@ def frame_parameters(frames: Frames) -> dict[str, str]:
     return {'world_frame': frames.world, 'base_frame': frames.base,
             'target_frame': frames.target}
 
-MEASUREMENT_TOPICS = (JOINT_STATES, BASE_ODOM, BASE_WRENCH, TARGET_ODOM)
+# every measurement topic; a run publishes one of the two navigation topics (target/odom,
+# or target/pose for a pose-only navigation: Scenario.navigation)
+MEASUREMENT_TOPICS = (JOINT_STATES, BASE_ODOM, BASE_WRENCH, TARGET_ODOM, TARGET_POSE)
 # the sensor (scenario `sensors`, measurements.FIELDS) each measurement topic carries
 SENSOR_TOPICS = dict(zip(SENSORS, MEASUREMENT_TOPICS, strict=True))
 TOPIC_SENSORS = {topic: sensor for sensor, topic in SENSOR_TOPICS.items()}
-# what each row source of the estimator reads
+# what each row source of the estimator reads (either navigation topic: a run has one)
 SOURCE_TOPICS = {source: tuple(SENSOR_TOPICS[s] for s in sensors)
                  for source, sensors in SOURCE_SENSORS.items()}
+
+
+def topics_of(sensors) -> tuple[str, ...]:
+    """The measurement topics of `sensors` (Scenario.streams, measurements.sensors_for)."""
+    return tuple(SENSOR_TOPICS[s] for s in sensors)
 
 
 @dataclass(frozen=True)
@@ -143,6 +152,7 @@ GRAPH_TOPICS = (
     Topic(BASE_ODOM, 'nav_msgs/msg/Odometry', MEASUREMENT_QOS),
     Topic(BASE_WRENCH, 'geometry_msgs/msg/WrenchStamped', MEASUREMENT_QOS),
     Topic(TARGET_ODOM, 'nav_msgs/msg/Odometry', MEASUREMENT_QOS),
+    Topic(TARGET_POSE, 'geometry_msgs/msg/PoseWithCovarianceStamped', MEASUREMENT_QOS),
     Topic(SIM_CONTACT, 'geometry_msgs/msg/WrenchStamped', MEASUREMENT_QOS),
     Topic(TARGET_TRUTH, 'geometry_msgs/msg/InertiaStamped', LATCHED_QOS),
     Topic(JOINT_COMMAND, 'sensor_msgs/msg/JointState', COMMAND_QOS),
@@ -158,8 +168,9 @@ GRAPH_TOPICS = (
 )
 
 
-# world -> base_link and world -> target, from the same poses as the odometry (absolute,
-# where rviz and tf2 look); recorded to bags always, published live where tf2_msgs imports
+# world -> base_link and world -> target, from the same poses as the odometry (or the
+# target's pose-only navigation; absolute, where rviz and tf2 look); recorded to bags
+# always, published live where tf2_msgs imports
 TF_TOPIC = Topic('/tf', 'tf2_msgs/msg/TFMessage', MEASUREMENT_QOS)
 
 

@@ -98,14 +98,15 @@ def fill_joint_state(msg, ns: int, names, position, velocity, effort) -> None:
 
 
 def tf_message(readings, message_class, frames: contract.Frames = contract.DEFAULT_FRAMES):
-    """/tf of the odometry among `readings`: world -> base and world -> target (`frames`),
-    each stamped and posed as its odometry message (`message_class` is tf2_msgs'
-    TFMessage, where it imports); None when there is none."""
+    """/tf of the poses among `readings` (the odometry, the target's pose-only
+    navigation): world -> base and world -> target (`frames`), each stamped and posed as
+    its message (`message_class` is tf2_msgs' TFMessage, where it imports); None when there
+    is none."""
     from geometry_msgs.msg import TransformStamped
 
     transforms = []
     for reading in readings:
-        if reading.sensor not in ('base_odom', 'target_odom'):
+        if reading.sensor not in ('base_odom', 'target_odom', 'target_pose'):
             continue
         prefix = reading.sensor.split('_')[0]
         t = TransformStamped()
@@ -133,6 +134,18 @@ def fill_odometry(msg, ns: int, child: str, position, orientation, twist,
         msg.twist.covariance = _covariance(twist_sigma)
 
 
+def fill_pose(msg, ns: int, position, orientation, sigma=None,
+              world: str = contract.WORLD_FRAME) -> None:
+    """geometry_msgs/PoseWithCovarianceStamped: the pose in `world`, its covariance the
+    diagonal of `sigma` squared (x, y, z, rotation about x, y, z; None: left as it is)."""
+    set_stamp(msg.header, ns, world)
+    _set_vec(msg.pose.pose.position, position)
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = (float(x) for x in orientation)
+    if sigma is not None:
+        msg.pose.covariance = _covariance(sigma)
+
+
 def fill_wrench(msg, ns: int, frame: str, wrench) -> None:
     set_stamp(msg.header, ns, frame)
     _set_vec(msg.wrench.force, wrench[:3])
@@ -142,7 +155,8 @@ def fill_wrench(msg, ns: int, frame: str, wrench) -> None:
 def reading_message(reading: Reading, joint_names, msg,
                     frames: contract.Frames = contract.DEFAULT_FRAMES) -> None:
     """Fill the message of one sensor's reading (JointState, base Odometry, base
-    WrenchStamped or target Odometry) in `frames`, stamped with the time it measured."""
+    WrenchStamped, target Odometry or target PoseWithCovarianceStamped) in `frames`,
+    stamped with the time it measured."""
     ns, v = reading.stamp_ns, reading.values
     if reading.sensor == 'joint_states':
         fill_joint_state(msg, ns, joint_names, v['joint_position'], v['joint_velocity'],
@@ -152,10 +166,15 @@ def reading_message(reading: Reading, joint_names, msg,
                       v['base_orientation'], v['base_twist'], world=frames.world)
     elif reading.sensor == 'base_wrench':
         fill_wrench(msg, ns, frames.base, v['base_wrench'])
-    else:
+    elif reading.sensor == 'target_odom':
         fill_odometry(msg, ns, frames.target, v['target_position'],
                       v['target_orientation'], v['target_twist'], v['target_pose_sigma'],
                       v['target_twist_sigma'], frames.world)
+    elif reading.sensor == 'target_pose':
+        fill_pose(msg, ns, v['target_position'], v['target_orientation'],
+                  v['target_pose_sigma'], frames.world)
+    else:
+        raise ValueError(f'sensor: {reading.sensor!r} is no measurement sensor')
 
 
 # a reading's numbers by the message field they start at and how many (`Wire.view`; None:
@@ -172,6 +191,9 @@ _SENSOR_FIELDS = {
                     ('twist.twist.linear.x', 'target_twist', 6),
                     ('pose.covariance', 'target_pose_sigma', 36),
                     ('twist.covariance', 'target_twist_sigma', 36)),
+    'target_pose': (('pose.pose.position.x', 'target_position', 3),
+                    ('pose.pose.orientation.x', 'target_orientation', 4),
+                    ('pose.covariance', 'target_pose_sigma', 36)),
 }
 _SIGMAS = ('target_pose_sigma', 'target_twist_sigma')
 
@@ -182,15 +204,17 @@ def _probe(n: int) -> np.ndarray:
 
 
 class SensorWires:
-    """The four measurement messages kept serialised (wire.py): `serialized(reading)` is
-    what `reading_message` fills, as the bytes rclpy would publish for it."""
+    """The measurement messages kept serialised (wire.py): `serialized(reading)` is what
+    `reading_message` fills, as the bytes rclpy would publish for it."""
 
     def __init__(self, joint_names, messages: dict,
                  frames: contract.Frames = contract.DEFAULT_FRAMES) -> None:
-        """`messages`: an empty message of each measurement topic, by topic; `frames`: the
-        frames they are in."""
+        """`messages`: an empty message of each measurement topic published (a run's
+        streams: one navigation topic), by topic; `frames`: the frames they are in."""
         self.wires, self.fields = {}, {}
         for sensor, fields in _SENSOR_FIELDS.items():
+            if contract.SENSOR_TOPICS[sensor] not in messages:
+                continue
             # a prototype with distinct numbers in every field (its layout is checked)
             values = {key: _probe(len(joint_names) if count is None else
                                   6 if key in _SIGMAS else count) + 10 * i
@@ -214,9 +238,11 @@ class SensorWires:
 
 def measurement_messages(m: Measurement, ns: int, joint_names, msgs: dict,
                          frames: contract.Frames = contract.DEFAULT_FRAMES) -> dict:
-    """Fill the four measurement messages (passed in `msgs` by topic) of a measurement of
-    every sensor stamped `ns`, in `frames`."""
-    for reading in readings_of(m, ns):
+    """Fill the measurement messages (passed in `msgs` by topic: the four of a run, with
+    target/odom or target/pose) of a measurement of every sensor stamped `ns`, in
+    `frames`."""
+    sensors = tuple(contract.TOPIC_SENSORS[topic] for topic in msgs)
+    for reading in readings_of(m, ns, sensors):
         reading_message(reading, joint_names, msgs[contract.SENSOR_TOPICS[reading.sensor]],
                         frames)
     return msgs
@@ -263,18 +289,35 @@ def _odometry(name: str, msg, child: str, world: str = contract.WORLD_FRAME) -> 
     return values[:3], _unit(f'{name} orientation', values[3:7]), values[7:]
 
 
+def _pose(name: str, msg, world: str = contract.WORLD_FRAME) -> tuple:
+    """(position, unit quaternion) of a PoseWithCovarianceStamped in `world`, checked."""
+    _frame(f'{name} header', msg.header.frame_id, world)
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    values = np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w])
+    if not np.isfinite(values).all():
+        for part, index in (('position', slice(0, 3)), ('orientation', slice(3, 7))):
+            _finite(f'{name} {part}', values[index])
+    return values[:3], _unit(f'{name} orientation', values[3:7])
+
+
 def _sigma(name: str, covariance) -> np.ndarray | None:
     """The per-component sigma of a row-major 6 x 6 covariance, checked: symmetric, no
-    negative variance; None when it is not filled (all zero, the ROS convention for
-    unknown: the estimator's stated figures apply)."""
+    negative variance, positive semi-definite; None when it is not filled (all zero, the
+    ROS convention for unknown: the estimator's stated figures apply)."""
     matrix = _array(name, covariance, 36).reshape(6, 6)
     if not matrix.any():
         return None
     diagonal = np.diag(matrix)
     if (diagonal < 0).any():
         raise MessageError('covariance', f'{name} has a negative variance')
-    if np.abs(matrix - matrix.T).max() > 1e-9 * np.abs(matrix).max():
+    scale = np.abs(matrix).max()
+    if np.abs(matrix - matrix.T).max() > 1e-9 * scale:
         raise MessageError('covariance', f'{name} is not symmetric')
+    # a diagonal one (the sim's, most stacks') is positive semi-definite already; else
+    # its smallest eigenvalue says (no variance of a combination below zero)
+    if np.count_nonzero(matrix) > np.count_nonzero(diagonal) and \
+            np.linalg.eigvalsh(matrix)[0] < -1e-9 * scale:
+        raise MessageError('covariance', f'{name} is not positive semi-definite')
     return np.sqrt(diagonal)
 
 
@@ -305,6 +348,10 @@ def reading_from_message(topic: str, msg, joint_names, require_effort: bool = Tr
                                               msg.pose.covariance),
                   'target_twist_sigma': _sigma('target/odom twist covariance',
                                                msg.twist.covariance)}
+    elif topic == contract.TARGET_POSE:
+        position, orientation = _pose('target/pose', msg, frames.world)
+        values = {'target_position': position, 'target_orientation': orientation,
+                  'target_pose_sigma': _sigma('target/pose covariance', msg.pose.covariance)}
     else:
         raise ValueError(f'topic: {topic!r} is no measurement topic')
     return Reading(contract.TOPIC_SENSORS[topic], ns, values)

@@ -1,15 +1,16 @@
 """The measurement topics of a node, assembled into Measurements (controller, estimator).
 
-Subscribes to the four measurement topics with keep-all reliable QoS (overridable with
-the standard `qos_overrides.` parameters) and feeds the assembler (assembly.py), which
-checks every message and hands its reading to a callback; it also tracks the input rate
-and how busy the node is.
+Subscribes to the measurement topics (the four a node's work reads; the controller to both
+navigation topics, target/odom and target/pose, whichever the stack publishes) with
+keep-all reliable QoS (overridable with the standard `qos_overrides.` parameters) and feeds
+the assembler (assembly.py), which checks every message and hands its reading to a
+callback; it also tracks the input rate and how busy the node is.
 """
 
 import time
 from collections.abc import Callable
 
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
@@ -21,12 +22,13 @@ from space_id_ros.assembly import InputRate, ReadingAssembler
 from space_id_ros.qos import profile
 
 TYPES = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odometry,
-         contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry}
+         contract.BASE_WRENCH: WrenchStamped, contract.TARGET_ODOM: Odometry,
+         contract.TARGET_POSE: PoseWithCovarianceStamped}
 
 
 class MeasurementStream(ReadingAssembler):
-    """The assembler fed by subscriptions of `node` to the four measurement topics; the
-    input rate is that of joint_states against `nominal_hz`."""
+    """The assembler fed by subscriptions of `node` to the measurement topics `topics` (by
+    default every one); the input rate is that of joint_states against `nominal_hz`."""
 
     def __init__(self, node: Node, joint_names, nominal_hz: float,
                  on_reading: Callable[[Reading], None],

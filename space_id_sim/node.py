@@ -15,7 +15,6 @@ from collections import Counter
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import InertiaStamped, WrenchStamped
-from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -31,7 +30,6 @@ except ImportError:  # the PyPI stack has no tf2_msgs: the recorder makes /tf fo
 from space_id_common.exit_codes import ExitCode
 from space_id_common.measurements import Command
 from space_id_common.robot import load_robot_model, urdf_path
-from space_id_common.scenario import SENSORS
 from space_id_common.status import ENDINGS, ContactSummary, Ending, SimStatus, StatusError
 from space_id_common.timebase import join, to_ns
 from space_id_ros import contract
@@ -46,6 +44,7 @@ from space_id_ros.conversions import (
 )
 from space_id_ros.diagnostics import ERROR, OK, WARN, diagnostic_array, values_of
 from space_id_ros.markers import sim_markers
+from space_id_ros.measurement_stream import TYPES as MEASUREMENT_TYPES
 from space_id_ros.node_tools import (
     STEADY,
     Param,
@@ -152,9 +151,9 @@ class SimNode(Node):
         self.published = Counter()  # measurement messages by sensor
         self._safe_reported = False
 
-        self._msgs = {contract.JOINT_STATES: JointState(), contract.BASE_ODOM: Odometry(),
-                      contract.BASE_WRENCH: WrenchStamped(),
-                      contract.TARGET_ODOM: Odometry()}
+        # the scenario's streams: its navigation on target/odom, or target/pose (pose only)
+        self._msgs = {topic: MEASUREMENT_TYPES[topic]()
+                      for topic in contract.topics_of(self.scenario.streams)}
         qos = profile(contract.MEASUREMENT_QOS)
         self.pubs = {topic: self.create_publisher(type(msg), topic, qos)
                      for topic, msg in self._msgs.items()}
@@ -376,7 +375,7 @@ class SimNode(Node):
             real_time_factor=sim.time / wall if wall > 0 else 0.0,
             # CLOCK_MONOTONIC of this host, s: to set beside the host's own records
             miss_times=tuple(stepper.miss_times),
-            published={sensor: self.published[sensor] for sensor in SENSORS},
+            published={sensor: self.published[sensor] for sensor in self.scenario.streams},
             contact=ContactSummary(monitor.impacts, monitor.separations,
                                    monitor.separations_after_settle(self._release_time),
                                    float(monitor.min_distance)),

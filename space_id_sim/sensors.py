@@ -45,10 +45,15 @@ class ActuationModel:
 
 
 class SensorModel:
-    """Draws the measurement noise of one preset from a seeded generator in a fixed order."""
+    """Draws the measurement noise of one preset from a seeded generator in a fixed order.
+    With `twist` False the navigation measures the target's pose only (its twist and that
+    sigma None); the twist's noise is still drawn, so every other reading, and the pose's,
+    is the one the same seed gives with odometry."""
 
-    def __init__(self, preset: NoisePreset, seed: int, joints: int = 6) -> None:
+    def __init__(self, preset: NoisePreset, seed: int, joints: int = 6,
+                 twist: bool = True) -> None:
         self.preset = preset
+        self.twist = twist
         self.rng = np.random.Generator(np.random.PCG64(seed))
         p = preset
         self._sigma = np.concatenate([
@@ -63,7 +68,7 @@ class SensorModel:
             slice(n + a, n + b) for a, b in ((0, 3), (3, 6), (6, 12), (12, 18), (18, 21),
                                              (21, 24), (24, 30), (30, 30 + joints))]
         self.target_pose_sigma = p.target_pose_sigma
-        self.target_twist_sigma = p.target_twist_sigma
+        self.target_twist_sigma = p.target_twist_sigma if twist else None
         # which attitudes get noise (a preset without it: the true attitudes, copied)
         self._turned = tuple(bool(self._sigma[self._slices[k]].any()) for k in (3, 7))
 
@@ -101,7 +106,7 @@ class SensorModel:
             target_position=q_target[:3] + target_p,
             target_orientation=(_rotated(q_target[3:7], target_r) if target_turned
                                 else q_target[3:7].copy()),
-            target_twist=v_target + target_v,
+            target_twist=v_target + target_v if self.twist else None,
             target_pose_sigma=self.target_pose_sigma,
             target_twist_sigma=self.target_twist_sigma,
         )

@@ -9,7 +9,6 @@ import numpy as np
 import pinocchio as pin
 
 from space_id_common.measurements import (
-    FIELDS,
     Command,
     Measurement,
     TargetTruth,
@@ -108,9 +107,11 @@ class Simulator:
         q_target, v_target = initial_target_state(scenario, self.robot, q0)
         self.world.set_state(q0, np.zeros(self.robot.model.nv), q_target, v_target)
         joints = len(self.robot.arm_v_index)
-        self.sensors = SensorModel(PRESETS[scenario.noise], scenario.seed, joints)
+        # pose-only navigation (scenario sensors: target_pose) measures no twist
+        twist = scenario.navigation == 'target_odom'
+        self.sensors = SensorModel(PRESETS[scenario.noise], scenario.seed, joints, twist)
         self.actuators = ActuationModel(PRESETS[scenario.noise], scenario.seed)
-        self._truth_sensors = SensorModel(PRESETS['none'], 0, joints)
+        self._truth_sensors = SensorModel(PRESETS['none'], 0, joints, twist)
         self.monitor = ContactMonitor()
         self.step_index = 0
         self.period_ns = to_ns(scenario.control_dt)
@@ -218,7 +219,7 @@ class Simulator:
         args = (stamp_ns // self.period_ns, to_seconds(stamp_ns), q, v, torque, wrench,
                 q_target, v_target, self.robot.arm_q_index, self.robot.arm_v_index)
         m = self.sensors.measure(*args)
-        self._snapshot = m if len(sensors) == len(FIELDS) else None
+        self._snapshot = m if len(sensors) == len(self.schedule.sensors) else None
         truth = [None] * len(sensors)
         if self.keep_truth:
             clean = replace(self._truth_sensors.measure(*args),

@@ -1,5 +1,7 @@
 """Measurement streams of the in-process closed loop, for tests that replay them."""
 
+from types import SimpleNamespace
+
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
@@ -10,7 +12,7 @@ from space_id_bringup.bags.writer import BagWriter, TopicSpec
 from space_id_bringup.closed_loop import LoopResult, run_closed_loop
 from space_id_common.measurements import measurement_of
 from space_id_common.robot import load_robot_model, urdf_path
-from space_id_common.scenario import load_scenario
+from space_id_common.scenario import ROW_SOURCES, load_scenario
 from space_id_common.timebase import to_ns
 from space_id_ros import contract
 from space_id_ros.conversions import measurement_messages
@@ -20,10 +22,12 @@ MEASUREMENT_TYPES = {contract.JOINT_STATES: JointState, contract.BASE_ODOM: Odom
 
 
 class _Recorder:
-    """Takes the estimator's place in the loop and keeps every reading, in merge order."""
+    """Takes the estimator's place in the loop and keeps every reading, in merge order (of
+    the robot's streams and the run's navigation: what both row sources read)."""
 
-    def __init__(self) -> None:
+    def __init__(self, navigation: str = 'target_odom') -> None:
         self.readings = []
+        self.config = SimpleNamespace(sources=ROW_SOURCES, navigation=navigation)
 
     def ingest_reading(self, reading, in_contact) -> None:
         self.readings.append((reading, in_contact))
@@ -34,7 +38,7 @@ class _Recorder:
 
 def record_readings(scenario, robot) -> tuple[list, LoopResult]:
     """((reading, in_contact) in merge order, the loop's result) of one run."""
-    recorder = _Recorder()
+    recorder = _Recorder(scenario.navigation)
     result = run_closed_loop(scenario, robot, estimator=recorder, progress=False)
     return recorder.readings, result
 

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
-from space_id_common.measurements import Measurement, Reading, readings_of
+from space_id_common.measurements import ODOMETRY_STREAMS, Measurement, Reading, readings_of
 from space_id_common.robot import load_robot_model
 from space_id_common.timebase import to_ns
 from space_id_estimator.estimator import EstimatorConfig, MomentumEstimator, preset_config
@@ -176,7 +176,7 @@ def test_a_malformed_measurement_is_refused_and_changes_nothing(kind, data):
 
 
 @settings(max_examples=60, deadline=None)
-@given(back=st.integers(0, 40), topic=st.sampled_from(contract.MEASUREMENT_TOPICS),
+@given(back=st.integers(0, 40), topic=st.sampled_from(contract.topics_of(ODOMETRY_STREAMS)),
        steps=st.integers(45, 120))
 def test_duplicate_and_out_of_order_stamps_are_refused(back, topic, steps):
     estimator = MomentumEstimator(ROBOT)

@@ -22,7 +22,7 @@ import pytest
 import yaml
 from bagtools import bag_qos, mcap_topic_counts, read_messages, topic_counts
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import InertiaStamped, WrenchStamped
+from geometry_msgs.msg import InertiaStamped, PoseWithCovarianceStamped, WrenchStamped
 from mcap.exceptions import EndOfFile
 from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -55,11 +55,12 @@ CLOCK = _spec(contract.CLOCK)
 JOINTS = _spec(contract.JOINT_STATES)
 ODOM = _spec(contract.BASE_ODOM)
 WRENCH = _spec(contract.BASE_WRENCH)
+POSE = _spec(contract.TARGET_POSE)  # a pose-only navigation's
 TRUTH = _spec(contract.TARGET_TRUTH)
 COVARIANCE = _spec(contract.INERTIA_COVARIANCE)
 DESCRIPTION = _spec(contract.ROBOT_DESCRIPTION)
 MARKERS = _spec(contract.ESTIMATE_MARKERS)  # added, never written
-SPECS = (CLOCK, JOINTS, ODOM, WRENCH, TRUTH, COVARIANCE, DESCRIPTION, MARKERS)
+SPECS = (CLOCK, JOINTS, ODOM, WRENCH, POSE, TRUTH, COVARIANCE, DESCRIPTION, MARKERS)
 
 
 def _stamp(ns: int) -> Time:
@@ -91,6 +92,19 @@ def _odometry(k: int, ns: int) -> Odometry:
     msg.twist.twist.linear.x = 0.1
     msg.twist.twist.angular.z = -0.02 * k
     msg.twist.covariance = [float(-i) for i in range(36)]
+    return msg
+
+
+def _pose(k: int, ns: int) -> PoseWithCovarianceStamped:
+    msg = PoseWithCovarianceStamped()
+    msg.header.stamp = _stamp(ns)
+    msg.header.frame_id = 'servicer/world'
+    pose = msg.pose.pose
+    pose.position.x, pose.position.y, pose.position.z = 6.5 - 0.02 * k, 1e-300, -2 / 3
+    q = np.array([0.3, 0.1, -0.7, 0.5]) / np.linalg.norm([0.3, 0.1, -0.7, 0.5])
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = map(
+        float, q)
+    msg.pose.covariance = np.diag(np.repeat([4e-6, 4e-6 * (1 + k)], 3)).ravel()
     return msg
 
 
@@ -136,6 +150,8 @@ def _messages() -> list[tuple[TopicSpec, int, object]]:
         clock = Clock(clock=_stamp(ns))
         out += [(CLOCK, ns, clock), (JOINTS, ns, _joint_state(k, ns)),
                 (ODOM, ns, _odometry(k, ns)), (WRENCH, ns + 1, _wrench(k, ns))]
+        if k % 2 == 0:  # the navigation at its own, slower rate
+            out.append((POSE, ns, _pose(k, ns)))
     out.append((DESCRIPTION, T0 - DT, _description()))
     return out
 
@@ -220,6 +236,9 @@ def test_read_back_exact(recorded):
     assert (got.orientation.x, got.orientation.y, got.orientation.z, got.orientation.w) == \
         (pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w)
     assert (odom.header.frame_id, odom.child_frame_id) == ('world', 'base_link')
+    poses = [m for topic, _, _, m in read if topic == POSE.name]
+    assert len(poses) == 3 and poses[1].header.frame_id == 'servicer/world'
+    assert poses[2].pose.covariance.tolist() == list(_pose(4, 0).pose.covariance)
 
 
 def test_stored_bytes(recorded):

@@ -25,6 +25,7 @@ from space_id_bringup.closed_loop import run_closed_loop
 from space_id_bringup.demo import run_demo
 from space_id_bringup.graph import Graph, private_environment, random_domain
 from space_id_bringup.offline import estimate_bag
+from space_id_common.measurements import ODOMETRY_STREAMS
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario
 from space_id_estimator.estimator import MomentumEstimator
@@ -61,7 +62,7 @@ def test_lockstep_with_both_cores_busy_gives_the_in_process_estimate_bit_for_bit
     run_closed_loop(scenario, robot, estimator=estimator, progress=False)
     np.testing.assert_array_equal(report['estimate']['theta'], estimator.solve().theta)
     assert report['live_offline_relative_difference'] == 0.0
-    assert report['missing'] == {t: 0 for t in contract.MEASUREMENT_TOPICS}
+    assert report['missing'] == {t: 0 for t in contract.topics_of(scenario.streams)}
     assert report['live_samples'] == report['offline_samples'] == scenario.steps
     assert report['timing']['deadline_misses'] == 0
     assert report['sources'] == ['base_wrench', 'joint_effort']
@@ -79,7 +80,7 @@ def test_realtime_with_both_cores_busy_ends_with_its_estimate_and_what_it_missed
     assert 'Traceback' not in result.stderr, result.stderr[-3000:]
     assert result.returncode in (0, 6), result.stderr[-3000:]
     report = json.loads(result.stdout)
-    assert set(report['missing']) == set(contract.MEASUREMENT_TOPICS)
+    assert set(report['missing']) == set(contract.topics_of(ODOMETRY_STREAMS))
     assert all(n >= 0 for n in report['missing'].values())
     assert report['estimate'] is not None and report['estimate']['mass'] > 0
     assert (tmp_path / 'run' / 'results.json').is_file()
@@ -272,4 +273,4 @@ def test_a_bag_recorded_at_the_root_replays_into_any_namespace(tmp_path):
     finally:
         side.close()
     assert answer['samples'] == steps
-    assert answer['received'] == {t: steps for t in contract.MEASUREMENT_TOPICS}
+    assert answer['received'] == {t: steps for t in contract.topics_of(ODOMETRY_STREAMS)}

@@ -52,8 +52,8 @@ def _scenario(paper_cube, sensors='realistic', **changes):
     ({'base_odom': {'rate': 100.0, 'jitter': 0.01}}, 'sensors.base_odom.jitter: '),
     ({'base_odom': 100.0}, 'sensors.base_odom: must be a mapping {rate, latency} (got '
      '100.0)'),
-    ('fast', "sensors: must be one of ideal, realistic or a mapping of sensor to {rate, "
-     "latency} (got 'fast')"),
+    ('fast', "sensors: must be one of ideal, realistic, pose_only or a mapping of sensor "
+     "to {rate, latency} (got 'fast')"),
     ({'joint_states': {'rate': 4000.0}}, 'sensors.joint_states.rate: must divide the '
      'physics rate 1000 Hz (1 / physics_dt) (got 4000.0)'),
 ])

@@ -9,6 +9,7 @@ from space_id_common.timebase import join
 STAMPED_FIRST = frozenset({
     'rosgraph_msgs/msg/Clock', 'sensor_msgs/msg/JointState', 'nav_msgs/msg/Odometry',
     'geometry_msgs/msg/WrenchStamped', 'geometry_msgs/msg/InertiaStamped',
+    'geometry_msgs/msg/PoseWithCovarianceStamped',
     'diagnostic_msgs/msg/DiagnosticArray',
 })
 _HEADER = 4  # CDR encapsulation: representation id (2 bytes), options (2 bytes)

@@ -86,15 +86,13 @@ def run_one(scenario: Scenario) -> dict:
     from space_id_bringup.reports import efficiency
     from space_id_common.measurements import TargetTruth
     from space_id_common.robot import load_robot_model
-    from space_id_estimator.bound import InformationBound
-    from space_id_estimator.estimator import MomentumEstimator
-    from space_id_estimator.session import estimator_config
+    from space_id_estimator.session import bound_of, estimator_config, estimator_of
 
     robot = load_robot_model()
     config = estimator_config(scenario)
     truth = TargetTruth.of(scenario.target)
-    estimator = MomentumEstimator(robot, config)
-    bound = InformationBound(robot, config, truth.theta)
+    estimator = estimator_of(robot, config)
+    bound = bound_of(robot, config, truth.theta)
     result = run_closed_loop(scenario, robot, estimator=estimator, bound=bound,
                              progress=False)
     floor = bound.bounds()

@@ -75,17 +75,15 @@ def _summary(estimate, truth, bound: dict | None) -> dict:
 def run_case(target: str, noise: str, seed: int, duration: float | None,
              rows: str | None = None, source_sets: tuple[str, ...] = tuple(SOURCE_SETS),
              with_bound: bool = True, manoeuvre: ManoeuvreSpec | None = None,
-             sensors: str | None = None) -> dict:
+             sensors: str | None = None, model: str | None = None) -> dict:
     """One closed-loop identification run, estimated with each row-source set; with
     `manoeuvre`, the controller runs that identification manoeuvre; `sensors`, a set of
     sensor streams (scenario.SENSOR_PRESETS) instead of the scenario's."""
     from space_id_bringup.closed_loop import run_closed_loop
     from space_id_common.measurements import TargetTruth
     from space_id_common.robot import load_robot_model
-    from space_id_estimator.bound import InformationBound
-    from space_id_estimator.estimator import MomentumEstimator
     from space_id_estimator.passes import TwoPassEstimator
-    from space_id_estimator.session import estimator_config
+    from space_id_estimator.session import bound_of, estimator_config, estimator_of
 
     scenario = with_overrides(load_scenario(scenario_path(target)), noise=noise, seed=seed,
                               duration=duration, sensors=sensors)
@@ -98,12 +96,14 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
     robot = load_robot_model()
     configs = {name: estimator_config(replace(scenario, estimator=replace(
         scenario.estimator, sources=SOURCE_SETS[name]))) for name in source_sets}
-    members = {name: MomentumEstimator(robot, c) for name, c in configs.items()}
+    if model not in (None, 'auto'):  # (the CLI checked that the navigation takes it)
+        configs = {name: replace(c, model=model) for name, c in configs.items()}
+    members = {name: estimator_of(robot, c) for name, c in configs.items()}
     for name, rows_of in TWO_PASS.items():
-        if rows_of in configs:
+        if rows_of in configs and configs[rows_of].model == 'momentum':
             members[name] = TwoPassEstimator(robot, configs[rows_of])
     estimators = Fanout(members)
-    bounds = (Fanout({name: InformationBound(robot, c, truth.theta)
+    bounds = (Fanout({name: bound_of(robot, c, truth.theta)
                       for name, c in configs.items()}) if with_bound else None)
     case = {'target': target, 'noise': noise, 'seed': seed, 'rows': scenario.estimator.rows,
             'manoeuvre': asdict(manoeuvre) if manoeuvre else None, 'sensors': sensors}
@@ -204,12 +204,16 @@ def _group_statistics(runs: list[dict]) -> dict:
 
 def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = None,
                     jobs: int | None = None, targets: tuple[str, ...] = TARGETS,
-                    noise: str = 'nominal', sensors: str | None = None) -> dict:
+                    noise: str = 'nominal', sensors: str | None = None,
+                    source_sets: tuple[str, ...] = tuple(SOURCE_SETS),
+                    model: str | None = None) -> dict:
     """`seeds` runs per target: how often the truth lies within 3 sigma of each parameter,
     and the RMS error over seeds against the RMS bound, for every row-source set; with
     `sensors`, every run with that set of sensor streams."""
     cases = [(t, noise, s, duration) for t in targets for s in range(1, seeds + 1)]
-    results = _run_all(cases, jobs, 'calibration', {'sensors': sensors})
+    results = _run_all(cases, jobs, 'calibration', {'sensors': sensors,
+                                                      'source_sets': source_sets,
+                                                      'model': model})
     summary = {}
     for target in targets:
         done = [r for r in results if r['target'] == target and r['failed'] is None]
@@ -244,7 +248,7 @@ def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = 
                                      if r['target'] == t and r['failed'] is None])
             for t in targets for name in ('fused',) if name in SOURCE_SETS}, LABELS))
     return {'seeds': seeds, 'noise': noise, 'sensors': sensors or 'scenario',
-            'summary': summary,
+            'model': model or 'auto', 'sets': list(source_sets), 'summary': summary,
             'cases': [_public(r) for r in results], 'plot': plot}
 
 
@@ -414,7 +418,8 @@ def format_targets(report: dict) -> str:
 
 def format_calibration(report: dict) -> str:
     lines = [f"calibration: {report['seeds']} seeds per target, {report['noise']} noise, "
-             f"sensors {report.get('sensors', 'scenario')}"]
+             f"sensors {report.get('sensors', 'scenario')}, model "
+             f"{report.get('model', 'auto')}"]
     for target, s in report['summary'].items():
         lines.append(f"\n{target}: {s['runs']} runs ({s['failed']} stopped), at most "
                      f"{s.get('impacts_max')} impacts, {s.get('separations')} separations "

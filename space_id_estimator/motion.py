@@ -1,0 +1,914 @@
+"""The target's rigid-body motion fitted jointly with its inertia: identification from the
+navigation's poses, with or without a twist (docs/estimator.md, Equations, E11-E13).
+
+The momentum balance gives the target's momentum at the robot's rates up to a constant,
+h(t) = H + c K(t) + L(t) (rows.py, E2); with the inertia parameters it gives the target's
+body twist v = I(theta)^-1 X*(M)^-1 h, whose integral is the target's pose M. The unknowns
+are theta, the logarithms of the sensor scales where they are estimated, and at every
+navigation sample k the target's pose M_k and each source's constant H_a,k, which walks
+between samples with the noise integrated into K_a. The residuals, each whitened by its
+noise:
+
+- (E11) pose: M_k against the measured pose (position in world axes, attitude in the
+  target frame, the navigation's sigma);
+- (E12) motion: the pose at k + 1 against M_k integrated over the knots between the two
+  stamps (midpoint rule on SE(3), rows at `knot_step`) with h of the reference source;
+- walk: H_a,k+1 - H_a,k, each source's walk covariance over the interval;
+- fusion: the two sources' momenta at each sample agree (the robot-state noise of both);
+- twist: a measured body twist against the model's, where the navigation has one.
+
+A sparse Levenberg-Marquardt solves it (scipy's sparse LU on the column-scaled normal
+equations; the motion residuals' derivatives by finite differences, every interval at
+once); the information of theta is the Schur complement of the Gauss-Newton matrix (E13),
+and a theta that is no rigid body is projected onto one in that metric, as the momentum
+rows' is (E9).
+"""
+
+from collections import Counter
+from dataclasses import fields, replace
+
+import numpy as np
+import pinocchio as pin
+from scipy import sparse
+from scipy.sparse.linalg import splu
+
+from space_id_common.measurements import Reading
+from space_id_common.robot import RobotModel
+from space_id_common.scenario import NAVIGATION_SENSORS
+from space_id_estimator.consistency import MAX_EVALUATIONS, is_physical, project
+from space_id_estimator.estimator import (
+    Estimate,
+    EstimatorConfig,
+    RowSetup,
+    Snapshots,
+    error_bounds,
+    is_converged,
+    navigation_noise,
+)
+from space_id_estimator.regressor import dual_actions, momentum_regressors, skews
+from space_id_estimator.rows import RowBatch
+
+N_THETA = 10
+KNOT_STEP = 0.02  # s between the knots the momentum is integrated over (docs/estimator.md)
+POSE_FLOOR = (1e-6, 1e-6)  # m, rad: the least pose sigma assumed (a noise-free stream)
+MOTION_FLOOR = (1e-6, 1e-6)  # m, rad per interval: the integration's own error
+WALK_FLOOR = 1e-6  # N s per sqrt(s): the least walk of each H
+FUSION_FLOOR = 1e-4  # N s, N m s: the least disagreement of the two sources' momenta
+TWIST_FLOOR = (1e-6, 1e-6)
+MAX_ITERATIONS = 40
+FD_STEP = 1e-6  # of the unknowns, in their units: a forward difference
+
+
+_EYE3 = np.eye(3)
+
+
+def _exp3(w: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotation matrices of n rotation vectors."""
+    theta = np.linalg.norm(w, axis=1)
+    k = skews(w)
+    small = theta < 1e-8
+    t = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(t) / t)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(t)) / t**2)
+    return _EYE3 + a[:, None, None] * k + b[:, None, None] * (k @ k)
+
+
+def _log3(r: np.ndarray) -> np.ndarray:
+    """(..., 3) rotation vectors of (..., 3, 3) rotation matrices (angles below pi)."""
+    if r.ndim != 3:
+        return _log3(r.reshape(-1, 3, 3)).reshape(r.shape[:-1])
+    cos = np.clip(0.5 * (np.trace(r, axis1=1, axis2=2) - 1.0), -1.0, 1.0)
+    theta = np.arccos(cos)
+    vee = 0.5 * np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0],
+                          r[:, 1, 0] - r[:, 0, 1]], axis=1)
+    small = theta < 1e-6
+    factor = np.where(small, 1.0 + theta**2 / 6.0, theta / np.sin(np.where(small, 1.0, theta)))
+    return factor[:, None] * vee
+
+
+def _left_jacobian(w: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) V(w): the translation of exp6 of a body twist [v, w] is V(w) v."""
+    theta = np.linalg.norm(w, axis=1)
+    k = skews(w)
+    small = theta < 1e-6
+    t = np.where(small, 1.0, theta)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(t)) / t**2)
+    c = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (t - np.sin(t)) / t**3)
+    return _EYE3 + b[:, None, None] * k + c[:, None, None] * (k @ k)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (n, 3) arrays (np.cross's checks cost more than it)."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
+def _advance(r, p, v, dt):
+    """Poses (r, p) moved by body twists v over dt: M exp6(v dt) (Rodrigues' rotation,
+    its translation V(w) u by cross products)."""
+    w = v[:, 3:] * dt[:, None]
+    u = v[:, :3] * dt[:, None]
+    th2 = np.einsum('na,na->n', w, w)
+    theta = np.sqrt(th2)
+    small = theta < 1e-6
+    t = np.where(small, 1.0, theta)
+    sin, cos = np.sin(t), np.cos(t)
+    a = np.where(small, 1.0 - th2 / 6.0, sin / t)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - cos) / t**2)
+    c = np.where(small, 1.0 / 6.0 - th2 / 120.0, (t - sin) / t**3)
+    k = skews(w)
+    # K^2 = w w^T - |w|^2 I
+    rotation = (1.0 - b * th2)[:, None, None] * _EYE3 + a[:, None, None] * k + \
+        b[:, None, None] * (w[:, :, None] * w[:, None, :])
+    wu = _cross(w, u)
+    step = u + b[:, None] * wu + c[:, None] * _cross(w, wu)
+    return r @ rotation, p + (r @ step[:, :, None])[:, :, 0]
+
+
+def _body_twist(inverse_inertia, r, p, h):
+    """The body twist of poses (r, p about c0) of momenta h (world axes about c0);
+    inverse_inertia (6, 6), or (n, 6, 6) one per pose."""
+    rt = np.swapaxes(r, 1, 2)
+    force = (rt @ h[:, :3, None])[:, :, 0]
+    torque = (rt @ (h[:, 3:] - _cross(p, h[:, :3]))[:, :, None])[:, :, 0]
+    body = np.concatenate([force, torque], axis=1)
+    if inverse_inertia.ndim == 3:
+        return (inverse_inertia @ body[:, :, None])[:, :, 0]
+    return body @ inverse_inertia.T
+
+
+def _bump(x: np.ndarray, index, step: float) -> np.ndarray:
+    """A copy of x with `step` added at `index`."""
+    out = x.copy()
+    out[index] += step
+    return out
+
+
+def _central(function, step: float = FD_STEP) -> np.ndarray:
+    """The derivative of function(e) at e = 0 by a central difference."""
+    return (function(step) - function(-step)) / (2.0 * step)
+
+
+def _scaled_normal(jac: sparse.spmatrix) -> tuple[np.ndarray, sparse.csc_matrix]:
+    """(column scales, the normal equations of the columns scaled to unit norm): the
+    unknowns' units differ by orders of magnitude, and the normal equations would lose the
+    step's precision otherwise. An unknown no residual sees (an interval left free by a
+    gap at both ends) gets a unit diagonal: it stays where it is, the rest is solvable."""
+    norms = np.sqrt(np.asarray(jac.multiply(jac).sum(axis=0)).ravel())
+    unseen = norms == 0.0
+    scale = 1.0 / np.where(unseen, 1.0, norms)
+    scaled = jac @ sparse.diags(scale)
+    normal = (scaled.T @ scaled).tocsc()
+    if unseen.any():
+        normal = (normal + sparse.diags(unseen.astype(float))).tocsc()
+    return scale, normal
+
+
+class Prior:
+    """A Gaussian prior on the first unknowns of a problem (theta, the scales, the first
+    sample's state), as residuals root (x - x0) + offset: what marginalised samples left."""
+
+    def __init__(self, x0: np.ndarray, root: np.ndarray, offset: np.ndarray) -> None:
+        self.x0, self.root, self.offset = x0, root, offset
+
+    @classmethod
+    def of(cls, x0: np.ndarray, information: np.ndarray, eta: np.ndarray) -> 'Prior':
+        """The prior of cost (x - x0)^T info (x - x0) + 2 eta^T (x - x0) (+ a constant)."""
+        values, vectors = np.linalg.eigh(information)
+        values = np.maximum(values, 1e-12 * max(values[-1], 1e-300))
+        root = (vectors * np.sqrt(values)).T  # root^T root = information
+        offset = (vectors.T @ eta) / np.sqrt(values)  # root^-T eta
+        return cls(np.array(x0, float), root, offset)
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        return self.root @ (x - self.x0) + self.offset
+
+
+class MotionProblem:
+    """The residuals of E11-E12 over a run's navigation samples and knots, and their
+    sparse Jacobian; `fit` finds the maximum a posteriori."""
+
+    def __init__(self, rows: RowBatch, c0: np.ndarray, pose_sigma: np.ndarray,
+                 twist_sigma: np.ndarray, state_sigma: np.ndarray,
+                 estimate_scale: bool, prior: Prior | None = None) -> None:
+        self.c0 = np.asarray(c0, float)
+        self.prior = prior
+        self.last_jacobian: tuple | None = None  # (z, its Jacobian) of the last iteration
+        measured = np.flatnonzero(rows.measured)
+        self.n = n = len(measured)
+        self.s = s = rows.impulse.shape[1]
+        self.ns = s if estimate_scale else 0
+        self.head = N_THETA + self.ns
+        self.width = 6 + 6 * s  # per sample: pose perturbation, each H
+        self.size = self.head + n * self.width
+        self.stamp = rows.stamp[measured]
+        pose = rows.pose[measured]
+        self.position = pose[:, :3] - self.c0
+        self.rotation = np.array([pin.Quaternion(q).normalized().matrix()
+                                  for q in pose[:, 3:7]])
+        self.pose_weight = 1.0 / np.maximum(pose_sigma, np.tile(np.repeat(POSE_FLOOR, 3),
+                                                                 (n, 1)))
+        self.impulse = rows.impulse[measured]
+        self.rest = rows.rest[measured]
+        self.has_twist = rows.has_twist[measured]
+        self.twist = rows.twist[measured]
+        self.twist_weight = 1.0 / np.maximum(twist_sigma, np.repeat(TWIST_FLOOR, 3))
+        # the knots of each interval k -> k + 1 (padded with zero steps)
+        counts = np.diff(measured)
+        steps = int(counts.max()) if n > 1 else 0
+        self.steps = steps
+        index = measured[:-1, None] + np.minimum(np.arange(steps + 1)[None], counts[:, None])
+        self.knot_time = rows.stamp[index]  # (n - 1, steps + 1)
+        self.knot_impulse = rows.impulse[index, 0]  # the reference source's
+        self.knot_rest = rows.rest[index, 0]
+        # each H's walk over the interval (summed over its knots) and whether it broke
+        cumulative = np.cumsum(rows.walk, axis=0)
+        walk = cumulative[measured[1:]] - cumulative[measured[:-1]]
+        broken = np.zeros((len(rows), s), bool)
+        broken[:] = rows.broken
+        breaks = np.cumsum(broken, axis=0)
+        self.broken = (breaks[measured[1:]] - breaks[measured[:-1]]) > 0
+        dt = np.diff(self.stamp)
+        floor = (WALK_FLOOR**2) * dt[:, None, None, None] * np.eye(6)
+        self.walk_root = np.linalg.inv(np.linalg.cholesky(walk + floor))  # (n-1, s, 6, 6)
+        self.walk = walk
+        self.dt = dt
+        # the robot-state noise in each source's momentum at the samples (state maps)
+        maps = rows.state_map[measured]
+        variance = np.asarray(state_sigma, float) ** 2
+        self.state_cov = np.einsum('nai,i,nbi->ab', maps[:, 0], variance, maps[:, 0]) / n
+        self.fusion_root = None  # (n, 6, 6)
+        if s == 2:
+            apart = maps[:, 0] - maps[:, 1]
+            cov = np.einsum('nai,i,nbi->nab', apart, variance, apart) + \
+                np.eye(6) * FUSION_FLOOR**2
+            self.fusion_root = np.linalg.inv(np.linalg.cholesky(cov))
+        self.motion_weight = np.tile(1.0 / np.repeat(MOTION_FLOOR, 3), (max(n - 1, 0), 1))
+
+    # ------------------------------------------------------------------ unknowns
+    def split(self, z: np.ndarray):
+        """(theta, scales, pose perturbations (n, 6), H (n, s, 6)) of the unknowns z."""
+        theta, scales = z[:N_THETA], z[N_THETA:self.head]
+        states = z[self.head:].reshape(self.n, self.width)
+        return theta, scales, states[:, :6], states[:, 6:].reshape(self.n, self.s, 6)
+
+    def scales_of(self, scales: np.ndarray) -> np.ndarray:
+        return np.exp(scales) if self.ns else np.ones(self.s)
+
+    def poses(self, xi: np.ndarray, part=slice(None)):
+        """The poses of the perturbations of the samples `part`: position + dp (world),
+        attitude exp(dr) after."""
+        return self.rotation[part] @ _exp3(xi[:, 3:]), self.position[part] + xi[:, :3]
+
+    def set_motion_weights(self, theta: np.ndarray) -> None:
+        """The motion residuals' sigmas at theta: the H walk over an interval and the
+        robot-state noise of the reference source, integrated to a pose error (E12)."""
+        mass = max(float(theta[0]), 1e-9)
+        inertia = pin.Inertia.FromDynamicParameters(theta).inertia
+        least = max(float(np.linalg.eigvalsh(inertia)[0]), 1e-9 * mass)
+        q = self.walk[:, 0]
+        dt = self.dt
+        state_cov = self.state_cov
+        knots = np.maximum(self.steps, 1)
+        linear = (dt**2 / 3.0) * np.trace(q[:, :3, :3], axis1=1, axis2=2) / 3.0 / mass**2
+        angular = (dt**2 / 3.0) * np.trace(q[:, 3:, 3:], axis1=1, axis2=2) / 3.0 / least**2
+        linear += dt**2 / knots * np.trace(state_cov[:3, :3]) / 3.0 / mass**2
+        angular += dt**2 / knots * np.trace(state_cov[3:, 3:]) / 3.0 / least**2
+        sigma = np.stack([np.sqrt(linear + MOTION_FLOOR[0]**2),
+                          np.sqrt(angular + MOTION_FLOOR[1]**2)], axis=1)
+        # where the reference source's chain broke (a gap: its impulse unknown there) the
+        # interval leaves the motion free, as the walk residual leaves H free
+        self.motion_weight = np.where(self.broken[:, :1], 0.0, 1.0 / np.repeat(sigma, 3, axis=1))
+
+    def theta(self, z: np.ndarray) -> np.ndarray:
+        """The inertia parameters of the unknowns z."""
+        return z[:N_THETA].copy()
+
+    def _inverse_inertia(self, theta: np.ndarray) -> np.ndarray:
+        return np.linalg.inv(pin.Inertia.FromDynamicParameters(theta).matrix())
+
+    # ------------------------------------------------------------------ residuals
+    def _propagate(self, inverse, scale0, r, p, h0):
+        """The poses at k + 1 of intervals integrated from (r, p) at k with the reference
+        source's constants h0, P variants at once: inverse (P, 6, 6) spatial inertias,
+        scale0 (P,), r (P, m, 3, 3), p (P, m, 3), h0 (P, m, 6)."""
+        count, m = h0.shape[:2]
+        momentum = (h0[:, :, None] + scale0[:, None, None, None] * self.knot_impulse[None]
+                    + self.knot_rest[None]).reshape(count * m, self.steps + 1, 6)
+        inverse = np.repeat(inverse, m, axis=0)
+        r, p = r.reshape(count * m, 3, 3), p.reshape(count * m, 3)
+        times = np.tile(self.knot_time, (count, 1))
+        for j in range(self.steps):
+            dt = times[:, j + 1] - times[:, j]
+            mid = 0.5 * (momentum[:, j] + momentum[:, j + 1])
+            v1 = _body_twist(inverse, r, p, momentum[:, j])
+            rh, ph = _advance(r, p, v1, 0.5 * dt)
+            v2 = _body_twist(inverse, rh, ph, mid)
+            r, p = _advance(r, p, v2, dt)
+        return r.reshape(count, m, 3, 3), p.reshape(count, m, 3)
+
+    def _mismatch(self, rp, pp, r1, p1):
+        """The whitened motion residuals of propagated poses against the next ones."""
+        error = np.concatenate([pp - p1, _log3(np.swapaxes(r1, -1, -2) @ rp)], axis=-1)
+        return error * self.motion_weight
+
+    def _motion(self, theta, scales, xi, h):
+        r, p = self.poses(xi)
+        rp, pp = self._propagate(self._inverse_inertia(theta)[None],
+                                 self.scales_of(scales)[:1], r[None, :-1], p[None, :-1],
+                                 h[None, :-1, 0])
+        return self._mismatch(rp[0], pp[0], r[1:], p[1:])
+
+    def _motion_jacobian(self, theta, scales, xi, h) -> list:
+        """[(column offset in a sample's state or None, global column, (m, 6) derivative
+        per unit)] of the motion residuals, by central differences in one propagation."""
+        r, p = self.poses(xi)
+        m = self.n - 1
+        inverse = self._inverse_inertia(theta)
+        c0 = self.scales_of(scales)[0]
+        variants = []  # (what, inverse, scale, r, p, h0); the first: no change
+        start, h0 = (r[:-1], p[:-1]), h[:-1, 0]
+        e = FD_STEP
+        variants.append((None, inverse, c0, start, h0))
+        for i in range(N_THETA):
+            variants.append((('global', i), self._inverse_inertia(_bump(theta, i, e)), c0,
+                             start, h0))
+        if self.ns:
+            variants.append((('global', N_THETA), inverse,
+                             self.scales_of(_bump(scales, 0, e))[0], start, h0))
+        for i in range(6):
+            bumped = self.poses(_bump(xi[:-1], (slice(None), i), e), slice(None, -1))
+            variants.append((('state', i), inverse, c0, bumped, h0))
+            variants.append((('state', 6 + i), inverse, c0, start,
+                             _bump(h0, (slice(None), i), e)))
+        rp, pp = self._propagate(np.array([v[1] for v in variants]),
+                                 np.array([v[2] for v in variants]),
+                                 np.array([v[3][0] for v in variants]),
+                                 np.array([v[3][1] for v in variants]),
+                                 np.array([v[4] for v in variants]))
+        error = self._mismatch(rp, pp, r[None, 1:], p[None, 1:])
+        out = [(what, (error[i] - error[0]) / e)
+               for i, (what, *_rest) in enumerate(variants) if what is not None]
+        # the end of each interval: the same propagation, the next pose moved
+        for i in range(6):
+            end = self.poses(_bump(xi[1:], (slice(None), i), e), slice(1, None))
+            out.append((('next', i), (self._mismatch(rp[0], pp[0], *end) - error[0]) / e))
+        assert all(v.shape == (m, 6) for _, v in out)
+        return out
+
+    def _twist(self, theta, scales, xi, h):
+        inverse = self._inverse_inertia(theta)
+        k = self.has_twist
+        r, p = self.poses(xi[k], k)
+        c = self.scales_of(scales)[0]
+        momentum = h[k, 0] + c * self.impulse[k, 0] + self.rest[k, 0]
+        return (self.twist[k] - _body_twist(inverse, r, p, momentum)) * self.twist_weight
+
+    def _fusion(self, scales, h):
+        c = self.scales_of(scales)
+        momenta = h + c[None, :, None] * self.impulse + self.rest
+        return np.einsum('nab,nb->na', self.fusion_root, momenta[:, 0] - momenta[:, 1])
+
+    def _walks(self, h):
+        error = np.einsum('nsab,nsb->nsa', self.walk_root, h[1:] - h[:-1])
+        return np.where(self.broken[:, :, None], 0.0, error)
+
+    def residual(self, z: np.ndarray) -> np.ndarray:
+        theta, scales, xi, h = self.split(z)
+        parts = [(xi * self.pose_weight).ravel(), self._motion(theta, scales, xi, h).ravel(),
+                 self._walks(h).ravel()]
+        if self.fusion_root is not None:
+            parts.append(self._fusion(scales, h).ravel())
+        if self.has_twist.any():
+            parts.append(self._twist(theta, scales, xi, h).ravel())
+        if self.prior is not None:
+            parts.append(self.prior.residual(z[:self.head + self.width]))
+        return np.concatenate(parts)
+
+    # ------------------------------------------------------------------ Jacobian
+    def jacobian(self, z: np.ndarray) -> sparse.csr_matrix:
+        """The residuals' sparse Jacobian (rows in `residual`'s order)."""
+        theta, scales, xi, h = self.split(z)
+        n, s, w, head = self.n, self.s, self.width, self.head
+        rows, cols, vals = [], [], []
+        offset = 0
+
+        def add(r_index, c_index, values):
+            rows.append(np.broadcast_to(r_index, values.shape).ravel())
+            cols.append(np.broadcast_to(c_index, values.shape).ravel())
+            vals.append(values.ravel())
+
+        state = head + w * np.arange(n)  # first column of each sample's state
+        # pose residuals: diagonal in the perturbations
+        r_pose = offset + 6 * np.arange(n)[:, None] + np.arange(6)[None]
+        add(r_pose, state[:, None] + np.arange(6)[None], self.pose_weight)
+        offset += 6 * n
+        # motion residuals: central differences, every interval at once
+        m = max(n - 1, 0)
+        r_motion = offset + 6 * np.arange(m)[:, None] + np.arange(6)[None]
+        if m:
+            for (kind, i), column in self._motion_jacobian(theta, scales, xi, h):
+                target = {'global': i, 'state': state[:-1, None] + i,
+                          'next': state[1:, None] + i}[kind]
+                add(r_motion, target, column)
+        offset += 6 * m
+        # walk residuals: +-root on consecutive H
+        for a in range(s):
+            root = np.where(self.broken[:, a, None, None], 0.0, self.walk_root[:, a])
+            r_walk = offset + 6 * (s * np.arange(m)[:, None, None] + a) + \
+                np.arange(6)[None, :, None]
+            c_next = state[1:, None, None] + 6 + 6 * a + np.arange(6)[None, None]
+            c_this = state[:-1, None, None] + 6 + 6 * a + np.arange(6)[None, None]
+            add(r_walk, c_next, root)
+            add(r_walk, c_this, -root)
+        offset += 6 * s * m
+        if self.fusion_root is not None:
+            r_fuse = offset + 6 * np.arange(n)[:, None, None] + np.arange(6)[None, :, None]
+            root = self.fusion_root
+            add(r_fuse, state[:, None, None] + 6 + np.arange(6)[None, None], root)
+            add(r_fuse, state[:, None, None] + 12 + np.arange(6)[None, None], -root)
+            if self.ns:
+                c = self.scales_of(scales)
+                for a, sign in ((0, 1.0), (1, -1.0)):
+                    column = sign * c[a] * np.einsum('nab,nb->na', self.fusion_root,
+                                                     self.impulse[:, a])
+                    add(r_fuse[:, :, 0], N_THETA + a, column)
+            offset += 6 * n
+        if self.has_twist.any():
+            k = np.flatnonzero(self.has_twist)
+            r_twist = offset + 6 * np.arange(len(k))[:, None] + np.arange(6)[None]
+            def twist(t=theta, c=scales, x=xi, m=h):
+                return self._twist(t, c, x, m)
+
+            for i in range(N_THETA):
+                add(r_twist, i, _central(lambda e, i=i: twist(t=_bump(theta, i, e))))
+            if self.ns:
+                add(r_twist, N_THETA, _central(lambda e: twist(c=_bump(scales, 0, e))))
+            for i in range(6):
+                add(r_twist, state[k, None] + i, _central(
+                    lambda e, i=i: twist(x=_bump(xi, (slice(None), i), e))))
+                add(r_twist, state[k, None] + 6 + i, _central(
+                    lambda e, i=i: twist(m=_bump(h, (slice(None), 0, i), e))))
+            offset += 6 * len(k)
+        if self.prior is not None:
+            size = self.head + w
+            add(offset + np.arange(size)[:, None], np.arange(size)[None], self.prior.root)
+            offset += size
+        return sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
+                                                         np.concatenate(cols))),
+                                 shape=(offset, self.size))
+
+    def marginal(self, z: np.ndarray, drop: int) -> 'Prior':
+        """The prior the first `drop` samples leave on the unknowns that stay linked to them
+        (theta, the scales and the state of sample `drop`), linearised at z: their
+        residuals' information with the dropped states marginalised (a fixed-lag
+        smoother's, E13)."""
+        jac = self.jacobian(z).tocsc()
+        r = self.residual(z)
+        head, w = self.head, self.width
+        dropped = np.arange(head, head + drop * w)
+        kept = np.concatenate([np.arange(head), np.arange(head + drop * w,
+                                                          head + (drop + 1) * w)])
+        touching = np.flatnonzero(np.asarray(abs(jac[:, dropped]).sum(axis=1)).ravel() > 0)
+        part = jac[touching]
+        jd, jk = part[:, dropped], part[:, kept].toarray()
+        # the dropped columns scaled to unit norm (as in `fit`), undone after the solve
+        scale, normal = _scaled_normal(jd)
+        jd = jd @ sparse.diags(scale)
+        lu = splu(normal)
+
+        def solve(b):
+            return lu.solve(np.asfortranarray(b))
+        a_dk = np.asarray(jd.T @ jk)
+        g_d = jd.T @ r[touching]
+        info = jk.T @ jk - a_dk.T @ solve(np.asfortranarray(a_dk))
+        eta = jk.T @ r[touching] - a_dk.T @ solve(g_d)
+        return Prior.of(z[kept], 0.5 * (info + info.T), eta)
+
+    # ------------------------------------------------------------------ start, fit
+    def start(self, theta: np.ndarray | None = None) -> np.ndarray:
+        """Unknowns to start from: theta from momentum rows of the twists the poses' finite
+        differences give (a rough rigid body), or the `theta` given; every H the one
+        constant that fits them, the poses as measured."""
+        if theta is None:
+            theta = self._rough_theta()
+        z = np.zeros(self.size)
+        z[:N_THETA] = theta
+        _, _, _, h = self.split(z)
+        h[:] = self._constants(theta)[None]
+        return z
+
+    def _differenced_twists(self) -> np.ndarray:
+        """Body twists at each sample from the neighbouring poses (central differences)."""
+        r, p = self.rotation, self.position
+        lo, hi = np.maximum(np.arange(self.n) - 1, 0), np.minimum(np.arange(self.n) + 1,
+                                                                 self.n - 1)
+        dt = self.stamp[hi] - self.stamp[lo]
+        relative = np.transpose(r[lo], (0, 2, 1)) @ r[hi]
+        w = _log3(relative)
+        translation = np.einsum('nba,nb->na', r[lo], p[hi] - p[lo])
+        v = np.linalg.solve(_left_jacobian(w), translation[:, :, None])[:, :, 0]
+        # the twist of the interval, moved to the sample's frame (half the rotation)
+        half = np.transpose(_exp3(0.5 * w), (0, 2, 1))
+        return np.concatenate([np.einsum('nab,nb->na', half, v),
+                               np.einsum('nab,nb->na', half, w)], axis=1) / dt[:, None]
+
+    def _regressors(self, twists: np.ndarray) -> np.ndarray:
+        quats = np.array([pin.Quaternion(r).coeffs() for r in self.rotation])
+        return momentum_regressors(dual_actions(self.position, quats), twists)
+
+    def _momentum_integrals(self) -> np.ndarray:
+        """(n, 6) the integral of the reference source's c K + L from the first sample to
+        each (trapezoids over the knots)."""
+        t = self.knot_time
+        f = self.knot_impulse + self.knot_rest
+        per = np.einsum('mj,mja->ma', np.diff(t, axis=1), 0.5 * (f[:, 1:] + f[:, :-1]))
+        return np.concatenate([np.zeros((1, 6)), np.cumsum(per, axis=0)])
+
+    def _rough_theta(self) -> np.ndarray:
+        """A rigid body near the data, without a start: the mass and the CoM from the
+        integrated linear momentum (m c_w(t) - H t = the integral of K + L, no
+        differentiation of the poses), then the inertia about the CoM and H's angular part
+        from the spin momentum with the poses' differenced rates; projected to a rigid
+        body."""
+        n = self.n
+        r, p, t = self.rotation, self.position, self.stamp - self.stamp[0]
+        integral = self._momentum_integrals()
+        # m (p_k - p_0) + (R_k - R_0) mc - H_lin t_k = integral_k: [m, mc, H_lin]
+        a = np.zeros((n, 3, 7))
+        a[:, :, 0] = p - p[0]
+        a[:, :, 1:4] = r - r[0]
+        a[:, :, 4:7] = -t[:, None, None] * np.eye(3)
+        x = np.linalg.lstsq(a.reshape(-1, 7), integral[:, :3].ravel(), rcond=None)[0]
+        mass = max(float(x[0]), 1e-6)
+        com = x[1:4] / mass
+        linear = x[4:7][None] + self.impulse[:, 0, :3] + self.rest[:, 0, :3]
+        com_world = p + np.einsum('nab,b->na', r, com)
+        spin = self.impulse[:, 0, 3:] + self.rest[:, 0, 3:] - np.cross(com_world, linear)
+        omega = self._differenced_twists()[:, 3:]
+        # I_c w_b - R^T H_ang = R^T spin: [Ixx, Ixy, Iyy, Ixz, Iyz, Izz, H_ang]
+        w = omega
+        b = np.zeros((n, 3, 9))
+        b[:, 0, 0], b[:, 0, 1], b[:, 0, 3] = w[:, 0], w[:, 1], w[:, 2]
+        b[:, 1, 1], b[:, 1, 2], b[:, 1, 4] = w[:, 0], w[:, 1], w[:, 2]
+        b[:, 2, 3], b[:, 2, 4], b[:, 2, 5] = w[:, 0], w[:, 1], w[:, 2]
+        b[:, :, 6:] = -np.transpose(r, (0, 2, 1))
+        rhs = np.einsum('nba,nb->na', r, spin)
+        y = np.linalg.lstsq(b.reshape(-1, 9), rhs.ravel(), rcond=None)[0]
+        ixx, ixy, iyy, ixz, iyz, izz = y[:6]
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        # theta by the parallel-axis theorem (pin.Inertia refuses a non-positive inertia)
+        about_origin = inertia + mass * (com @ com * np.eye(3) - np.outer(com, com))
+        theta = np.concatenate([[mass], mass * com, about_origin[[0, 0, 1, 0, 1, 2],
+                                                               [0, 1, 1, 2, 2, 2]]])
+        if not is_physical(theta):
+            # the nearest body in a metric of the parameters' own scales
+            scale = np.maximum(np.abs(theta), 1e-6 * max(abs(theta[0]), 1.0))
+            theta = project(theta, np.diag(1.0 / scale**2))[0]
+        return theta
+
+    def _constants(self, theta: np.ndarray) -> np.ndarray:
+        """The H of each source that fits the differenced twists at theta (their mean)."""
+        momentum = np.einsum('nak,k->na', self._regressors(self._differenced_twists()), theta)
+        return np.mean(momentum[:, None] - self.impulse - self.rest, axis=0)
+
+    def fit(self, z: np.ndarray, iterations: int = MAX_ITERATIONS,
+            tolerance: float = 1e-8) -> tuple[np.ndarray, float, int]:
+        """Levenberg-Marquardt from z: (the unknowns, the cost, iterations taken)."""
+        r = self.residual(z)
+        cost = float(r @ r)
+        damping = 1e-10
+        taken = 0
+        for _ in range(iterations):
+            taken += 1
+            jac = self.jacobian(z)
+            self.last_jacobian = (z, jac)
+            scale, normal = _scaled_normal(jac)
+            gradient = scale * (jac.T @ r)
+            improved = False
+            for _ in range(10):
+                system = normal + sparse.eye(self.size) * damping
+                try:
+                    step = -scale * splu(system.tocsc()).solve(gradient)
+                except RuntimeError:
+                    damping *= 10.0
+                    continue
+                trial = z + step
+                with np.errstate(all='ignore'):
+                    r_trial = self.residual(trial)
+                trial_cost = float(r_trial @ r_trial) if np.all(np.isfinite(r_trial)) \
+                    else np.inf
+                if trial_cost < cost:
+                    decrease = cost - trial_cost
+                    z, r, cost = trial, r_trial, trial_cost
+                    damping = max(damping / 10.0, 1e-14)
+                    improved = True
+                    break
+                damping *= 10.0
+            if not improved or decrease <= tolerance * cost:
+                break
+        return z, cost, taken
+
+    def theta_covariance(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(covariance of theta, of the scales' logs) from the Gauss-Newton information at
+        z, the states marginalised (E13); the last fit's Jacobian where it ended at z (one
+        Gauss-Newton step before it, at convergence)."""
+        jac = self.last_jacobian[1] if self.last_jacobian is not None else self.jacobian(z)
+        scale, normal = _scaled_normal(jac)
+        head = self.head
+        inverse = splu(normal).solve(np.asfortranarray(np.eye(self.size)[:, :head]))[:head]
+        inverse = inverse * np.outer(scale[:head], scale[:head])
+        inverse = 0.5 * (inverse + inverse.T)
+        return inverse[:N_THETA, :N_THETA], inverse[N_THETA:, N_THETA:]
+
+
+# ---------------------------------------------------------------------- the estimator
+MIN_SAMPLES = 10  # navigation samples before a first estimate
+MIN_SPAN = 2.0  # s of them
+# iterations per live solve, warm-started from the last: until a fit has converged, then
+# (a second or so of new samples each time) a few keep it converged
+LIVE_ITERATIONS = (8, 2)
+# the window slides once it spans this many windows, back to one: a sample is refitted for
+# between one and this many windows before it is marginalised at the fit (fewer, later
+# linearisations of the prior)
+SLIDE_AT = 1.5
+
+
+def _compact(rows: RowBatch) -> RowBatch:
+    """The rows without the momentum regressors and their noise bases (not used here)."""
+    n = len(rows)
+    return replace(rows, regressor=np.zeros((n, 0)), basis=np.zeros((n, 0)))
+
+
+def _joined(parts: list[RowBatch]) -> RowBatch:
+    return RowBatch(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
+                       for f in fields(RowBatch)})
+
+
+class MotionEstimator(Snapshots):
+    """The motion model's estimator (E11-E13): rows at the navigation samples and at the
+    knots between them accumulate; `solve` fits the whole run so far, warm-started from
+    the previous fit. Same interface as MomentumEstimator."""
+
+    model = 'motion'
+
+    def __init__(self, robot: RobotModel, config: EstimatorConfig | None = None) -> None:
+        self.robot = robot
+        self.config = config or EstimatorConfig(model='motion')
+        self.setup = RowSetup.of(robot, self.config)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every row (the reference point is chosen again from the next sample)."""
+        self.builder = self.setup.builder()
+        self.noise_from: Counter = Counter()
+        self.parts: list[RowBatch] = []
+        self.samples = 0
+        self.rows = 0
+        self.gaps = 0
+        self.blocks = 0
+        self.stamp = 0.0
+        self._z: np.ndarray | None = None  # the last fit's unknowns (a warm start)
+        self._fitted = 0  # the samples it covered
+        self._settled = False  # a fit has converged
+        self.prior: Prior | None = None  # what the samples before the window left
+        self.marginalised = 0  # samples folded into it
+        self._cache: tuple | None = None
+
+    @property
+    def bridged(self) -> int:
+        return self.builder.bridged
+
+    @property
+    def pending(self) -> int:
+        return len(self.builder.pending())
+
+    def ingest_reading(self, reading: Reading, in_contact: bool = True) -> None:
+        """One sensor's message (the streams in stamp order: merge.py); ValueError if it is
+        not after the last of its sensor (nothing is changed then)."""
+        navigation = reading.sensor == self.config.navigation
+        if navigation:
+            reading = navigation_noise(reading, self.config, self.noise_from)
+        elif reading.sensor in NAVIGATION_SENSORS:
+            return  # the other navigation: not the one configured
+        self.builder.add_reading(reading, in_contact)
+        if navigation:
+            self.samples += 1
+        self.stamp = max(self.stamp, reading.stamp)
+        self._process()
+
+    def _process(self) -> None:
+        span = self.config.block - 1e-9
+        while True:
+            pending = self.builder.pending()
+            if not pending or pending[-1] - pending[0] < span:
+                return
+            until = next(t for t in pending if t - pending[0] >= span)
+            if not self.builder.ready(until):
+                return
+            self._add(self.builder.rows(until, self.config.knot_step))
+
+    def _add(self, rows: RowBatch | None) -> None:
+        if rows is None:
+            return
+        self.parts.append(_compact(rows))
+        self.rows += int(rows.measured.sum())
+        self.gaps += int(rows.broken.any(axis=1).sum())
+        self.blocks += 1
+        self._cache = None
+
+    def _flush(self) -> None:
+        pending = self.builder.pending()
+        if pending and self.builder.ready(pending[-1]):
+            self._add(self.builder.rows(pending[-1], self.config.knot_step))
+
+    # ------------------------------------------------------------------ solving
+    def problem(self) -> 'MotionProblem | None':
+        """The fit of every row so far (None before MIN_SAMPLES over MIN_SPAN s)."""
+        if not self.parts:
+            return None
+        rows = _joined(self.parts)
+        measured = np.flatnonzero(rows.measured)
+        if self.prior is None and (len(measured) < MIN_SAMPLES or
+                                   rows.stamp[measured[-1]] - rows.stamp[measured[0]] <
+                                   MIN_SPAN):
+            return None
+        return problem_of(rows, self.builder.c0, self.setup, self.prior)
+
+    def solve(self) -> Estimate | None:
+        """Current estimate, or None before enough rows have been seen; each solve also
+        advances the fit (warm start, the window's slide), so every consumer that must
+        agree (live, a bag's replay) solves at the same stamps: the session's schedule.
+        ArithmeticError where pinocchio refuses a wild intermediate body (counted by the
+        session as a numerical failure, the rows kept)."""
+        if self._cache is None:
+            try:
+                self._cache = (self._solve(),)
+            except RuntimeError as exc:  # pinocchio's refusals
+                raise ArithmeticError(f'motion model: {exc}') from None
+        return self._cache[0]
+
+    def _start(self, problem: 'MotionProblem') -> np.ndarray:
+        """The last fit's unknowns, the samples since it appended (their poses as
+        measured, every H the last one); a rough start the first time."""
+        if self._z is None:
+            return problem.start()
+        old = self._z
+        z = problem.start(old[:N_THETA])
+        z[:problem.head] = old[:problem.head]
+        covered = self._fitted
+        states = z[problem.head:].reshape(problem.n, problem.width)
+        previous = old[problem.head:].reshape(covered, problem.width)
+        states[:covered] = previous
+        states[covered:, 6:] = previous[-1, 6:]
+        return z
+
+    def _solve(self) -> Estimate | None:
+        problem = self.problem()
+        if problem is None:
+            return None
+        z = self._start(problem)
+        problem.set_motion_weights(problem.theta(z))
+        budget = LIVE_ITERATIONS[self._settled]
+        z, cost, taken = problem.fit(z, budget)
+        if not np.all(np.isfinite(z)):
+            return None
+        self._z, self._fitted = z, problem.n
+        self._settled = self._settled or taken < budget
+        estimate = _estimate(problem, z, cost, self.stamp, self.samples, self.config)
+        if self._settled:
+            self._slide(problem, z)
+        return estimate
+
+    def _slide(self, problem: MotionProblem, z: np.ndarray) -> None:
+        """Marginalise the samples older than the window (config.window s before the
+        latest) into the prior, at the fit z; their rows are forgotten."""
+        rows = _joined(self.parts)
+        measured = np.flatnonzero(rows.measured)
+        times = rows.stamp[measured]
+        window = self.config.window
+        if times[-1] - times[0] < SLIDE_AT * window:
+            return
+        drop = int(np.searchsorted(times, times[-1] - window))
+        if drop < 1 or drop >= len(measured) - 1:
+            return
+        self.prior = problem.marginal(z, drop)
+        self.marginalised += drop
+        self.parts = [rows.part(slice(measured[drop], None))]
+        states = z[problem.head:].reshape(problem.n, problem.width)[drop:]
+        self._z = np.concatenate([z[:problem.head], states.ravel()])
+        self._fitted = problem.n - drop
+
+    def final_fit(self) -> Estimate | None:
+        """The fit to convergence (the offline estimate's, and the end of a stream's)."""
+        self._flush()
+        problem = self.problem()
+        if problem is None:
+            return None
+        z = self._start(problem)
+        for _ in range(3):  # the motion weights at the estimate, then the fit again
+            problem.set_motion_weights(problem.theta(z))
+            z, cost, _ = problem.fit(z)
+        self._z, self._fitted = z, problem.n
+        self._cache = None
+        return _estimate(problem, z, cost, self.stamp, self.samples, self.config)
+
+
+def _estimate(problem: MotionProblem, z: np.ndarray, cost: float, stamp: float,
+              samples: int, config: EstimatorConfig) -> Estimate | None:
+    """The Estimate of a fit: theta (projected onto a rigid body in its information's
+    metric if it is none), its covariance widened by chi2/dof, the scales."""
+    theta_hat = problem.theta(z)
+    information_covariance, scale_cov = problem.theta_covariance(z)
+    if not (np.all(np.isfinite(theta_hat)) and np.all(np.isfinite(information_covariance))):
+        return None
+    try:
+        theta_info = np.linalg.inv(information_covariance)
+    except np.linalg.LinAlgError:
+        theta_info = np.linalg.pinv(information_covariance, hermitian=True)
+    theta_info = 0.5 * (theta_info + theta_info.T)
+    theta = theta_hat if is_physical(theta_hat) else project(theta_hat, theta_info,
+                                                             MAX_EVALUATIONS)[0]
+    if not (np.all(np.isfinite(theta)) and is_physical(theta)):
+        return None
+    dof = problem.residual(z).size - problem.size
+    chi2_dof = cost / max(dof, 1)
+    inflation = max(chi2_dof, 1.0)
+    covariance = inflation * information_covariance
+    scale = np.sqrt(np.maximum(np.abs(np.diag(theta_info)), 1e-300))
+    eig = np.linalg.eigvalsh(theta_info / np.outer(scale, scale))
+    condition = float(eig[-1] / max(eig[0], 1e-300))
+    converged = bool(condition < config.max_condition and np.all(eig > 0)
+                     and is_converged(theta, covariance, config.converged_rel_std))
+    logs = z[N_THETA:problem.head]
+    scales = np.exp(logs)
+    scales_std = scales * np.sqrt(np.maximum(np.diag(scale_cov), 0.0) * inflation)
+    return Estimate(stamp, samples, theta, theta_hat, covariance,
+                    np.sqrt(np.maximum(np.diag(covariance), 0.0)), condition, converged,
+                    is_physical(theta), chi2_dof, information_covariance, scales, scales_std)
+
+
+def problem_of(rows: RowBatch, c0: np.ndarray, setup: RowSetup,
+               prior: Prior | None = None) -> MotionProblem:
+    """The motion problem of rows (their navigation sigmas, the configuration's noise)."""
+    measured = rows.measured
+    sigma = rows.sigma[measured]
+    return MotionProblem(rows, c0, sigma[:, :6], sigma[:, 6:], setup.state_sigma,
+                         setup.config.estimate_scale, prior)
+
+
+class MotionBound:
+    """The linearised Cramer-Rao bound of the motion model (E13 at the truth): the Fisher
+    information of the poses (and twists) and the robot's streams, each with the configured
+    noise, at theta, every state at its value along the noise-free stream. Takes the
+    noise-free readings, as InformationBound does."""
+
+    def __init__(self, robot: RobotModel, config: EstimatorConfig, theta: np.ndarray) -> None:
+        self.config = config
+        self.theta = np.asarray(theta, float)
+        self.setup = RowSetup.of(robot, config)
+        self.builder = self.setup.builder()
+        self.parts: list[RowBatch] = []
+        self.samples = 0
+        self._noise: Counter = Counter()
+
+    def ingest_reading(self, reading: Reading, in_contact: bool = True) -> None:
+        """One sensor's message (the estimator's, without its noise)."""
+        navigation = reading.sensor == self.config.navigation
+        if navigation:
+            reading = navigation_noise(reading, self.config, self._noise)
+        elif reading.sensor in NAVIGATION_SENSORS:
+            return
+        self.builder.add_reading(reading, in_contact)
+        if not navigation:
+            return
+        self.samples += 1
+        pending = self.builder.pending()
+        if pending[-1] - pending[0] >= self.config.block and self.builder.ready(pending[-1]):
+            self._add(self.builder.rows(pending[-1], self.config.knot_step))
+
+    def _add(self, rows: RowBatch | None) -> None:
+        if rows is not None:
+            self.parts.append(_compact(rows))
+
+    def covariance(self) -> np.ndarray:
+        """(10, 10) the bound on the covariance of theta (the states and the scales
+        marginalised), or NaN before there are samples enough."""
+        pending = self.builder.pending()
+        if pending and self.builder.ready(pending[-1]):
+            self._add(self.builder.rows(pending[-1], self.config.knot_step))
+        if not self.parts or sum(int(p.measured.sum()) for p in self.parts) < 3:
+            return np.full((N_THETA, N_THETA), np.nan)
+        problem = problem_of(_joined(self.parts), self.builder.c0, self.setup)
+        # the states along the noise-free stream: the fit of it from the truth (exact but
+        # for the integration's own error), then theta set to the truth exactly
+        z = problem.start(self.theta)
+        problem.set_motion_weights(self.theta)
+        z, _, _ = problem.fit(z)
+        z[:N_THETA] = self.theta
+        problem.last_jacobian = None
+        return problem.theta_covariance(z)[0]
+
+    def bounds(self) -> dict:
+        """The RMS errors the bound allows (error_bounds' terms)."""
+        return error_bounds(self.theta, self.covariance())

@@ -1,0 +1,181 @@
+"""The motion model (space_id_estimator/motion.py): the target's motion fitted to the
+navigation's poses jointly with its inertia, checked on pose-only streams of the
+in-process loop."""
+
+
+import numpy as np
+import pytest
+from streams import record_readings
+
+from space_id_common.measurements import TargetTruth
+from space_id_common.robot import load_robot_model
+from space_id_common.scenario import load_scenario, with_overrides
+from space_id_estimator.consistency import log_cholesky_of, theta_from_log_cholesky
+from space_id_estimator.estimator import error_bounds, preset_config
+from space_id_estimator.motion import MotionBound, MotionEstimator
+from space_id_estimator.session import EstimationSession, config_from
+
+pytestmark = pytest.mark.slow
+DURATION = 16.0
+
+
+def _stream(repo_root, noise: str, seed: int = 1):
+    scenario = load_scenario(repo_root / 'config/scenarios/target_a.yaml')
+    scenario = with_overrides(scenario, noise=noise, seed=seed, duration=DURATION,
+                              sensors='pose_only')
+    robot = load_robot_model()
+    readings, _ = record_readings(scenario, robot)
+    return robot, readings, TargetTruth.of(scenario.target)
+
+
+@pytest.fixture(scope='module')
+def clean(repo_root):
+    return _stream(repo_root, 'none')
+
+
+@pytest.fixture(scope='module')
+def noisy(repo_root):
+    return _stream(repo_root, 'nominal')
+
+
+def _config(noise: str, **overrides):
+    return preset_config(noise, ('base_wrench', 'joint_effort'), navigation='target_pose',
+                         model='motion', **overrides)
+
+
+def _feed(estimator, readings, solve_every: float | None = 1.0, until: float = np.inf):
+    """The readings up to `until` s, solving every `solve_every` s of navigation."""
+    due = None
+    for reading, in_contact in readings:
+        if reading.stamp > until:
+            break
+        estimator.ingest_reading(reading, in_contact)
+        if solve_every and reading.sensor == 'target_pose':
+            due = reading.stamp + solve_every if due is None else due
+            if reading.stamp >= due:
+                due += solve_every
+                estimator.solve()
+    return estimator
+
+
+def _errors(estimate, truth) -> np.ndarray:
+    values, true = estimate.parameters, truth.parameters
+    weights = np.array([1.0, 2.0, 1.0, 2.0, 2.0, 1.0])
+    inertia = np.sqrt(np.sum(weights * (values[4:] - true[4:]) ** 2)
+                      / np.sum(weights * true[4:] ** 2))
+    return np.array([abs(values[0] - true[0]) / true[0],
+                     np.linalg.norm(values[1:4] - true[1:4]), inertia])
+
+
+def test_log_cholesky_of_inverts_pinocchios_map():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        phi = rng.normal(0.0, 0.7, 10)
+        np.testing.assert_allclose(log_cholesky_of(theta_from_log_cholesky(phi)), phi,
+                                   atol=1e-9)
+
+
+def test_pose_only_navigation_takes_the_motion_model():
+    with pytest.raises(ValueError, match='model: navigation target_pose'):
+        preset_config('nominal', navigation='target_pose', model='momentum')
+    with pytest.raises(ValueError, match='navigation: must be one of'):
+        preset_config('nominal', navigation='target_twist')
+    assert config_from({'navigation': 'target_pose'}).model == 'motion'  # auto
+    assert config_from({}).model == 'momentum'
+
+
+def test_the_jacobian_is_the_residuals_first_order_change(noisy):
+    robot, readings, truth = noisy
+    estimator = _feed(MotionEstimator(robot, _config('nominal')), readings, None, until=6.0)
+    estimator._flush()
+    problem = estimator.problem()
+    z = problem.start(truth.theta)
+    problem.set_motion_weights(truth.theta)
+    jacobian = problem.jacobian(z)
+    base = problem.residual(z)
+    rng = np.random.default_rng(1)
+    for part in (slice(0, 10), slice(10, None)):
+        step = np.zeros_like(z)
+        step[part] = rng.normal(size=step[part].size) * 1e-6 * np.maximum(np.abs(z[part]), 1)
+        change = problem.residual(z + step) - base
+        assert np.max(np.abs(jacobian @ step - change)) < 1e-3 * np.max(np.abs(change))
+
+
+def test_noise_free_poses_give_the_inertia_to_the_integrations_own_error(clean):
+    robot, readings, truth = clean
+    estimate = _feed(MotionEstimator(robot, _config('none')), readings).final_fit()
+    assert estimate.physical
+    errors = _errors(estimate, truth)
+    assert errors[0] < 1e-4 and errors[1] < 1e-4 and errors[2] < 2e-3, errors
+
+
+def test_the_window_keeps_the_whole_runs_information(noisy):
+    """Samples marginalised out of a 4 s window leave a prior that carries what they told:
+    the live estimate's covariance matches the fit of the whole run's, the estimates agree
+    within a standard deviation (the prior is linearised where the fit was when each
+    sample left the window)."""
+    robot, readings, truth = noisy
+    windowed = _feed(MotionEstimator(robot, _config('nominal', window=4.0)), readings)
+    assert windowed.marginalised > 0
+    whole = _feed(MotionEstimator(robot, _config('nominal', window=1e3)), readings)
+    assert whole.marginalised == 0
+    a, b = windowed.final_fit(), whole.final_fit()
+    sd_a = np.array([error_bounds(a.theta, a.information_covariance)[k]
+                     for k in ('mass_rel', 'com_m', 'inertia_rel_fro')])
+    sd_b = np.array([error_bounds(b.theta, b.information_covariance)[k]
+                     for k in ('mass_rel', 'com_m', 'inertia_rel_fro')])
+    np.testing.assert_allclose(sd_a, sd_b, rtol=0.25)
+    difference = np.abs(a.parameters - b.parameters)
+    assert np.all(difference <= b.parameters_std), (difference, b.parameters_std)
+
+
+def test_a_nominal_estimate_is_calibrated_and_near_its_bound(noisy):
+    robot, readings, truth = noisy
+    config = _config('nominal')
+    estimator = _feed(MotionEstimator(robot, config), readings)
+    estimate = estimator.final_fit()
+    z = (estimate.parameters - truth.parameters) / estimate.parameters_std
+    assert np.all(np.abs(z) < 4.0), z
+    bound = MotionBound(robot, config, truth.theta)
+    for reading, in_contact in readings:  # (the noisy stream stands in for the clean one)
+        bound.ingest_reading(reading, in_contact)
+    floor = bound.bounds()
+    own = error_bounds(estimate.theta, estimate.information_covariance)
+    for key in ('mass_rel', 'com_m', 'inertia_rel_fro'):
+        assert 0.5 < own[key] / floor[key] < 2.0, (key, own[key], floor[key])
+
+
+def test_a_snapshot_resumes_the_fit_bit_for_bit(noisy, tmp_path):
+    robot, readings, _ = noisy
+    config = _config('nominal', window=4.0)
+    half = [r for r in readings if r[0].stamp <= 8.0]
+    rest = [r for r in readings if r[0].stamp > 8.0]
+    straight = _feed(MotionEstimator(robot, config), readings)
+    first = _feed(MotionEstimator(robot, config), half)
+    first.save(tmp_path / 'state.pkl')
+    resumed = MotionEstimator.load(tmp_path / 'state.pkl', robot)
+    # the solve schedule continues where it stopped: every second of navigation
+    due = np.floor(half[-1][0].stamp) + 1.0
+    for reading, in_contact in rest:
+        resumed.ingest_reading(reading, in_contact)
+        if reading.sensor == 'target_pose' and reading.stamp >= due:
+            due += 1.0
+            resumed.solve()
+    np.testing.assert_array_equal(resumed.solve().theta, straight.solve().theta)
+
+
+def test_the_session_solves_at_the_poses(noisy):
+    robot, readings, _ = noisy
+    early = _feed(MotionEstimator(robot, _config('nominal')), readings, None, until=1.5)
+    assert early.solve() is None  # fewer than MIN_SAMPLES poses over MIN_SPAN s
+    session = EstimationSession(MotionEstimator(robot, _config('nominal')), int(1e9))
+    reports = []
+    for reading, in_contact in readings:
+        reports += session.add(reading, in_contact)
+    reports += session.flush()
+    final = session.final()
+    assert session.sensors[-1] == 'target_pose' and 'target_odom' not in session.sensors
+    stamps = {r.stamp_ns for r, _ in readings if r.sensor == 'target_pose'}
+    assert reports and all(r.stamp_ns in stamps for r in reports)
+    assert all(r.estimate is None or r.estimate.physical for r in reports)
+    assert final is not None and final.estimate.physical
