@@ -302,7 +302,8 @@ def build_parser() -> argparse.ArgumentParser:
                           'joint_effort (default: every one whose inputs the bag carries)')
     estimate.add_argument('--passes', type=int, choices=(1, 2), default=1,
                           help="2: a second pass weighs every row at the first pass's "
-                          'estimate (keeps every sample in memory)')
+                          'estimate; the motion model: the whole run fitted to convergence, '
+                          'no window (both keep every sample in memory)')
     estimate.add_argument('--params', help="the estimator node's ros__parameters YAML "
                           '(frames, sources, noise, ...), as given to the live node')
     estimate.add_argument('--robot', metavar='URDF', help="the robot's URDF file (default: "

@@ -67,6 +67,9 @@ def _namespace_of(topics) -> str:
     return candidates.pop()
 
 
+WHOLE_RUN = 1e9  # s: the motion model's window offline with two passes (nothing leaves it)
+
+
 class _BagEstimator:
     """The estimation session, created once the noise preset is known (the measurements
     that come before the sim's first diagnostics wait for it)."""
@@ -90,10 +93,12 @@ class _BagEstimator:
         params = {**self.params, 'noise': noise}
         try:
             config = config_from(params, len(self.robot.joint_names))
-            if self.passes == 2 and config.model != 'momentum':
-                raise ValueError('passes: 2 weighs the momentum rows at a first pass; the '
-                                 'motion model fits the whole stream (give passes 1)')
-            estimator = None if self.passes == 1 else TwoPassEstimator(self.robot, config)
+            if self.passes == 2 and config.model == 'motion':
+                # the whole run: no sample marginalised, fitted to convergence at the end
+                params = {**params, 'window': WHOLE_RUN}
+                estimator = None
+            else:
+                estimator = None if self.passes == 1 else TwoPassEstimator(self.robot, config)
             self.session = session_from(self.robot, params, estimator)
         except ValueError as exc:
             raise BagError(str(exc)) from None
@@ -282,10 +287,12 @@ def estimate_bag(path: str | Path, noise: str | None = None,
         for reason, count in session.rejected.items():
             rejected[reason] = rejected.get(reason, 0) + count
         estimator = session.estimator
-        # the end of the stream: the motion model's fit to convergence, the momentum rows'
-        # estimate of every row (or the second pass's)
-        final = estimator.final() if passes == 2 else \
-            getattr(estimator, 'final_fit', estimator.solve)()
+        # the estimate of every row, as the live node's ~/solve answers at the end; with two
+        # passes the second pass's, or the motion model's whole run fitted to convergence
+        if passes == 1:
+            final = estimator.solve()
+        else:
+            final = getattr(estimator, 'final_fit', getattr(estimator, 'final', None))()
         return BagEstimate(final, estimator.samples, rejected, truth, run.noise,
                            namespace, run.history, reader.note, sim_status,
                            tuple(estimator.config.sources), robot_source,

@@ -736,17 +736,40 @@ class MotionEstimator(Snapshots):
         return problem_of(rows, self.builder.c0, self.setup, self.prior)
 
     def solve(self) -> Estimate | None:
-        """Current estimate, or None before enough rows have been seen; each solve also
-        advances the fit (warm start, the window's slide), so every consumer that must
-        agree (live, a bag's replay) solves at the same stamps: the session's schedule.
-        ArithmeticError where pinocchio refuses a wild intermediate body (counted by the
-        session as a numerical failure, the rows kept)."""
+        """Current estimate, or None before enough rows have been seen (read-only: the fit
+        starts from the last committed one, and `commit` makes it the next start: the
+        session commits its scheduled estimates, so a solve asked for in between, by a
+        service, changes nothing that follows). ArithmeticError where pinocchio refuses a
+        wild intermediate body (the session counts a numerical failure, the rows kept)."""
         if self._cache is None:
             try:
-                self._cache = (self._solve(),)
+                self._cache = self._fit(LIVE_ITERATIONS[self._settled], passes=1)
             except RuntimeError as exc:  # pinocchio's refusals
                 raise ArithmeticError(f'motion model: {exc}') from None
         return self._cache[0]
+
+    def final_fit(self) -> Estimate | None:
+        """The fit to convergence, committed (the end of a stream's estimate: the node's,
+        the offline estimate's)."""
+        self._flush()
+        self._cache = None
+        try:
+            self._cache = self._fit(MAX_ITERATIONS, passes=3)
+        except RuntimeError as exc:
+            raise ArithmeticError(f'motion model: {exc}') from None
+        self.commit()
+        return self._cache[0]
+
+    def commit(self) -> None:
+        """Make the last solve the start of the next one, and slide the window past the
+        samples older than it (their information kept in the prior)."""
+        if self._cache is None or self._cache[1] is None:
+            return
+        estimate, z, problem, settled = self._cache
+        self._z, self._fitted, self._settled = z, problem.n, settled
+        if settled:
+            self._slide(problem, z)
+        self._cache = (estimate, None, None, settled)  # committed: solve() returns it
 
     def _start(self, problem: 'MotionProblem') -> np.ndarray:
         """The last fit's unknowns, the samples since it appended (their poses as
@@ -763,22 +786,22 @@ class MotionEstimator(Snapshots):
         states[covered:, 6:] = previous[-1, 6:]
         return z
 
-    def _solve(self) -> Estimate | None:
+    def _fit(self, budget: int, passes: int) -> tuple:
+        """(estimate, unknowns, problem, settled) of a fit from the committed start, the
+        motion weights at the estimate before each of `passes` fits; not committed."""
         problem = self.problem()
         if problem is None:
-            return None
+            return None, None, None, self._settled
         z = self._start(problem)
-        problem.set_motion_weights(problem.theta(z))
-        budget = LIVE_ITERATIONS[self._settled]
-        z, cost, taken = problem.fit(z, budget)
+        settled = self._settled
+        for _ in range(passes):
+            problem.set_motion_weights(problem.theta(z))
+            z, cost, taken = problem.fit(z, budget)
+            settled = settled or taken < budget
         if not np.all(np.isfinite(z)):
-            return None
-        self._z, self._fitted = z, problem.n
-        self._settled = self._settled or taken < budget
+            return None, None, None, self._settled
         estimate = _estimate(problem, z, cost, self.stamp, self.samples, self.config)
-        if self._settled:
-            self._slide(problem, z)
-        return estimate
+        return estimate, z, problem, settled
 
     def _slide(self, problem: MotionProblem, z: np.ndarray) -> None:
         """Marginalise the samples older than the window (config.window s before the
@@ -798,20 +821,6 @@ class MotionEstimator(Snapshots):
         states = z[problem.head:].reshape(problem.n, problem.width)[drop:]
         self._z = np.concatenate([z[:problem.head], states.ravel()])
         self._fitted = problem.n - drop
-
-    def final_fit(self) -> Estimate | None:
-        """The fit to convergence (the offline estimate's, and the end of a stream's)."""
-        self._flush()
-        problem = self.problem()
-        if problem is None:
-            return None
-        z = self._start(problem)
-        for _ in range(3):  # the motion weights at the estimate, then the fit again
-            problem.set_motion_weights(problem.theta(z))
-            z, cost, _ = problem.fit(z)
-        self._z, self._fitted = z, problem.n
-        self._cache = None
-        return _estimate(problem, z, cost, self.stamp, self.samples, self.config)
 
 
 def _estimate(problem: MotionProblem, z: np.ndarray, cost: float, stamp: float,

@@ -44,6 +44,10 @@ class EstimateReport:
     failure: str = ''
 
 
+def _nothing() -> None:
+    """What `commit` is for an estimator whose solve keeps no fit (MomentumEstimator)."""
+
+
 class EstimationSession:
     """The merge, the estimator (MomentumEstimator or TwoPassEstimator) and the schedule of
     its estimates; `add` takes readings in any stream order, `ingest` in merge order."""
@@ -127,6 +131,8 @@ class EstimationSession:
         solve = getattr(self.estimator, 'final_fit', None) if final else None
         try:
             estimate = (solve or self.estimator.solve)()
+            if next_ns is not None:  # a scheduled estimate: the next starts from it
+                getattr(self.estimator, 'commit', _nothing)()
         except (ArithmeticError, ValueError) as exc:  # LinAlgError is a ValueError
             self.numerical_failures += 1
             estimate, failure = None, str(exc)

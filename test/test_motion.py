@@ -55,6 +55,7 @@ def _feed(estimator, readings, solve_every: float | None = 1.0, until: float = n
             if reading.stamp >= due:
                 due += solve_every
                 estimator.solve()
+                estimator.commit()
     return estimator
 
 
@@ -161,6 +162,7 @@ def test_a_snapshot_resumes_the_fit_bit_for_bit(noisy, tmp_path):
         if reading.sensor == 'target_pose' and reading.stamp >= due:
             due += 1.0
             resumed.solve()
+            resumed.commit()
     np.testing.assert_array_equal(resumed.solve().theta, straight.solve().theta)
 
 

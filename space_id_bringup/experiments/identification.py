@@ -46,6 +46,10 @@ class Fanout:
         for member in self.members.values():
             member.ingest_reading(reading, in_contact)
 
+    def commit(self) -> None:
+        for member in self.members.values():
+            getattr(member, 'commit', lambda: None)()
+
     def solve(self):
         estimates = {name: member.solve() for name, member in self.members.items()}
         for name, estimate in estimates.items():
