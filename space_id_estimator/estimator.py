@@ -359,11 +359,54 @@ class RowSetup:
                           self.effort_sigma, self.config.max_gap)
 
 
-class Snapshots:
-    """Saving and resuming an estimator (its `robot`, `setup` and `builder` rebuilt on
-    load): the state file of the node, the tests' equality of states."""
+class StreamEstimator:
+    """What both estimators share: the sensor streams taken into rows, block by block
+    (`_add_rows` takes them), and saving and resuming (`robot`, `setup` and `builder`
+    rebuilt on load: the node's state file)."""
 
     model = 'momentum'
+    knot_step: float | None = None  # rows at knots between the samples too (the motion model)
+
+    @property
+    def bridged(self) -> int:
+        """Samples lost inside bridged gaps."""
+        return self.builder.bridged
+
+    @property
+    def pending(self) -> int:
+        """Navigation samples waiting for their block (less than a block's worth)."""
+        return len(self.builder.pending())
+
+    def ingest_reading(self, reading: Reading, in_contact: bool = True) -> None:
+        """Add one sensor's message (the streams in stamp order: merge.py); with rows =
+        contact_only, the rows of navigation samples out of contact are left out (their
+        impulses still count: the balance needs every input). ValueError if it is not
+        after the last of its sensor (nothing is changed then)."""
+        navigation = reading.sensor == self.config.navigation
+        if navigation:
+            reading = navigation_noise(reading, self.config, self.noise_from)
+        elif reading.sensor in NAVIGATION_SENSORS:
+            return  # the other navigation: not the one configured
+        self.builder.add_reading(reading, in_contact)
+        if navigation:
+            self.samples += 1
+        self.stamp = max(self.stamp, reading.stamp)
+        self._process()
+
+    def _process(self) -> None:
+        """Make the rows of every block's worth of navigation samples the streams cover."""
+        span = self.config.block - 1e-9
+        while True:
+            pending = self.builder.pending()
+            if not pending or pending[-1] - pending[0] < span:
+                return
+            until = next(t for t in pending if t - pending[0] >= span)
+            if not self.builder.ready(until):
+                return
+            rows = self.builder.rows(until, self.knot_step)
+            if rows is not None:  # None: every sample inside a gap of the robot's streams
+                self._add_rows(rows)
+
 
     # ------------------------------------------------------------------ snapshots
     def __getstate__(self) -> dict:
@@ -417,7 +460,7 @@ class Snapshots:
         return estimator
 
 
-class MomentumEstimator(Snapshots):
+class MomentumEstimator(StreamEstimator):
     """Accumulates momentum-balance rows from measurements; solves on demand."""
 
     def __init__(self, robot: RobotModel, config: EstimatorConfig | None = None) -> None:
@@ -458,16 +501,6 @@ class MomentumEstimator(Snapshots):
         self.gaps = 0
         self.stamp = 0.0
 
-    @property
-    def bridged(self) -> int:
-        """Samples lost inside bridged gaps."""
-        return self.builder.bridged
-
-    @property
-    def pending(self) -> int:
-        """Navigation samples waiting for their block (less than a block's worth)."""
-        return len(self.builder.pending())
-
     # ------------------------------------------------------------------ ingest
     def ingest(self, m: Measurement, in_contact: bool = True) -> None:
         """Add one sample of every sensor at one stamp (readings_of); ValueError if it does
@@ -477,36 +510,6 @@ class MomentumEstimator(Snapshots):
         self.builder.check(readings[0].stamp)
         for reading in readings:
             self.ingest_reading(reading, in_contact)
-
-    def ingest_reading(self, reading: Reading, in_contact: bool = True) -> None:
-        """Add one sensor's message (the streams in stamp order: merge.py); with rows =
-        contact_only, the rows of navigation samples out of contact are left out (their
-        impulses still count: the balance needs every input). ValueError if it is not
-        after the last of its sensor (nothing is changed then)."""
-        navigation = reading.sensor == self.config.navigation
-        if navigation:
-            reading = navigation_noise(reading, self.config, self.noise_from)
-        elif reading.sensor in NAVIGATION_SENSORS:
-            return  # the other navigation: not the one configured
-        self.builder.add_reading(reading, in_contact)
-        if navigation:
-            self.samples += 1
-        self.stamp = max(self.stamp, reading.stamp)
-        self._process()
-
-    def _process(self) -> None:
-        """Make the rows of every block's worth of navigation samples the streams cover."""
-        span = self.config.block - 1e-9
-        while True:
-            pending = self.builder.pending()
-            if not pending or pending[-1] - pending[0] < span:
-                return
-            until = next(t for t in pending if t - pending[0] >= span)
-            if not self.builder.ready(until):
-                return
-            rows = self.builder.rows(until)
-            if rows is not None:  # None: every sample inside a gap of the robot's streams
-                self._add_rows(rows)
 
     def _add_rows(self, rows) -> None:
         """Rows of one block's worth of time as blocks: broken where a chain broke, where
@@ -679,37 +682,44 @@ class MomentumEstimator(Snapshots):
         # theta's covariance from the information alone (before the residual widens it)
         theta_lin, information_covariance, scales, scales_std = lay.physical(
             x[:ns], static_covariance)
-        if not (np.all(np.isfinite(theta_lin)) and np.all(np.isfinite(information_covariance))):
-            return None
-        try:
-            theta_info = np.linalg.inv(information_covariance)
-        except np.linalg.LinAlgError:
-            theta_info = np.linalg.pinv(information_covariance, hermitian=True)
-        theta_info = 0.5 * (theta_info + theta_info.T)
-        budget = ROUGH_EVALUATIONS if rough else MAX_EVALUATIONS
-        theta = theta_lin if is_physical(theta_lin) else \
-            project(theta_lin, theta_info, budget)[0]
-        if not (np.all(np.isfinite(theta)) and is_physical(theta)):
-            # the projection failed in the information metric (a wild early solution):
-            # project in a plain metric instead, never publish a non-physical body
-            theta = project(theta_lin, np.eye(N_THETA), budget)[0]
-        if not (np.all(np.isfinite(theta)) and is_physical(theta)):
-            return None
-        scale = np.sqrt(np.maximum(np.abs(np.diag(theta_info)), 1e-300))
-        eig = np.linalg.eigvalsh(theta_info / np.outer(scale, scale))
-        condition = float(eig[-1] / max(eig[0], 1e-300))
-        chi2 = total.residual(x)
-        chi2_dof = chi2 / max(self._dof, 1)
-        inflation = max(chi2_dof, 1.0)  # a residual too large widens, never narrows
-        covariance = inflation * information_covariance
-        std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
-        cfg = self.config
-        converged = bool(condition < cfg.max_condition and np.all(eig > 0)
-                         and is_converged(theta, covariance, cfg.converged_rel_std))
-        return Estimate(self.stamp, self.samples, theta, theta_lin, covariance, std,
-                        condition, converged, is_physical(theta), chi2_dof,
-                        information_covariance, scales,
-                        np.sqrt(inflation) * scales_std)
+        chi2_dof = total.residual(x) / max(self._dof, 1)
+        return estimate_of(theta_lin, information_covariance, chi2_dof, self.stamp,
+                           self.samples, self.config, scales, scales_std,
+                           ROUGH_EVALUATIONS if rough else MAX_EVALUATIONS)
+
+
+def estimate_of(theta_lin: np.ndarray, information_covariance: np.ndarray, chi2_dof: float,
+                stamp: float, samples: int, config: EstimatorConfig,
+                scales: np.ndarray, scales_std: np.ndarray,
+                budget: int = MAX_EVALUATIONS) -> Estimate | None:
+    """The Estimate of a solution theta_lin with the covariance of its information (E9):
+    projected onto a rigid body in that information's metric if it is none (in a plain
+    metric where that fails: never a non-physical body), the covariance widened by chi2/dof
+    when that exceeds 1; None where nothing finite and physical comes out."""
+    if not (np.all(np.isfinite(theta_lin)) and np.all(np.isfinite(information_covariance))):
+        return None
+    try:
+        theta_info = np.linalg.inv(information_covariance)
+    except np.linalg.LinAlgError:
+        theta_info = np.linalg.pinv(information_covariance, hermitian=True)
+    theta_info = 0.5 * (theta_info + theta_info.T)
+    theta = theta_lin if is_physical(theta_lin) else project(theta_lin, theta_info, budget)[0]
+    if not (np.all(np.isfinite(theta)) and is_physical(theta)):
+        # the projection failed in the information metric (a wild early solution)
+        theta = project(theta_lin, np.eye(N_THETA), budget)[0]
+    if not (np.all(np.isfinite(theta)) and is_physical(theta)):
+        return None
+    scale = np.sqrt(np.maximum(np.abs(np.diag(theta_info)), 1e-300))
+    eig = np.linalg.eigvalsh(theta_info / np.outer(scale, scale))
+    condition = float(eig[-1] / max(eig[0], 1e-300))
+    inflation = max(chi2_dof, 1.0)  # a residual too large widens, never narrows
+    covariance = inflation * information_covariance
+    std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
+    converged = bool(condition < config.max_condition and np.all(eig > 0)
+                     and is_converged(theta, covariance, config.converged_rel_std))
+    return Estimate(stamp, samples, theta, theta_lin, covariance, std, condition, converged,
+                    is_physical(theta), chi2_dof, information_covariance, scales,
+                    np.sqrt(inflation) * scales_std)
 
 
 def _schur(a: np.ndarray, m: int) -> np.ndarray:

@@ -35,14 +35,14 @@ from scipy.sparse.linalg import splu
 from space_id_common.measurements import Reading
 from space_id_common.robot import RobotModel
 from space_id_common.scenario import NAVIGATION_SENSORS
-from space_id_estimator.consistency import MAX_EVALUATIONS, is_physical, project
+from space_id_estimator.consistency import is_physical, project
 from space_id_estimator.estimator import (
     Estimate,
     EstimatorConfig,
     RowSetup,
-    Snapshots,
+    StreamEstimator,
     error_bounds,
-    is_converged,
+    estimate_of,
     navigation_noise,
 )
 from space_id_estimator.regressor import dual_actions, momentum_regressors, skews
@@ -645,12 +645,16 @@ def _joined(parts: list[RowBatch]) -> RowBatch:
                        for f in fields(RowBatch)})
 
 
-class MotionEstimator(Snapshots):
+class MotionEstimator(StreamEstimator):
     """The motion model's estimator (E11-E13): rows at the navigation samples and at the
     knots between them accumulate; `solve` fits the whole run so far, warm-started from
     the previous fit. Same interface as MomentumEstimator."""
 
     model = 'motion'
+
+    @property
+    def knot_step(self) -> float:
+        return self.config.knot_step
 
     def __init__(self, robot: RobotModel, config: EstimatorConfig | None = None) -> None:
         self.robot = robot
@@ -675,42 +679,7 @@ class MotionEstimator(Snapshots):
         self.marginalised = 0  # samples folded into it
         self._cache: tuple | None = None
 
-    @property
-    def bridged(self) -> int:
-        return self.builder.bridged
-
-    @property
-    def pending(self) -> int:
-        return len(self.builder.pending())
-
-    def ingest_reading(self, reading: Reading, in_contact: bool = True) -> None:
-        """One sensor's message (the streams in stamp order: merge.py); ValueError if it is
-        not after the last of its sensor (nothing is changed then)."""
-        navigation = reading.sensor == self.config.navigation
-        if navigation:
-            reading = navigation_noise(reading, self.config, self.noise_from)
-        elif reading.sensor in NAVIGATION_SENSORS:
-            return  # the other navigation: not the one configured
-        self.builder.add_reading(reading, in_contact)
-        if navigation:
-            self.samples += 1
-        self.stamp = max(self.stamp, reading.stamp)
-        self._process()
-
-    def _process(self) -> None:
-        span = self.config.block - 1e-9
-        while True:
-            pending = self.builder.pending()
-            if not pending or pending[-1] - pending[0] < span:
-                return
-            until = next(t for t in pending if t - pending[0] >= span)
-            if not self.builder.ready(until):
-                return
-            self._add(self.builder.rows(until, self.config.knot_step))
-
-    def _add(self, rows: RowBatch | None) -> None:
-        if rows is None:
-            return
+    def _add_rows(self, rows: RowBatch) -> None:
         self.parts.append(_compact(rows))
         self.rows += int(rows.measured.sum())
         self.gaps += int(rows.broken.any(axis=1).sum())
@@ -720,7 +689,9 @@ class MotionEstimator(Snapshots):
     def _flush(self) -> None:
         pending = self.builder.pending()
         if pending and self.builder.ready(pending[-1]):
-            self._add(self.builder.rows(pending[-1], self.config.knot_step))
+            rows = self.builder.rows(pending[-1], self.config.knot_step)
+            if rows is not None:
+                self._add_rows(rows)
 
     # ------------------------------------------------------------------ solving
     def problem(self) -> 'MotionProblem | None':
@@ -825,36 +796,14 @@ class MotionEstimator(Snapshots):
 
 def _estimate(problem: MotionProblem, z: np.ndarray, cost: float, stamp: float,
               samples: int, config: EstimatorConfig) -> Estimate | None:
-    """The Estimate of a fit: theta (projected onto a rigid body in its information's
-    metric if it is none), its covariance widened by chi2/dof, the scales."""
-    theta_hat = problem.theta(z)
+    """The Estimate of a fit (estimator.estimate_of: projected where it is no rigid body,
+    widened by chi2/dof), with the scales."""
     information_covariance, scale_cov = problem.theta_covariance(z)
-    if not (np.all(np.isfinite(theta_hat)) and np.all(np.isfinite(information_covariance))):
-        return None
-    try:
-        theta_info = np.linalg.inv(information_covariance)
-    except np.linalg.LinAlgError:
-        theta_info = np.linalg.pinv(information_covariance, hermitian=True)
-    theta_info = 0.5 * (theta_info + theta_info.T)
-    theta = theta_hat if is_physical(theta_hat) else project(theta_hat, theta_info,
-                                                             MAX_EVALUATIONS)[0]
-    if not (np.all(np.isfinite(theta)) and is_physical(theta)):
-        return None
     dof = problem.residual(z).size - problem.size
-    chi2_dof = cost / max(dof, 1)
-    inflation = max(chi2_dof, 1.0)
-    covariance = inflation * information_covariance
-    scale = np.sqrt(np.maximum(np.abs(np.diag(theta_info)), 1e-300))
-    eig = np.linalg.eigvalsh(theta_info / np.outer(scale, scale))
-    condition = float(eig[-1] / max(eig[0], 1e-300))
-    converged = bool(condition < config.max_condition and np.all(eig > 0)
-                     and is_converged(theta, covariance, config.converged_rel_std))
-    logs = z[N_THETA:problem.head]
-    scales = np.exp(logs)
-    scales_std = scales * np.sqrt(np.maximum(np.diag(scale_cov), 0.0) * inflation)
-    return Estimate(stamp, samples, theta, theta_hat, covariance,
-                    np.sqrt(np.maximum(np.diag(covariance), 0.0)), condition, converged,
-                    is_physical(theta), chi2_dof, information_covariance, scales, scales_std)
+    scales = np.exp(z[N_THETA:problem.head])
+    scales_std = scales * np.sqrt(np.maximum(np.diag(scale_cov), 0.0))
+    return estimate_of(problem.theta(z), information_covariance, cost / max(dof, 1), stamp,
+                       samples, config, scales, scales_std)
 
 
 def problem_of(rows: RowBatch, c0: np.ndarray, setup: RowSetup,
@@ -894,18 +843,21 @@ class MotionBound:
         self.samples += 1
         pending = self.builder.pending()
         if pending[-1] - pending[0] >= self.config.block and self.builder.ready(pending[-1]):
-            self._add(self.builder.rows(pending[-1], self.config.knot_step))
+            rows = self.builder.rows(pending[-1], self.config.knot_step)
+            if rows is not None:
+                self._add_rows(rows)
 
-    def _add(self, rows: RowBatch | None) -> None:
-        if rows is not None:
-            self.parts.append(_compact(rows))
+    def _add_rows(self, rows: RowBatch) -> None:
+        self.parts.append(_compact(rows))
 
     def covariance(self) -> np.ndarray:
         """(10, 10) the bound on the covariance of theta (the states and the scales
         marginalised), or NaN before there are samples enough."""
         pending = self.builder.pending()
         if pending and self.builder.ready(pending[-1]):
-            self._add(self.builder.rows(pending[-1], self.config.knot_step))
+            rows = self.builder.rows(pending[-1], self.config.knot_step)
+            if rows is not None:
+                self._add_rows(rows)
         if not self.parts or sum(int(p.measured.sum()) for p in self.parts) < 3:
             return np.full((N_THETA, N_THETA), np.nan)
         problem = problem_of(_joined(self.parts), self.builder.c0, self.setup)
