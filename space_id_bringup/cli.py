@@ -232,6 +232,8 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         return ExitCode.OK
     if args.seeds < 1:
         raise CliError(f'--seeds: must be >= 1 (got {args.seeds})')
+    if args.window is not None and not args.window > 0:
+        raise CliError(f'--window: must be > 0 s (got {args.window})')
     targets = tuple(args.targets) if args.targets else TARGETS
     if args.name == 'excitation':
         report = identification.run_excitation(args.seeds, args.duration, args.jobs,
@@ -242,7 +244,7 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
                                             targets, noise=args.noise or 'nominal',
                                             sensors=args.sensors,
                                             source_sets=tuple(args.sets or SOURCE_SETS),
-                                            model=args.model)
+                                            model=args.model, window=args.window)
     print(json.dumps(report) if args.json else identification.format_calibration(report))
     return ExitCode.OK
 
@@ -345,6 +347,8 @@ def build_parser() -> argparse.ArgumentParser:
                             help='targets: row selection of the estimator')
     experiment.add_argument('--sets', nargs='+', choices=list(SOURCE_SETS),
                             help='calibration: the row-source sets estimated (default all)')
+    experiment.add_argument('--window', type=float,
+                            help="calibration: the estimator's window, s (default 10)")
     experiment.add_argument('--model', choices=MODEL_CHOICES,
                             help="calibration: the estimator's model (default auto: the "
                             'motion model for pose-only navigation, momentum rows otherwise)')

@@ -79,7 +79,8 @@ def _summary(estimate, truth, bound: dict | None) -> dict:
 def run_case(target: str, noise: str, seed: int, duration: float | None,
              rows: str | None = None, source_sets: tuple[str, ...] = tuple(SOURCE_SETS),
              with_bound: bool = True, manoeuvre: ManoeuvreSpec | None = None,
-             sensors: str | None = None, model: str | None = None) -> dict:
+             sensors: str | None = None, model: str | None = None,
+             window: float | None = None) -> dict:
     """One closed-loop identification run, estimated with each row-source set; with
     `manoeuvre`, the controller runs that identification manoeuvre; `sensors`, a set of
     sensor streams (scenario.SENSOR_PRESETS) instead of the scenario's."""
@@ -102,6 +103,8 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
         scenario.estimator, sources=SOURCE_SETS[name]))) for name in source_sets}
     if model not in (None, 'auto'):  # (the CLI checked that the navigation takes it)
         configs = {name: replace(c, model=model) for name, c in configs.items()}
+    if window is not None:
+        configs = {name: replace(c, window=window) for name, c in configs.items()}
     members = {name: estimator_of(robot, c) for name, c in configs.items()}
     for name, rows_of in TWO_PASS.items():
         if rows_of in configs and configs[rows_of].model == 'momentum':
@@ -210,14 +213,14 @@ def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = 
                     jobs: int | None = None, targets: tuple[str, ...] = TARGETS,
                     noise: str = 'nominal', sensors: str | None = None,
                     source_sets: tuple[str, ...] = tuple(SOURCE_SETS),
-                    model: str | None = None) -> dict:
+                    model: str | None = None, window: float | None = None) -> dict:
     """`seeds` runs per target: how often the truth lies within 3 sigma of each parameter,
     and the RMS error over seeds against the RMS bound, for every row-source set; with
     `sensors`, every run with that set of sensor streams."""
     cases = [(t, noise, s, duration) for t in targets for s in range(1, seeds + 1)]
     results = _run_all(cases, jobs, 'calibration', {'sensors': sensors,
                                                       'source_sets': source_sets,
-                                                      'model': model})
+                                                      'model': model, 'window': window})
     summary = {}
     for target in targets:
         done = [r for r in results if r['target'] == target and r['failed'] is None]
@@ -252,7 +255,8 @@ def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = 
                                      if r['target'] == t and r['failed'] is None])
             for t in targets for name in ('fused',) if name in SOURCE_SETS}, LABELS))
     return {'seeds': seeds, 'noise': noise, 'sensors': sensors or 'scenario',
-            'model': model or 'auto', 'sets': list(source_sets), 'summary': summary,
+            'model': model or 'auto', 'window': window, 'sets': list(source_sets),
+            'summary': summary,
             'cases': [_public(r) for r in results], 'plot': plot}
 
 
