@@ -122,7 +122,10 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
     for name, estimator in estimators.members.items():
         rows_of = TWO_PASS.get(name, name)
         bound = bounds.members[rows_of].bounds() if bounds is not None else None
-        estimate = estimator.final() if name in TWO_PASS else estimator.solve()
+        # the end of the stream's estimate, as the node publishes it (session.final): the
+        # momentum rows' of every row, the motion model's fit to convergence
+        estimate = estimator.final() if name in TWO_PASS else \
+            getattr(estimator, 'final_fit', estimator.solve)()
         sources[name] = {**_summary(estimate, truth, bound),
                          'all_physical': estimators.all_physical[name]}
     return {**case, 'failed': None, 'contact': result.contact, 'ending': result.ending,
