@@ -407,6 +407,15 @@ class StreamEstimator:
             if rows is not None:  # None: every sample inside a gap of the robot's streams
                 self._add_rows(rows)
 
+    def _flush(self) -> None:
+        """The rows of the navigation samples still pending where every stream covers them
+        (less than a block's worth: the end of a stream)."""
+        pending = self.builder.pending()
+        if pending and self.builder.ready(pending[-1]):
+            rows = self.builder.rows(pending[-1], self.knot_step)
+            if rows is not None:
+                self._add_rows(rows)
+
 
     # ------------------------------------------------------------------ snapshots
     def __getstate__(self) -> dict:

@@ -32,9 +32,7 @@ import pinocchio as pin
 from scipy import sparse
 from scipy.sparse.linalg import splu
 
-from space_id_common.measurements import Reading
 from space_id_common.robot import RobotModel
-from space_id_common.scenario import NAVIGATION_SENSORS
 from space_id_estimator.consistency import is_physical, project
 from space_id_estimator.estimator import (
     Estimate,
@@ -43,7 +41,6 @@ from space_id_estimator.estimator import (
     StreamEstimator,
     error_bounds,
     estimate_of,
-    navigation_noise,
 )
 from space_id_estimator.regressor import dual_actions, momentum_regressors, skews
 from space_id_estimator.rows import RowBatch
@@ -686,13 +683,6 @@ class MotionEstimator(StreamEstimator):
         self.blocks += 1
         self._cache = None
 
-    def _flush(self) -> None:
-        pending = self.builder.pending()
-        if pending and self.builder.ready(pending[-1]):
-            rows = self.builder.rows(pending[-1], self.config.knot_step)
-            if rows is not None:
-                self._add_rows(rows)
-
     # ------------------------------------------------------------------ solving
     def problem(self) -> 'MotionProblem | None':
         """The fit of every row so far (None before MIN_SAMPLES over MIN_SPAN s)."""
@@ -815,11 +805,13 @@ def problem_of(rows: RowBatch, c0: np.ndarray, setup: RowSetup,
                          setup.config.estimate_scale, prior)
 
 
-class MotionBound:
+class MotionBound(StreamEstimator):
     """The linearised Cramer-Rao bound of the motion model (E13 at the truth): the Fisher
     information of the poses (and twists) and the robot's streams, each with the configured
     noise, at theta, every state at its value along the noise-free stream. Takes the
-    noise-free readings, as InformationBound does."""
+    noise-free readings, as InformationBound does, into rows as the estimator does."""
+
+    model = 'motion'
 
     def __init__(self, robot: RobotModel, config: EstimatorConfig, theta: np.ndarray) -> None:
         self.config = config
@@ -828,24 +820,12 @@ class MotionBound:
         self.builder = self.setup.builder()
         self.parts: list[RowBatch] = []
         self.samples = 0
-        self._noise: Counter = Counter()
+        self.stamp = 0.0
+        self.noise_from: Counter = Counter()
 
-    def ingest_reading(self, reading: Reading, in_contact: bool = True) -> None:
-        """One sensor's message (the estimator's, without its noise)."""
-        navigation = reading.sensor == self.config.navigation
-        if navigation:
-            reading = navigation_noise(reading, self.config, self._noise)
-        elif reading.sensor in NAVIGATION_SENSORS:
-            return
-        self.builder.add_reading(reading, in_contact)
-        if not navigation:
-            return
-        self.samples += 1
-        pending = self.builder.pending()
-        if pending[-1] - pending[0] >= self.config.block and self.builder.ready(pending[-1]):
-            rows = self.builder.rows(pending[-1], self.config.knot_step)
-            if rows is not None:
-                self._add_rows(rows)
+    @property
+    def knot_step(self) -> float:
+        return self.config.knot_step
 
     def _add_rows(self, rows: RowBatch) -> None:
         self.parts.append(_compact(rows))
@@ -853,11 +833,7 @@ class MotionBound:
     def covariance(self) -> np.ndarray:
         """(10, 10) the bound on the covariance of theta (the states and the scales
         marginalised), or NaN before there are samples enough."""
-        pending = self.builder.pending()
-        if pending and self.builder.ready(pending[-1]):
-            rows = self.builder.rows(pending[-1], self.config.knot_step)
-            if rows is not None:
-                self._add_rows(rows)
+        self._flush()
         if not self.parts or sum(int(p.measured.sum()) for p in self.parts) < 3:
             return np.full((N_THETA, N_THETA), np.nan)
         problem = problem_of(_joined(self.parts), self.builder.c0, self.setup)
