@@ -64,7 +64,7 @@ ROW_SELECTIONS = ('all', 'contact_only')
 # twist, or poses only): the momentum rows (E2, a twist needed) or the motion model
 # (E11-E13, motion.py)
 MODELS = ('momentum', 'motion')
-SNAPSHOT_VERSION = 6
+SNAPSHOT_VERSION = 7
 MIN_BLOCKS = 3  # closed blocks before a first estimate
 ROUGH_EVALUATIONS = 40  # of a projection for the weights (a published one: MAX_EVALUATIONS)
 # the largest share of the information about theta the bias correction may take in any
@@ -110,6 +110,8 @@ class EstimatorConfig:
     navigation: str = 'target_odom'  # NAVIGATION_SENSORS
     model: str = 'momentum'  # MODELS; poses only take the motion model
     knot_step: float = 0.02  # s between the motion model's knots (docs/estimator.md)
+    # s: the motion model averages the navigation samples of each cell this long into one
+    pose_step: float = 0.05
 
     def check(self) -> None:
         """ValueError naming the first bad field."""
@@ -123,6 +125,8 @@ class EstimatorConfig:
                              f'motion model (got {self.model!r})')
         if not self.knot_step > 0:
             raise ValueError(f'knot_step: must be > 0 s (got {self.knot_step!r})')
+        if not self.pose_step > 0:
+            raise ValueError(f'pose_step: must be > 0 s (got {self.pose_step!r})')
         if self.rows not in ROW_SELECTIONS:
             raise ValueError(f'rows: must be one of {ROW_SELECTIONS} (got {self.rows!r})')
         bad = [s for s in self.sources if s not in SOURCES]

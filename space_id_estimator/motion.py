@@ -51,8 +51,10 @@ POSE_FLOOR = (1e-6, 1e-6)  # m, rad: the least pose sigma assumed (a noise-free 
 MOTION_FLOOR = (1e-6, 1e-6)  # m, rad per interval: the integration's own error
 WALK_FLOOR = 1e-6  # N s per sqrt(s): the least walk of each H
 FUSION_FLOOR = 1e-4  # N s, N m s: the least disagreement of the two sources' momenta
+NOISE_FLOOR = 1e-9  # m, m/s, rad/s: the least sigma of a robot-state error
 TWIST_FLOOR = (1e-6, 1e-6)
 MAX_ITERATIONS = 40
+SCATTER_RATIO = 4.0  # a merged cell's twists scattered this much more than their sigma
 FD_STEP = 1e-6  # of the unknowns, in their units: a forward difference
 
 
@@ -161,6 +163,27 @@ def _scaled_normal(jac: sparse.spmatrix) -> tuple[np.ndarray, sparse.csc_matrix]
     return scale, normal
 
 
+def _factor(matrix: sparse.spmatrix, head: int):
+    """A solve of the (positive definite) normal equations whose first `head` unknowns are
+    the global ones: the samples' states first, in their order, the global ones last, no
+    pivoting, so the chain of samples keeps the factor banded (a fill-reducing ordering
+    with pivoting filled it forty-fold); one step of iterative refinement."""
+    size = matrix.shape[0]
+    order = np.r_[head:size, :head]
+    permuted = sparse.csc_matrix(matrix)[order][:, order].tocsc()
+    lu = splu(permuted, permc_spec='NATURAL', diag_pivot_thresh=0.0,
+              options={'SymmetricMode': True})
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        rhs = np.asfortranarray(b[order])
+        x = lu.solve(rhs)
+        x += lu.solve(np.asfortranarray(rhs - permuted @ x))
+        out = np.empty_like(x)
+        out[order] = x
+        return out
+    return solve
+
+
 class Prior:
     """A Gaussian prior on the first unknowns of a problem (theta, the scales, the first
     sample's state), as residuals root (x - x0) + offset: what marginalised samples left."""
@@ -196,7 +219,12 @@ class MotionProblem:
         self.s = s = rows.impulse.shape[1]
         self.ns = s if estimate_scale else 0
         self.head = N_THETA + self.ns
-        self.width = 6 + 6 * s  # per sample: pose perturbation, each H
+        # per sample: pose perturbation, each H, the error of the robot's measured state
+        # there (base position, base twist, joint rates: rows.state_map's columns)
+        maps = rows.state_map[measured]  # (n, s, 6, STATE)
+        self.width = 6 + 6 * s + maps.shape[-1]
+        self.noise_at = 6 + 6 * s  # the column of that error in a sample's state
+        self.maps = maps
         self.size = self.head + n * self.width
         self.stamp = rows.stamp[measured]
         pose = rows.pose[measured]
@@ -209,12 +237,14 @@ class MotionProblem:
         self.rest = rows.rest[measured]
         self.has_twist = rows.has_twist[measured]
         self.twist = rows.twist[measured]
-        self.twist_weight = 1.0 / np.maximum(twist_sigma, np.repeat(TWIST_FLOOR, 3))
+        self.twist_weight = 1.0 / np.maximum(twist_sigma, np.repeat(TWIST_FLOOR, 3))[
+            self.has_twist]
         # the knots of each interval k -> k + 1 (padded with zero steps)
         counts = np.diff(measured)
         steps = int(counts.max()) if n > 1 else 0
         self.steps = steps
         index = measured[:-1, None] + np.minimum(np.arange(steps + 1)[None], counts[:, None])
+        self.knot_end = np.arange(steps + 1)[None] >= counts[:, None]  # the next sample's
         self.knot_time = rows.stamp[index]  # (n - 1, steps + 1)
         self.knot_impulse = rows.impulse[index, 0]  # the reference source's
         self.knot_rest = rows.rest[index, 0]
@@ -230,24 +260,26 @@ class MotionProblem:
         self.walk_root = np.linalg.inv(np.linalg.cholesky(walk + floor))  # (n-1, s, 6, 6)
         self.walk = walk
         self.dt = dt
-        # the robot-state noise in each source's momentum at the samples (state maps)
-        maps = rows.state_map[measured]
+        # the robot-state noise: an unknown at each sample (E12: the same error enters
+        # the twist, both intervals of the sample and both sources' momenta there), white
+        # noise at the knots between samples (averaged into the motion residual's sigma)
         variance = np.asarray(state_sigma, float) ** 2
+        self.noise_weight = 1.0 / np.maximum(np.sqrt(variance), NOISE_FLOOR)
         self.state_cov = np.einsum('nai,i,nbi->ab', maps[:, 0], variance, maps[:, 0]) / n
         self.fusion_root = None  # (n, 6, 6)
         if s == 2:
-            apart = maps[:, 0] - maps[:, 1]
-            cov = np.einsum('nai,i,nbi->nab', apart, variance, apart) + \
-                np.eye(6) * FUSION_FLOOR**2
-            self.fusion_root = np.linalg.inv(np.linalg.cholesky(cov))
+            # (the robot-state noise, the one both share, is an unknown: what is left)
+            self.fusion_root = np.tile(np.eye(6) / FUSION_FLOOR, (n, 1, 1))
         self.motion_weight = np.tile(1.0 / np.repeat(MOTION_FLOOR, 3), (max(n - 1, 0), 1))
 
     # ------------------------------------------------------------------ unknowns
     def split(self, z: np.ndarray):
-        """(theta, scales, pose perturbations (n, 6), H (n, s, 6)) of the unknowns z."""
+        """(theta, scales, pose perturbations (n, 6), H (n, s, 6), the reference source's
+        robot-state errors (n, 6)) of the unknowns z."""
         theta, scales = z[:N_THETA], z[N_THETA:self.head]
         states = z[self.head:].reshape(self.n, self.width)
-        return theta, scales, states[:, :6], states[:, 6:].reshape(self.n, self.s, 6)
+        return (theta, scales, states[:, :6],
+                states[:, 6:self.noise_at].reshape(self.n, self.s, 6), states[:, self.noise_at:])
 
     def scales_of(self, scales: np.ndarray) -> np.ndarray:
         return np.exp(scales) if self.ns else np.ones(self.s)
@@ -259,7 +291,7 @@ class MotionProblem:
 
     def set_motion_weights(self, theta: np.ndarray) -> None:
         """The motion residuals' sigmas at theta: the H walk over an interval and the
-        robot-state noise of the reference source, integrated to a pose error (E12)."""
+        robot-state noise at the knots inside it, integrated to a pose error (E12)."""
         mass = max(float(theta[0]), 1e-9)
         inertia = pin.Inertia.FromDynamicParameters(theta).inertia
         least = max(float(np.linalg.eigvalsh(inertia)[0]), 1e-9 * mass)
@@ -285,13 +317,17 @@ class MotionProblem:
         return np.linalg.inv(pin.Inertia.FromDynamicParameters(theta).matrix())
 
     # ------------------------------------------------------------------ residuals
-    def _propagate(self, inverse, scale0, r, p, h0):
+    def _propagate(self, inverse, scale0, r, p, h0, e0, e1):
         """The poses at k + 1 of intervals integrated from (r, p) at k with the reference
-        source's constants h0, P variants at once: inverse (P, 6, 6) spatial inertias,
-        scale0 (P,), r (P, m, 3, 3), p (P, m, 3), h0 (P, m, 6)."""
+        source's constants h0 and the errors of its momentum at both ends e0, e1, P variants
+        at once: inverse (P, 6, 6) spatial inertias, scale0 (P,), r (P, m, 3, 3),
+        p (P, m, 3), h0, e0, e1 (P, m, 6)."""
         count, m = h0.shape[:2]
+        end = self.knot_end[None, :, :, None]
         momentum = (h0[:, :, None] + scale0[:, None, None, None] * self.knot_impulse[None]
-                    + self.knot_rest[None]).reshape(count * m, self.steps + 1, 6)
+                    + self.knot_rest[None] + np.where(end, e1[:, :, None], 0.0))
+        momentum[:, :, 0] += e0
+        momentum = momentum.reshape(count * m, self.steps + 1, 6)
         inverse = np.repeat(inverse, m, axis=0)
         r, p = r.reshape(count * m, 3, 3), p.reshape(count * m, 3)
         times = np.tile(self.knot_time, (count, 1))
@@ -309,43 +345,63 @@ class MotionProblem:
         error = np.concatenate([pp - p1, _log3(np.swapaxes(r1, -1, -2) @ rp)], axis=-1)
         return error * self.motion_weight
 
-    def _motion(self, theta, scales, xi, h):
+    def _errors(self, noise, source: int = 0):
+        """(n, 6) the error of a source's momentum at each sample of the robot-state errors
+        noise (n, STATE)."""
+        return np.einsum('nai,ni->na', self.maps[:, source], noise)
+
+    def _motion(self, theta, scales, xi, h, noise):
         r, p = self.poses(xi)
+        e = self._errors(noise)
         rp, pp = self._propagate(self._inverse_inertia(theta)[None],
                                  self.scales_of(scales)[:1], r[None, :-1], p[None, :-1],
-                                 h[None, :-1, 0])
+                                 h[None, :-1, 0], e[None, :-1], e[None, 1:])
         return self._mismatch(rp[0], pp[0], r[1:], p[1:])
 
-    def _motion_jacobian(self, theta, scales, xi, h) -> list:
-        """[(column offset in a sample's state or None, global column, (m, 6) derivative
-        per unit)] of the motion residuals, by central differences in one propagation."""
+    def _motion_jacobian(self, theta, scales, xi, h, noise) -> list:
+        """[((kind, column), (m, 6) derivative per unit)] of the motion residuals, kind
+        'global', 'state' (a column of the interval's first sample) or 'next' (of its
+        second), by forward differences in one batched propagation."""
         r, p = self.poses(xi)
         m = self.n - 1
         inverse = self._inverse_inertia(theta)
         c0 = self.scales_of(scales)[0]
-        variants = []  # (what, inverse, scale, r, p, h0); the first: no change
+        # (what, inverse, scale, (r, p), h0, e0, e1); the first: no change
         start, h0 = (r[:-1], p[:-1]), h[:-1, 0]
+        errors = self._errors(noise)
+        e0, e1 = errors[:-1], errors[1:]
         e = FD_STEP
-        variants.append((None, inverse, c0, start, h0))
+        variants = [(None, inverse, c0, start, h0, e0, e1)]
         for i in range(N_THETA):
             variants.append((('global', i), self._inverse_inertia(_bump(theta, i, e)), c0,
-                             start, h0))
+                             start, h0, e0, e1))
         if self.ns:
             variants.append((('global', N_THETA), inverse,
-                             self.scales_of(_bump(scales, 0, e))[0], start, h0))
+                             self.scales_of(_bump(scales, 0, e))[0], start, h0, e0, e1))
         for i in range(6):
             bumped = self.poses(_bump(xi[:-1], (slice(None), i), e), slice(None, -1))
-            variants.append((('state', i), inverse, c0, bumped, h0))
-            variants.append((('state', 6 + i), inverse, c0, start,
-                             _bump(h0, (slice(None), i), e)))
-        rp, pp = self._propagate(np.array([v[1] for v in variants]),
-                                 np.array([v[2] for v in variants]),
+            step = (slice(None), i)
+            variants += [
+                (('state', i), inverse, c0, bumped, h0, e0, e1),
+                (('state', 6 + i), inverse, c0, start, _bump(h0, step, e), e0, e1),
+                (('first error', i), inverse, c0, start, h0, _bump(e0, step, e), e1),
+                (('second error', i), inverse, c0, start, h0, e0, _bump(e1, step, e))]
+        rp, pp = self._propagate(*(np.array([v[k] for v in variants]) for k in (1, 2)),
                                  np.array([v[3][0] for v in variants]),
                                  np.array([v[3][1] for v in variants]),
-                                 np.array([v[4] for v in variants]))
+                                 *(np.array([v[k] for v in variants]) for k in (4, 5, 6)))
         error = self._mismatch(rp, pp, r[None, 1:], p[None, 1:])
         out = [(what, (error[i] - error[0]) / e)
                for i, (what, *_rest) in enumerate(variants) if what is not None]
+        # the momentum errors' derivatives to the robot-state errors' (the state maps)
+        by_error = {kind: np.stack([d for (k, _), d in out if k == kind], axis=-1)
+                    for kind in ('first error', 'second error')}  # (m, 6, 6)
+        out = [item for item in out if 'error' not in item[0][0]]
+        at = self.noise_at
+        for kind, where, maps in (('first error', 'state', self.maps[:-1, 0]),
+                                  ('second error', 'next', self.maps[1:, 0])):
+            chained = by_error[kind] @ maps  # (m, 6, STATE)
+            out += [((where, at + j), chained[:, :, j]) for j in range(maps.shape[-1])]
         # the end of each interval: the same propagation, the next pose moved
         for i in range(6):
             end = self.poses(_bump(xi[1:], (slice(None), i), e), slice(1, None))
@@ -353,31 +409,34 @@ class MotionProblem:
         assert all(v.shape == (m, 6) for _, v in out)
         return out
 
-    def _twist(self, theta, scales, xi, h):
+    def _twist(self, theta, scales, xi, h, noise):
         inverse = self._inverse_inertia(theta)
         k = self.has_twist
         r, p = self.poses(xi[k], k)
         c = self.scales_of(scales)[0]
-        momentum = h[k, 0] + c * self.impulse[k, 0] + self.rest[k, 0]
+        momentum = h[k, 0] + c * self.impulse[k, 0] + self.rest[k, 0] + \
+            self._errors(noise)[k]
         return (self.twist[k] - _body_twist(inverse, r, p, momentum)) * self.twist_weight
 
-    def _fusion(self, scales, h):
+    def _fusion(self, scales, h, noise):
         c = self.scales_of(scales)
         momenta = h + c[None, :, None] * self.impulse + self.rest
-        return np.einsum('nab,nb->na', self.fusion_root, momenta[:, 0] - momenta[:, 1])
+        apart = momenta[:, 0] - momenta[:, 1] + self._errors(noise, 0) - self._errors(noise, 1)
+        return np.einsum('nab,nb->na', self.fusion_root, apart)
 
     def _walks(self, h):
         error = np.einsum('nsab,nsb->nsa', self.walk_root, h[1:] - h[:-1])
         return np.where(self.broken[:, :, None], 0.0, error)
 
     def residual(self, z: np.ndarray) -> np.ndarray:
-        theta, scales, xi, h = self.split(z)
-        parts = [(xi * self.pose_weight).ravel(), self._motion(theta, scales, xi, h).ravel(),
-                 self._walks(h).ravel()]
+        theta, scales, xi, h, noise = self.split(z)
+        parts = [(xi * self.pose_weight).ravel(),
+                 self._motion(theta, scales, xi, h, noise).ravel(), self._walks(h).ravel(),
+                 (noise * self.noise_weight).ravel()]
         if self.fusion_root is not None:
-            parts.append(self._fusion(scales, h).ravel())
+            parts.append(self._fusion(scales, h, noise).ravel())
         if self.has_twist.any():
-            parts.append(self._twist(theta, scales, xi, h).ravel())
+            parts.append(self._twist(theta, scales, xi, h, noise).ravel())
         if self.prior is not None:
             parts.append(self.prior.residual(z[:self.head + self.width]))
         return np.concatenate(parts)
@@ -385,7 +444,7 @@ class MotionProblem:
     # ------------------------------------------------------------------ Jacobian
     def jacobian(self, z: np.ndarray) -> sparse.csr_matrix:
         """The residuals' sparse Jacobian (rows in `residual`'s order)."""
-        theta, scales, xi, h = self.split(z)
+        theta, scales, xi, h, noise = self.split(z)
         n, s, w, head = self.n, self.s, self.width, self.head
         rows, cols, vals = [], [], []
         offset = 0
@@ -404,7 +463,7 @@ class MotionProblem:
         m = max(n - 1, 0)
         r_motion = offset + 6 * np.arange(m)[:, None] + np.arange(6)[None]
         if m:
-            for (kind, i), column in self._motion_jacobian(theta, scales, xi, h):
+            for (kind, i), column in self._motion_jacobian(theta, scales, xi, h, noise):
                 target = {'global': i, 'state': state[:-1, None] + i,
                           'next': state[1:, None] + i}[kind]
                 add(r_motion, target, column)
@@ -419,11 +478,20 @@ class MotionProblem:
             add(r_walk, c_next, root)
             add(r_walk, c_this, -root)
         offset += 6 * s * m
+        # the robot-state errors' prior
+        size = self.width - self.noise_at
+        r_noise = offset + size * np.arange(n)[:, None] + np.arange(size)[None]
+        add(r_noise, state[:, None] + self.noise_at + np.arange(size)[None],
+            np.broadcast_to(self.noise_weight, (n, size)))
+        offset += size * n
         if self.fusion_root is not None:
             r_fuse = offset + 6 * np.arange(n)[:, None, None] + np.arange(6)[None, :, None]
             root = self.fusion_root
             add(r_fuse, state[:, None, None] + 6 + np.arange(6)[None, None], root)
             add(r_fuse, state[:, None, None] + 12 + np.arange(6)[None, None], -root)
+            apart = root @ (self.maps[:, 0] - self.maps[:, 1])  # (n, 6, STATE)
+            add(r_fuse, state[:, None, None] + self.noise_at +
+                np.arange(apart.shape[-1])[None, None], apart)
             if self.ns:
                 c = self.scales_of(scales)
                 for a, sign in ((0, 1.0), (1, -1.0)):
@@ -434,8 +502,8 @@ class MotionProblem:
         if self.has_twist.any():
             k = np.flatnonzero(self.has_twist)
             r_twist = offset + 6 * np.arange(len(k))[:, None] + np.arange(6)[None]
-            def twist(t=theta, c=scales, x=xi, m=h):
-                return self._twist(t, c, x, m)
+            def twist(t=theta, c=scales, x=xi, m=h, e=noise):
+                return self._twist(t, c, x, m, e)
 
             for i in range(N_THETA):
                 add(r_twist, i, _central(lambda e, i=i: twist(t=_bump(theta, i, e))))
@@ -446,6 +514,9 @@ class MotionProblem:
                     lambda e, i=i: twist(x=_bump(xi, (slice(None), i), e))))
                 add(r_twist, state[k, None] + 6 + i, _central(
                     lambda e, i=i: twist(m=_bump(h, (slice(None), 0, i), e))))
+            for i in range(self.width - self.noise_at):
+                add(r_twist, state[k, None] + self.noise_at + i, _central(
+                    lambda e, i=i: twist(e=_bump(noise, (slice(None), i), e))))
             offset += 6 * len(k)
         if self.prior is not None:
             size = self.head + w
@@ -472,10 +543,7 @@ class MotionProblem:
         # the dropped columns scaled to unit norm (as in `fit`), undone after the solve
         scale, normal = _scaled_normal(jd)
         jd = jd @ sparse.diags(scale)
-        lu = splu(normal)
-
-        def solve(b):
-            return lu.solve(np.asfortranarray(b))
+        solve = _factor(normal, 0)
         a_dk = np.asarray(jd.T @ jk)
         g_d = jd.T @ r[touching]
         info = jk.T @ jk - a_dk.T @ solve(np.asfortranarray(a_dk))
@@ -491,7 +559,7 @@ class MotionProblem:
             theta = self._rough_theta()
         z = np.zeros(self.size)
         z[:N_THETA] = theta
-        _, _, _, h = self.split(z)
+        h = self.split(z)[3]
         h[:] = self._constants(theta)[None]
         return z
 
@@ -510,6 +578,14 @@ class MotionProblem:
         return np.concatenate([np.einsum('nab,nb->na', half, v),
                                np.einsum('nab,nb->na', half, w)], axis=1) / dt[:, None]
 
+    def _rates(self) -> np.ndarray:
+        """Body twists at each sample for a start: the measured one where the navigation
+        has it, else the poses' differenced one."""
+        rates = self._differenced_twists()
+        if self.has_twist.any():
+            rates[self.has_twist] = self.twist[self.has_twist]
+        return rates
+
     def _regressors(self, twists: np.ndarray) -> np.ndarray:
         quats = np.array([pin.Quaternion(r).coeffs() for r in self.rotation])
         return momentum_regressors(dual_actions(self.position, quats), twists)
@@ -526,7 +602,7 @@ class MotionProblem:
         """A rigid body near the data, without a start: the mass and the CoM from the
         integrated linear momentum (m c_w(t) - H t = the integral of K + L, no
         differentiation of the poses), then the inertia about the CoM and H's angular part
-        from the spin momentum with the poses' differenced rates; projected to a rigid
+        from the spin momentum with the samples' rates (`_rates`); projected to a rigid
         body."""
         n = self.n
         r, p, t = self.rotation, self.position, self.stamp - self.stamp[0]
@@ -542,7 +618,7 @@ class MotionProblem:
         linear = x[4:7][None] + self.impulse[:, 0, :3] + self.rest[:, 0, :3]
         com_world = p + np.einsum('nab,b->na', r, com)
         spin = self.impulse[:, 0, 3:] + self.rest[:, 0, 3:] - np.cross(com_world, linear)
-        omega = self._differenced_twists()[:, 3:]
+        omega = self._rates()[:, 3:]
         # I_c w_b - R^T H_ang = R^T spin: [Ixx, Ixy, Iyy, Ixz, Iyz, Izz, H_ang]
         w = omega
         b = np.zeros((n, 3, 9))
@@ -565,8 +641,8 @@ class MotionProblem:
         return theta
 
     def _constants(self, theta: np.ndarray) -> np.ndarray:
-        """The H of each source that fits the differenced twists at theta (their mean)."""
-        momentum = np.einsum('nak,k->na', self._regressors(self._differenced_twists()), theta)
+        """The H of each source that fits the sample's rates at theta (their mean)."""
+        momentum = np.einsum('nak,k->na', self._regressors(self._rates()), theta)
         return np.mean(momentum[:, None] - self.impulse - self.rest, axis=0)
 
     def fit(self, z: np.ndarray, iterations: int = MAX_ITERATIONS,
@@ -586,7 +662,7 @@ class MotionProblem:
             for _ in range(10):
                 system = normal + sparse.eye(self.size) * damping
                 try:
-                    step = -scale * splu(system.tocsc()).solve(gradient)
+                    step = -scale * _factor(system, self.head)(gradient)
                 except RuntimeError:
                     damping *= 10.0
                     continue
@@ -613,7 +689,9 @@ class MotionProblem:
         jac = self.last_jacobian[1] if self.last_jacobian is not None else self.jacobian(z)
         scale, normal = _scaled_normal(jac)
         head = self.head
-        inverse = splu(normal).solve(np.asfortranarray(np.eye(self.size)[:, :head]))[:head]
+        unit = np.zeros((self.size, head), order='F')
+        unit[np.arange(head), np.arange(head)] = 1.0
+        inverse = _factor(normal, head)(unit)[:head]
         inverse = inverse * np.outer(scale[:head], scale[:head])
         inverse = 0.5 * (inverse + inverse.T)
         return inverse[:N_THETA, :N_THETA], inverse[N_THETA:, N_THETA:]
@@ -629,6 +707,9 @@ LIVE_ITERATIONS = (8, 2)
 # between one and this many windows before it is marginalised at the fit (fewer, later
 # linearisations of the prior)
 SLIDE_AT = 1.5
+# a warm-started fit with a chi2 per degree of freedom above this (or no rigid body) is
+# tried again from a rough start
+RESTART_CHI2 = 2.0
 
 
 def _compact(rows: RowBatch) -> RowBatch:
@@ -744,7 +825,7 @@ class MotionEstimator(StreamEstimator):
         states = z[problem.head:].reshape(problem.n, problem.width)
         previous = old[problem.head:].reshape(covered, problem.width)
         states[:covered] = previous
-        states[covered:, 6:] = previous[-1, 6:]
+        states[covered:, 6:problem.noise_at] = previous[-1, 6:problem.noise_at]
         return z
 
     def _fit(self, budget: int, passes: int) -> tuple:
@@ -753,32 +834,57 @@ class MotionEstimator(StreamEstimator):
         problem = self.problem()
         if problem is None:
             return None, None, None, self._settled
-        z = self._start(problem)
-        settled = self._settled
-        for _ in range(passes):
-            problem.set_motion_weights(problem.theta(z))
-            z, cost, taken = problem.fit(z, budget)
-            settled = settled or taken < budget
+        z, cost, settled = self._passes(problem, self._start(problem), budget, passes,
+                                        self._settled)
+        if self._z is not None and not self._fits(problem, z, cost):
+            # the last fit's basin is no longer this data's (a first fit of a few seconds
+            # can wander off): a fresh rough start, kept if it fits better
+            fresh = self._passes(problem, problem.start(), MAX_ITERATIONS, passes, False)
+            if fresh[1] < cost:
+                z, cost, settled = fresh
         if not np.all(np.isfinite(z)):
             return None, None, None, self._settled
         estimate = _estimate(problem, z, cost, self.stamp, self.samples, self.config)
         return estimate, z, problem, settled
 
+    @staticmethod
+    def _passes(problem: MotionProblem, z: np.ndarray, budget: int, passes: int,
+                settled: bool) -> tuple[np.ndarray, float, bool]:
+        """(unknowns, cost, settled) of `passes` fits from z, the motion weights at the
+        estimate before each."""
+        cost = np.inf
+        for _ in range(passes):
+            problem.set_motion_weights(problem.theta(z))
+            z, cost, taken = problem.fit(z, budget)
+            settled = settled or taken < budget
+        return z, cost, settled
+
+    @staticmethod
+    def _fits(problem: MotionProblem, z: np.ndarray, cost: float) -> bool:
+        """Whether a fit is a rigid body whose residuals are about their noise."""
+        dof = max(problem.residual(z).size - problem.size, 1)
+        return bool(np.all(np.isfinite(z)) and is_physical(problem.theta(z))
+                    and cost / dof < RESTART_CHI2)
+
     def _slide(self, problem: MotionProblem, z: np.ndarray) -> None:
         """Marginalise the samples older than the window (config.window s before the
         latest) into the prior, at the fit z; their rows are forgotten."""
         rows = _joined(self.parts)
-        measured = np.flatnonzero(rows.measured)
-        times = rows.stamp[measured]
+        times = problem.stamp
         window = self.config.window
         if times[-1] - times[0] < SLIDE_AT * window:
             return
         drop = int(np.searchsorted(times, times[-1] - window))
-        if drop < 1 or drop >= len(measured) - 1:
+        if drop < 1 or drop >= problem.n - 1:
             return
         self.prior = problem.marginal(z, drop)
         self.marginalised += drop
-        self.parts = [rows.part(slice(measured[drop], None))]
+        # the rows kept start at the first sample of the cell of the sample `drop` (E14):
+        # merged again, they give the same samples from it on
+        step = self.config.pose_step
+        cell = np.floor(times[drop] / step)
+        first = np.flatnonzero(rows.measured & (np.floor(rows.stamp / step) >= cell))[0]
+        self.parts = [rows.part(slice(first, None))]
         states = z[problem.head:].reshape(problem.n, problem.width)[drop:]
         self._z = np.concatenate([z[:problem.head], states.ravel()])
         self._fitted = problem.n - drop
@@ -796,9 +902,65 @@ def _estimate(problem: MotionProblem, z: np.ndarray, cost: float, stamp: float,
                        samples, config, scales, scales_std)
 
 
+def merged(rows: RowBatch, step: float) -> RowBatch:
+    """The rows with the navigation samples of each `step`-long cell of time averaged into
+    one (E14): the cell's middle sample keeps the mean pose and twist, their sigmas over
+    sqrt(count), the others become knots. A fast navigation (200 Hz) would otherwise give
+    the model a state every 5 ms for little more information than a 20 Hz one carries."""
+    measured = np.flatnonzero(rows.measured)
+    if len(measured) < 2:
+        return rows
+    cell = np.floor(rows.stamp[measured] / step).astype(np.int64)
+    starts = np.flatnonzero(np.diff(cell, prepend=cell[0] - 1))
+    counts = np.diff(np.append(starts, len(measured)))
+    if counts.max() == 1:
+        return rows
+    rows = replace(rows, pose=rows.pose.copy(), twist=rows.twist.copy(),
+                   sigma=rows.sigma.copy(), measured=rows.measured.copy())
+    for start, count in zip(starts[counts > 1], counts[counts > 1]):
+        members = measured[start:start + count]
+        middle = members[count // 2]
+        offset = rows.stamp[members] - rows.stamp[middle]
+        rotations = np.array([pin.Quaternion(q).normalized().matrix()
+                              for q in rows.pose[members, 3:]])
+        rotation = rotations[count // 2]
+        if rows.has_twist[middle]:
+            # the twist at the middle's stamp: a line fitted to the members' in time
+            twists = rows.twist[members]
+            centred = offset - offset.mean()
+            slope = centred @ (twists - twists.mean(axis=0)) / max(centred @ centred, 1e-18)
+            twist = twists.mean(axis=0) - offset.mean() * slope
+            # their scatter about it (an impact inside the cell bends the line)
+            scatter = ((twists - twists.mean(axis=0) - centred[:, None] * slope) ** 2).sum(
+                axis=0) / max(count - 2, 1)
+            # each member's move from the middle (trapezoids in world and body axes)
+            linear = np.einsum('nab,nb->na', rotations, twists[:, :3])
+            move = 0.5 * offset[:, None] * np.concatenate(
+                [linear + rotation @ twist[:3], twists[:, 3:] + twist[3:]], axis=1)
+        else:  # pose only: the offsets about the middle sample nearly cancel
+            twist, move, scatter = np.zeros(6), np.zeros((count, 6)), np.zeros(6)
+        # each member's pose moved to the middle's stamp, in the middle's tangent
+        dp = rows.pose[members, :3] - rows.pose[middle, :3] - move[:, :3]
+        dr = _log3(rotation.T[None] @ rotations) - move[:, 3:]
+        position = rows.pose[middle, :3] + dp.mean(axis=0)
+        attitude = pin.Quaternion(rotation @ pin.exp3(dr.mean(axis=0)))
+        rows.pose[middle] = np.concatenate([position, attitude.coeffs()])
+        rows.twist[middle] = twist
+        # sigma of a mean of `count` independent samples (the members' mean variance); the
+        # twist's the scatter's where that is clearly more (the line is no model there)
+        variance = (rows.sigma[members] ** 2).mean(axis=0)
+        variance[6:] = np.where(scatter > SCATTER_RATIO * variance[6:], scatter, variance[6:])
+        rows.sigma[middle] = np.sqrt(variance / count)
+        rows.measured[members] = False
+        rows.measured[middle] = True
+    return rows
+
+
 def problem_of(rows: RowBatch, c0: np.ndarray, setup: RowSetup,
                prior: Prior | None = None) -> MotionProblem:
-    """The motion problem of rows (their navigation sigmas, the configuration's noise)."""
+    """The motion problem of rows (their navigation sigmas, the configuration's noise), the
+    navigation merged to one sample per `pose_step` (E14)."""
+    rows = merged(rows, setup.config.pose_step)
     measured = rows.measured
     sigma = rows.sigma[measured]
     return MotionProblem(rows, c0, sigma[:, :6], sigma[:, 6:], setup.state_sigma,

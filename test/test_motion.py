@@ -181,3 +181,44 @@ def test_the_session_solves_at_the_poses(noisy):
     assert reports and all(r.stamp_ns in stamps for r in reports)
     assert all(r.estimate is None or r.estimate.physical for r in reports)
     assert final is not None and final.estimate.physical
+
+
+def _odometry_stream(repo_root, noise: str, duration: float, seed: int = 3):
+    """Target A with every sensor at every control step: odometry (a twist) at 200 Hz."""
+    scenario = with_overrides(load_scenario(repo_root / 'config/scenarios/target_a.yaml'),
+                              noise=noise, seed=seed, duration=duration)
+    robot = load_robot_model()
+    readings, _ = record_readings(scenario, robot)
+    return robot, readings, TargetTruth.of(scenario.target)
+
+
+def _odometry_config(noise: str, sources=('base_wrench', 'joint_effort')):
+    return preset_config(noise, sources, navigation='target_odom', model='motion')
+
+
+def test_a_fast_odometry_is_merged_to_a_sample_per_pose_step_and_stays_exact(repo_root):
+    """200 Hz odometry gives one state per 50 ms cell (E14), the cell's poses moved to its
+    middle sample by their twists: on a noise-free stream the inertia is still exact to
+    the integration's own error."""
+    robot, readings, truth = _odometry_stream(repo_root, 'none', 6.0)
+    estimator = _feed(MotionEstimator(robot, _odometry_config('none')), readings, None)
+    estimate = estimator.final_fit()
+    problem = estimator.problem()
+    navigation = sum(r.sensor == 'target_odom' for r, _ in readings)
+    assert navigation > 1000 and abs(problem.n - navigation / 10) <= 2
+    errors = _errors(estimate, truth)
+    assert errors[0] < 1e-4 and errors[1] < 1e-4 and errors[2] < 2e-3, errors
+    assert estimate.chi2_dof < 2.0
+
+
+def test_the_robot_states_noise_is_an_unknown_of_each_sample(repo_root):
+    """The robot-state noise in a source's momentum enters the twist and both intervals of
+    a sample; taken as white noise beside them it biased the inertia (errors in the
+    variables: the base wrench's rows carry the whole robot's momentum, z of 13 on a 60 s
+    run). As an unknown of the sample it leaves the estimate calibrated."""
+    robot, readings, truth = _odometry_stream(repo_root, 'nominal', 20.0)
+    estimate = _feed(MotionEstimator(robot, _odometry_config('nominal', ('base_wrench',))),
+                     readings, None).final_fit()
+    z = (estimate.parameters - truth.parameters) / estimate.parameters_std
+    assert np.all(np.abs(z) < 3.0), z
+    assert 0.7 < estimate.chi2_dof < 1.3
