@@ -46,7 +46,11 @@ MEASUREMENTS: dict[str, list[str]] = {
     'calibration_realistic_motion': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
                                      'realistic', '--model', 'motion', '--sets', 'fused',
                                      '--targets', 'target_a', '--json'],
+    'calibration_harsh_motion': [*SPACE_ID, 'experiment', 'calibration', '--noise', 'harsh',
+                                 '--model', 'motion', '--sets', 'fused', '--json'],
     'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
+    'envelope_motion': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--model', 'motion',
+                        '--json'],
     'excitation': [*SPACE_ID, 'experiment', 'excitation', '--seeds', '10', '--json'],
     'navigation': [*SPACE_ID, 'experiment', 'navigation', '--json'],
     'accuracy': [sys.executable, 'benchmarks/accuracy.py', '--json'],
@@ -277,8 +281,8 @@ def _streams(name: str) -> str | None:
                   command_of(name))
 
 
-def envelope_table() -> str | None:
-    r = load('envelope')
+def envelope_table(name: str = 'envelope') -> str | None:
+    r = load(name)
     if r is None:
         return None
     rows = []
@@ -301,7 +305,7 @@ def envelope_table() -> str | None:
                       'ended at [s]', 'impacts', 'separations after settling',
                       'in contact [s]', 'min manipulability', 'mass [%] (bound)',
                       'CoM [mm] (bound)', 'inertia [%] (bound)'], rows,
-                     command_of('envelope')))
+                     command_of(name)))
 
 
 def excitation_table() -> str | None:
@@ -498,9 +502,13 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'calibration_realistic_motion': lambda: _calibration_table('calibration_realistic_motion'),
     'calibration_realistic_motion_errors':
         lambda: _calibration_errors_table('calibration_realistic_motion'),
+    'calibration_harsh_motion': lambda: _calibration_table('calibration_harsh_motion'),
+    'calibration_harsh_motion_errors':
+        lambda: _calibration_errors_table('calibration_harsh_motion'),
     'streams': streams_table,
     'streams_more_seeds': streams_more_seeds_table,
     'envelope': envelope_table,
+    'envelope_motion': lambda: envelope_table('envelope_motion'),
     'excitation': excitation_table,
     'sensitivity': sensitivity_table,
     'navigation': navigation_table,

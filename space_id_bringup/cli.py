@@ -213,7 +213,8 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     if args.name == 'envelope':
         from space_id_bringup.experiments import envelope
 
-        report = envelope.run_envelope(out, args.n or 30, args.seed, args.jobs, args.duration)
+        report = envelope.run_envelope(out, args.n or 30, args.seed, args.jobs, args.duration,
+                                       args.model)
         print(json.dumps(report) if args.json else envelope.format_envelope(report))
         return ExitCode.OK
     if args.name == 'navigation':
@@ -350,8 +351,9 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument('--window', type=float,
                             help="calibration: the estimator's window, s (default 10)")
     experiment.add_argument('--model', choices=MODEL_CHOICES,
-                            help="calibration: the estimator's model (default auto: the "
-                            'motion model for pose-only navigation, momentum rows otherwise)')
+                            help="calibration, envelope: the estimator's model (default "
+                            'auto: the motion model for pose-only navigation, momentum rows '
+                            'otherwise)')
     experiment.set_defaults(func=_cmd_experiment)
     return parser
 

@@ -1,27 +1,32 @@
 """The target's rigid-body motion fitted jointly with its inertia: identification from the
-navigation's poses, with or without a twist (docs/estimator.md, Equations, E11-E13).
+navigation's poses, with or without a twist (docs/estimator.md, Equations, E11-E14).
 
 The momentum balance gives the target's momentum at the robot's rates up to a constant,
 h(t) = H + c K(t) + L(t) (rows.py, E2); with the inertia parameters it gives the target's
 body twist v = I(theta)^-1 X*(M)^-1 h, whose integral is the target's pose M. The unknowns
 are theta, the logarithms of the sensor scales where they are estimated, and at every
-navigation sample k the target's pose M_k and each source's constant H_a,k, which walks
-between samples with the noise integrated into K_a. The residuals, each whitened by its
-noise:
+navigation sample k the target's pose M_k, each source's constant H_a,k, which walks
+between samples with the noise integrated into K_a, and the error n_k of the robot's
+measured state there (E11: one error enters the twist, both intervals and both sources at
+the sample; as white noise beside each it would bias theta, errors in the variables). The
+residuals, each whitened by its noise:
 
 - (E11) pose: M_k against the measured pose (position in world axes, attitude in the
   target frame, the navigation's sigma);
 - (E12) motion: the pose at k + 1 against M_k integrated over the knots between the two
   stamps (midpoint rule on SE(3), rows at `knot_step`) with h of the reference source;
 - walk: H_a,k+1 - H_a,k, each source's walk covariance over the interval;
-- fusion: the two sources' momenta at each sample agree (the robot-state noise of both);
+- state: n_k against the robot's state sigmas;
+- fusion: the two sources' momenta at each sample, each with its n_k share, agree;
 - twist: a measured body twist against the model's, where the navigation has one.
 
+A navigation faster than one sample per `pose_step` is merged to one (E14, `merged`).
+
 A sparse Levenberg-Marquardt solves it (scipy's sparse LU on the column-scaled normal
-equations; the motion residuals' derivatives by finite differences, every interval at
-once); the information of theta is the Schur complement of the Gauss-Newton matrix (E13),
-and a theta that is no rigid body is projected onto one in that metric, as the momentum
-rows' is (E9).
+equations, the states in their order and theta last: a banded factor; the motion
+residuals' derivatives by finite differences, every interval at once); the information of
+theta is the Schur complement of the Gauss-Newton matrix (E13), and a theta that is no
+rigid body is projected onto one in that metric, as the momentum rows' is (E9).
 """
 
 from collections import Counter
@@ -46,7 +51,6 @@ from space_id_estimator.regressor import dual_actions, momentum_regressors, skew
 from space_id_estimator.rows import RowBatch
 
 N_THETA = 10
-KNOT_STEP = 0.02  # s between the knots the momentum is integrated over (docs/estimator.md)
 POSE_FLOOR = (1e-6, 1e-6)  # m, rad: the least pose sigma assumed (a noise-free stream)
 MOTION_FLOOR = (1e-6, 1e-6)  # m, rad per interval: the integration's own error
 WALK_FLOOR = 1e-6  # N s per sqrt(s): the least walk of each H
@@ -509,14 +513,17 @@ class MotionProblem:
                 add(r_twist, i, _central(lambda e, i=i: twist(t=_bump(theta, i, e))))
             if self.ns:
                 add(r_twist, N_THETA, _central(lambda e: twist(c=_bump(scales, 0, e))))
+            by_momentum = []
             for i in range(6):
                 add(r_twist, state[k, None] + i, _central(
                     lambda e, i=i: twist(x=_bump(xi, (slice(None), i), e))))
-                add(r_twist, state[k, None] + 6 + i, _central(
+                by_momentum.append(_central(
                     lambda e, i=i: twist(m=_bump(h, (slice(None), 0, i), e))))
-            for i in range(self.width - self.noise_at):
-                add(r_twist, state[k, None] + self.noise_at + i, _central(
-                    lambda e, i=i: twist(e=_bump(noise, (slice(None), i), e))))
+                add(r_twist, state[k, None] + 6 + i, by_momentum[-1])
+            # the state errors move the momentum through the state maps
+            chained = np.stack(by_momentum, axis=-1) @ self.maps[k, 0]  # (k, 6, STATE)
+            add(r_twist[:, :, None], state[k, None, None] + self.noise_at +
+                np.arange(chained.shape[-1])[None, None], chained)
             offset += 6 * len(k)
         if self.prior is not None:
             size = self.head + w
@@ -917,7 +924,7 @@ def merged(rows: RowBatch, step: float) -> RowBatch:
         return rows
     rows = replace(rows, pose=rows.pose.copy(), twist=rows.twist.copy(),
                    sigma=rows.sigma.copy(), measured=rows.measured.copy())
-    for start, count in zip(starts[counts > 1], counts[counts > 1]):
+    for start, count in zip(starts[counts > 1], counts[counts > 1], strict=True):
         members = measured[start:start + count]
         middle = members[count // 2]
         offset = rows.stamp[members] - rows.stamp[middle]

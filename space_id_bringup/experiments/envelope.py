@@ -8,6 +8,7 @@ its ending, contact figures, smallest manipulability, errors and bound.
 
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
@@ -80,8 +81,9 @@ def _time_in_contact(result) -> float:
     return float(np.sum(distance <= 0.0) * (t[1] - t[0]))
 
 
-def run_one(scenario: Scenario) -> dict:
-    """One generated target run to its ending, with the estimate and its bound."""
+def run_one(scenario: Scenario, model: str | None = None) -> dict:
+    """One generated target run to its ending, with the estimate and its bound; `model`
+    the estimator's (default: the scenario's, auto)."""
     from space_id_bringup.closed_loop import run_closed_loop
     from space_id_bringup.reports import efficiency
     from space_id_common.measurements import TargetTruth
@@ -90,6 +92,8 @@ def run_one(scenario: Scenario) -> dict:
 
     robot = load_robot_model()
     config = estimator_config(scenario)
+    if model not in (None, 'auto'):
+        config = replace(config, model=model)
     truth = TargetTruth.of(scenario.target)
     estimator = estimator_of(robot, config)
     bound = bound_of(robot, config, truth.theta)
@@ -109,14 +113,14 @@ def run_one(scenario: Scenario) -> dict:
 
 
 def run_envelope(out: Path | None, n: int = 30, seed: int = 1, jobs: int | None = None,
-                 duration: float | None = None) -> dict:
+                 duration: float | None = None, model: str | None = None) -> dict:
     """`n` generated targets run in worker processes; a PNG summary in `out`."""
     scenarios = generate_scenarios(n, seed, duration)
     jobs = jobs or os.cpu_count() or 1
     results = []
     with ProcessPoolExecutor(max_workers=min(jobs, n)) as pool, \
             Progress(n, 'envelope', unit='runs') as bar:
-        futures = [pool.submit(run_one, s) for s in scenarios]
+        futures = [pool.submit(run_one, s, model) for s in scenarios]
         for done, future in enumerate(as_completed(futures), 1):
             results.append(future.result())
             bar.update(done, force=True)
@@ -127,7 +131,8 @@ def run_envelope(out: Path | None, n: int = 30, seed: int = 1, jobs: int | None 
                'max_impacts': max(r['contact']['impacts'] for r in results),
                'separations_after_settle': sum(r['contact']['separations_after_settle']
                                                for r in results)}
-    report = {'n': n, 'seed': seed, 'summary': summary, 'cases': results, 'plot': None}
+    report = {'n': n, 'seed': seed, 'model': model or 'auto', 'summary': summary,
+              'cases': results, 'plot': None}
     if out is not None:
         from space_id_bringup.plots import plot_envelope
 
