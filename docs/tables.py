@@ -502,13 +502,9 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'calibration_realistic_motion': lambda: _calibration_table('calibration_realistic_motion'),
     'calibration_realistic_motion_errors':
         lambda: _calibration_errors_table('calibration_realistic_motion'),
-    'calibration_harsh_motion': lambda: _calibration_table('calibration_harsh_motion'),
-    'calibration_harsh_motion_errors':
-        lambda: _calibration_errors_table('calibration_harsh_motion'),
     'streams': streams_table,
     'streams_more_seeds': streams_more_seeds_table,
     'envelope': envelope_table,
-    'envelope_motion': lambda: envelope_table('envelope_motion'),
     'excitation': excitation_table,
     'sensitivity': sensitivity_table,
     'navigation': navigation_table,
