@@ -46,11 +46,7 @@ MEASUREMENTS: dict[str, list[str]] = {
     'calibration_realistic_motion': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
                                      'realistic', '--model', 'motion', '--sets', 'fused',
                                      '--targets', 'target_a', '--json'],
-    'calibration_harsh_motion': [*SPACE_ID, 'experiment', 'calibration', '--noise', 'harsh',
-                                 '--model', 'motion', '--sets', 'fused', '--json'],
     'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
-    'envelope_motion': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--model', 'motion',
-                        '--json'],
     'excitation': [*SPACE_ID, 'experiment', 'excitation', '--seeds', '10', '--json'],
     'navigation': [*SPACE_ID, 'experiment', 'navigation', '--json'],
     'accuracy': [sys.executable, 'benchmarks/accuracy.py', '--json'],
@@ -281,8 +277,8 @@ def _streams(name: str) -> str | None:
                   command_of(name))
 
 
-def envelope_table(name: str = 'envelope') -> str | None:
-    r = load(name)
+def envelope_table() -> str | None:
+    r = load('envelope')
     if r is None:
         return None
     rows = []
@@ -305,7 +301,7 @@ def envelope_table(name: str = 'envelope') -> str | None:
                       'ended at [s]', 'impacts', 'separations after settling',
                       'in contact [s]', 'min manipulability', 'mass [%] (bound)',
                       'CoM [mm] (bound)', 'inertia [%] (bound)'], rows,
-                     command_of(name)))
+                     command_of('envelope')))
 
 
 def excitation_table() -> str | None:

@@ -3,7 +3,6 @@
 import argparse
 import json
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 from space_id_bringup.experiments.identification import SOURCE_SETS, TARGETS
@@ -73,14 +72,12 @@ MODEL_CHOICES = ('auto', 'momentum', 'motion')
 def with_model(config, model: str | None):
     """The estimator configuration with the model asked for (None, auto: as it is);
     CliError where the navigation cannot take it."""
-    if model in (None, 'auto'):
-        return config
+    from space_id_estimator.session import with_model as model_of
+
     try:
-        changed = replace(config, model=model)
-        changed.check()
+        return model_of(config, model)
     except ValueError as exc:
         raise CliError(f'--model: {exc}') from None
-    return changed
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

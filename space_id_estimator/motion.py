@@ -270,16 +270,17 @@ class MotionProblem:
         variance = np.asarray(state_sigma, float) ** 2
         self.noise_weight = 1.0 / np.maximum(np.sqrt(variance), NOISE_FLOOR)
         self.state_cov = np.einsum('nai,i,nbi->ab', maps[:, 0], variance, maps[:, 0]) / n
-        self.fusion_root = None  # (n, 6, 6)
-        if s == 2:
-            # (the robot-state noise, the one both share, is an unknown: what is left)
-            self.fusion_root = np.tile(np.eye(6) / FUSION_FLOOR, (n, 1, 1))
+        # two sources agree at each sample to a floor (the robot-state noise both share
+        # is an unknown: it is what is left)
+        self.fused = s == 2
+        self.fusion_weight = 1.0 / FUSION_FLOOR
+        self._residuals: int | None = None  # how many residuals there are (fixed)
         self.motion_weight = np.tile(1.0 / np.repeat(MOTION_FLOOR, 3), (max(n - 1, 0), 1))
 
     # ------------------------------------------------------------------ unknowns
     def split(self, z: np.ndarray):
-        """(theta, scales, pose perturbations (n, 6), H (n, s, 6), the reference source's
-        robot-state errors (n, 6)) of the unknowns z."""
+        """(theta, scales, pose perturbations (n, 6), H (n, s, 6), the errors of the robot's
+        measured state (n, STATE)) of the unknowns z."""
         theta, scales = z[:N_THETA], z[N_THETA:self.head]
         states = z[self.head:].reshape(self.n, self.width)
         return (theta, scales, states[:, :6],
@@ -426,7 +427,7 @@ class MotionProblem:
         c = self.scales_of(scales)
         momenta = h + c[None, :, None] * self.impulse + self.rest
         apart = momenta[:, 0] - momenta[:, 1] + self._errors(noise, 0) - self._errors(noise, 1)
-        return np.einsum('nab,nb->na', self.fusion_root, apart)
+        return self.fusion_weight * apart
 
     def _walks(self, h):
         error = np.einsum('nsab,nsb->nsa', self.walk_root, h[1:] - h[:-1])
@@ -437,13 +438,22 @@ class MotionProblem:
         parts = [(xi * self.pose_weight).ravel(),
                  self._motion(theta, scales, xi, h, noise).ravel(), self._walks(h).ravel(),
                  (noise * self.noise_weight).ravel()]
-        if self.fusion_root is not None:
+        if self.fused:
             parts.append(self._fusion(scales, h, noise).ravel())
         if self.has_twist.any():
             parts.append(self._twist(theta, scales, xi, h, noise).ravel())
         if self.prior is not None:
             parts.append(self.prior.residual(z[:self.head + self.width]))
-        return np.concatenate(parts)
+        out = np.concatenate(parts)
+        self._residuals = out.size
+        return out
+
+    def dof(self, z: np.ndarray) -> int:
+        """The residuals less the unknowns (the residuals' count is the problem's: z is
+        evaluated only if none has been)."""
+        if self._residuals is None:
+            self.residual(z)
+        return self._residuals - self.size
 
     # ------------------------------------------------------------------ Jacobian
     def jacobian(self, z: np.ndarray) -> sparse.csr_matrix:
@@ -488,20 +498,19 @@ class MotionProblem:
         add(r_noise, state[:, None] + self.noise_at + np.arange(size)[None],
             np.broadcast_to(self.noise_weight, (n, size)))
         offset += size * n
-        if self.fusion_root is not None:
-            r_fuse = offset + 6 * np.arange(n)[:, None, None] + np.arange(6)[None, :, None]
-            root = self.fusion_root
-            add(r_fuse, state[:, None, None] + 6 + np.arange(6)[None, None], root)
-            add(r_fuse, state[:, None, None] + 12 + np.arange(6)[None, None], -root)
-            apart = root @ (self.maps[:, 0] - self.maps[:, 1])  # (n, 6, STATE)
-            add(r_fuse, state[:, None, None] + self.noise_at +
+        if self.fused:
+            r_fuse = offset + 6 * np.arange(n)[:, None] + np.arange(6)[None]
+            weight = np.full((n, 6), self.fusion_weight)
+            add(r_fuse, state[:, None] + 6 + np.arange(6)[None], weight)
+            add(r_fuse, state[:, None] + 12 + np.arange(6)[None], -weight)
+            apart = self.fusion_weight * (self.maps[:, 0] - self.maps[:, 1])  # (n, 6, STATE)
+            add(r_fuse[:, :, None], state[:, None, None] + self.noise_at +
                 np.arange(apart.shape[-1])[None, None], apart)
             if self.ns:
                 c = self.scales_of(scales)
                 for a, sign in ((0, 1.0), (1, -1.0)):
-                    column = sign * c[a] * np.einsum('nab,nb->na', self.fusion_root,
-                                                     self.impulse[:, a])
-                    add(r_fuse[:, :, 0], N_THETA + a, column)
+                    add(r_fuse, N_THETA + a,
+                        sign * c[a] * self.fusion_weight * self.impulse[:, a])
             offset += 6 * n
         if self.has_twist.any():
             k = np.flatnonzero(self.has_twist)
@@ -869,7 +878,7 @@ class MotionEstimator(StreamEstimator):
     @staticmethod
     def _fits(problem: MotionProblem, z: np.ndarray, cost: float) -> bool:
         """Whether a fit is a rigid body whose residuals are about their noise."""
-        dof = max(problem.residual(z).size - problem.size, 1)
+        dof = max(problem.dof(z), 1)
         return bool(np.all(np.isfinite(z)) and is_physical(problem.theta(z))
                     and cost / dof < RESTART_CHI2)
 
@@ -902,7 +911,7 @@ def _estimate(problem: MotionProblem, z: np.ndarray, cost: float, stamp: float,
     """The Estimate of a fit (estimator.estimate_of: projected where it is no rigid body,
     widened by chi2/dof), with the scales."""
     information_covariance, scale_cov = problem.theta_covariance(z)
-    dof = problem.residual(z).size - problem.size
+    dof = problem.dof(z)
     scales = np.exp(z[N_THETA:problem.head])
     scales_std = scales * np.sqrt(np.maximum(np.diag(scale_cov), 0.0))
     return estimate_of(problem.theta(z), information_covariance, cost / max(dof, 1), stamp,

@@ -15,7 +15,7 @@ No ROS.
 import math
 from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from space_id_common.measurements import Reading, sensors_for
 from space_id_common.merge import ReadingMerger
@@ -258,6 +258,16 @@ def parameters_for(scenario) -> dict:
             'publish_period': DEFAULTS['publish_period'],
             'accuracy': ([accuracy.mass, accuracy.com, accuracy.inertia] if accuracy
                          else [0.0])}
+
+
+def with_model(config: EstimatorConfig, model: str | None) -> EstimatorConfig:
+    """The configuration with the model asked for (None, auto: as it is); ValueError where
+    the navigation cannot take it."""
+    if model in (None, 'auto'):
+        return config
+    changed = replace(config, model=model)
+    changed.check()
+    return changed
 
 
 def estimator_config(scenario) -> EstimatorConfig:

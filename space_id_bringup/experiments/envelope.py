@@ -8,7 +8,6 @@ its ending, contact figures, smallest manipulability, errors and bound.
 
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
@@ -88,12 +87,10 @@ def run_one(scenario: Scenario, model: str | None = None) -> dict:
     from space_id_bringup.reports import efficiency
     from space_id_common.measurements import TargetTruth
     from space_id_common.robot import load_robot_model
-    from space_id_estimator.session import bound_of, estimator_config, estimator_of
+    from space_id_estimator.session import bound_of, estimator_config, estimator_of, with_model
 
     robot = load_robot_model()
-    config = estimator_config(scenario)
-    if model not in (None, 'auto'):
-        config = replace(config, model=model)
+    config = with_model(estimator_config(scenario), model)
     truth = TargetTruth.of(scenario.target)
     estimator = estimator_of(robot, config)
     bound = bound_of(robot, config, truth.theta)

@@ -88,7 +88,12 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
     from space_id_common.measurements import TargetTruth
     from space_id_common.robot import load_robot_model
     from space_id_estimator.passes import TwoPassEstimator
-    from space_id_estimator.session import bound_of, estimator_config, estimator_of
+    from space_id_estimator.session import (
+        bound_of,
+        estimator_config,
+        estimator_of,
+        with_model,
+    )
 
     scenario = with_overrides(load_scenario(scenario_path(target)), noise=noise, seed=seed,
                               duration=duration, sensors=sensors)
@@ -101,8 +106,8 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
     robot = load_robot_model()
     configs = {name: estimator_config(replace(scenario, estimator=replace(
         scenario.estimator, sources=SOURCE_SETS[name]))) for name in source_sets}
-    if model not in (None, 'auto'):  # (the CLI checked that the navigation takes it)
-        configs = {name: replace(c, model=model) for name, c in configs.items()}
+    # (the CLI checked that the navigation takes the model)
+    configs = {name: with_model(c, model) for name, c in configs.items()}
     if window is not None:
         configs = {name: replace(c, window=window) for name, c in configs.items()}
     members = {name: estimator_of(robot, c) for name, c in configs.items()}
