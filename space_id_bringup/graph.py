@@ -18,6 +18,7 @@ from space_id_bringup.run_config import REALTIME_PRIORITY
 from space_id_common.exit_codes import ExitCode
 from space_id_common.paths import config_dir
 from space_id_ros.node_tools import use_dds_profile
+from space_id_ros.shared_memory import clear_broken_ports
 
 NODES = {  # process name -> module with main()
     'sim': 'space_id_sim.node',
@@ -78,8 +79,11 @@ def domain_range() -> tuple[int, int]:
 
 
 def random_domain() -> int:
-    """A ROS domain id for a private graph, drawn from `domain_range()`."""
-    return random.SystemRandom().randint(*domain_range())
+    """A ROS domain id for a private graph, drawn from `domain_range()`, its broken
+    shared-memory ports cleared (shared_memory.py) before anyone joins it."""
+    domain = random.SystemRandom().randint(*domain_range())
+    clear_broken_ports(domain)
+    return domain
 
 
 def graph_domain(domain: int | None = None) -> int:
@@ -91,9 +95,14 @@ def graph_domain(domain: int | None = None) -> int:
 
 
 def private_environment(domain: int | None = None) -> dict[str, str]:
-    """The environment for a private graph: its own domain, discovery on this host only."""
+    """The environment for a private graph: its own domain (its broken shared-memory ports
+    cleared), discovery on this host only."""
+    if domain is None:
+        domain = random_domain()
+    else:
+        clear_broken_ports(domain)
     env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain if domain is not None else random_domain())
+    env['ROS_DOMAIN_ID'] = str(domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.setdefault('PYTHONUNBUFFERED', '1')
     for name in BLAS_THREADS:
@@ -254,7 +263,8 @@ def activate(node, graph: Graph, names: tuple[str, ...] = MANAGED,
         try:
             if not client.wait_for_service(timeout_sec=timeout):
                 graph.check()
-                raise GraphError(f'{name}: no lifecycle service within {timeout} s')
+                raise GraphError(f'{name}: no lifecycle service within {timeout} s (its '
+                                 f'log: {graph.tail(name) or "empty, it never came up"})')
             for label, transition in (('configure', Transition.TRANSITION_CONFIGURE),
                                       ('activate', Transition.TRANSITION_ACTIVATE)):
                 future = client.call_async(ChangeState.Request(
