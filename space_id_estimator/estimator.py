@@ -109,7 +109,7 @@ class EstimatorConfig:
     relinearise: float = 1.0
     navigation: str = 'target_odom'  # NAVIGATION_SENSORS
     model: str = 'momentum'  # MODELS; poses only take the motion model
-    knot_step: float = 0.02  # s between the motion model's knots (docs/estimator.md)
+    knot_step: float = 0.04  # s between the motion model's knots (docs/estimator.md)
     # s: the motion model averages the navigation samples of each cell this long into one
     pose_step: float = 0.05
 
