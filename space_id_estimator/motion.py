@@ -129,14 +129,16 @@ def _advance(r, p, v, dt):
 
 
 def _body_twist(inverse_inertia, r, p, h):
-    """The body twist of poses (r, p about c0) of momenta h (world axes about c0);
-    inverse_inertia (6, 6), or (n, 6, 6) one per pose."""
+    """The body twist of n poses (r, p about c0) of momenta h (world axes about c0);
+    inverse_inertia (6, 6), or (P, 6, 6) for P groups of n / P consecutive poses."""
     rt = np.swapaxes(r, 1, 2)
     force = (rt @ h[:, :3, None])[:, :, 0]
     torque = (rt @ (h[:, 3:] - _cross(p, h[:, :3]))[:, :, None])[:, :, 0]
     body = np.concatenate([force, torque], axis=1)
     if inverse_inertia.ndim == 3:
-        return (inverse_inertia @ body[:, :, None])[:, :, 0]
+        groups = len(inverse_inertia)
+        body = body.reshape(groups, -1, 6) @ np.swapaxes(inverse_inertia, 1, 2)
+        return body.reshape(-1, 6)
     return body @ inverse_inertia.T
 
 
@@ -333,11 +335,10 @@ class MotionProblem:
                     + self.knot_rest[None] + np.where(end, e1[:, :, None], 0.0))
         momentum[:, :, 0] += e0
         momentum = momentum.reshape(count * m, self.steps + 1, 6)
-        inverse = np.repeat(inverse, m, axis=0)
         r, p = r.reshape(count * m, 3, 3), p.reshape(count * m, 3)
-        times = np.tile(self.knot_time, (count, 1))
+        steps = np.tile(np.diff(self.knot_time, axis=1), (count, 1))
         for j in range(self.steps):
-            dt = times[:, j + 1] - times[:, j]
+            dt = steps[:, j]
             mid = 0.5 * (momentum[:, j] + momentum[:, j + 1])
             v1 = _body_twist(inverse, r, p, momentum[:, j])
             rh, ph = _advance(r, p, v1, 0.5 * dt)
