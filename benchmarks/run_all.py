@@ -7,6 +7,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import bench_campaign  # noqa: E402
 import bench_closed_loop  # noqa: E402
 import bench_dds  # noqa: E402
 import bench_estimator  # noqa: E402
@@ -23,6 +24,7 @@ BENCHMARKS = {
     'graph': bench_graph.main,
     'realtime': bench_realtime.main,
     'dds': bench_dds.main,
+    'campaign': bench_campaign.main,
 }
 
 
@@ -59,6 +61,9 @@ def summary(results: dict) -> dict:
                 + 1.0 / loop['sim_only_rtf'],
                 'graph_rtf_ceiling': 1.0 / (1.0 / dds['graph_rtf_ceiling']
                                             + 1.0 / loop['closed_loop_rtf'])},
+        # the same runs of a campaign on a 2-worker LocalCluster against 1 worker
+        'campaign': {'speedup_2_workers': results['campaign']['speedup_2_workers'],
+                     'target': results['campaign']['target_speedup']},
         'details': results,
     }
 

@@ -231,7 +231,7 @@ def _group_cells(c: dict, intervals: dict | None = None) -> list[str]:
 def _intervals(r: dict, target: str, source: str) -> dict:
     """The efficiency's bootstrap interval per group, from the report's runs (the same
     computation as the experiment's summary)."""
-    from space_id_bringup.experiments.identification import efficiency_interval
+    from space_id_experiments.identification import efficiency_interval
 
     runs = [c['sources'][source] for c in r['cases'] if c['target'] == target
             and c['failed'] is None and c['sources'].get(source, {}).get('errors')]

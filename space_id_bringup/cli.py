@@ -5,18 +5,18 @@ import json
 import sys
 from pathlib import Path
 
-from space_id_bringup.experiments.identification import SOURCE_SETS, TARGETS
 from space_id_bringup.reports import efficiency, estimate_report, results_table
 from space_id_common.exit_codes import ExitCode, describe
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import (
-    SENSOR_PRESETS,
     Scenario,
     ScenarioError,
     load_scenario,
     with_overrides,
 )
 from space_id_control.kinematics import ArmLimitError
+from space_id_experiments.campaign import CampaignError
+from space_id_experiments.cli import MODEL_CHOICES, add_experiments
 from space_id_sim.simulator import DivergenceError
 
 
@@ -64,9 +64,6 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         for key, value in summary.items():
             print(f'{key:18s} {value}')
     return ExitCode.OK
-
-
-MODEL_CHOICES = ('auto', 'momentum', 'motion')
 
 
 def with_model(config, model: str | None):
@@ -190,63 +187,6 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     return ExitCode.OK
 
 
-def _cmd_experiment(args: argparse.Namespace) -> int:
-    out = Path(args.out) if args.out else None
-    if args.name == 'two-ball':
-        from space_id_bringup.experiments import two_ball
-
-        result = two_ball.run_two_ball(out, duration=args.duration or 60.0)
-        print(json.dumps(result) if args.json else two_ball.format_table(result))
-        return ExitCode.OK
-    if args.name == 'stiffness':
-        from space_id_bringup.experiments import stiffness
-
-        report = stiffness.run_stiffness(out, duration=args.duration, progress=not args.json)
-        print(json.dumps(report) if args.json else stiffness.format_table(report))
-        return ExitCode.OK
-    least = 2 if args.name == 'navigation' else 1  # a spread takes two draws
-    if args.n is not None and args.n < least:
-        raise CliError(f'--n: must be >= {least} (got {args.n})')
-    if args.name == 'envelope':
-        from space_id_bringup.experiments import envelope
-
-        report = envelope.run_envelope(out, args.n or 30, args.seed, args.jobs, args.duration,
-                                       args.model)
-        print(json.dumps(report) if args.json else envelope.format_envelope(report))
-        return ExitCode.OK
-    if args.name == 'navigation':
-        from space_id_bringup.experiments import navigation
-
-        report = navigation.run_navigation(
-            args.targets[0] if args.targets else 'target_a', args.seed, args.n or 16,
-            args.duration, args.sensors or 'realistic', progress=not args.json)
-        print(json.dumps(report) if args.json else navigation.format_navigation(report))
-        return ExitCode.OK
-    from space_id_bringup.experiments import identification
-
-    if args.name == 'targets':
-        report = identification.run_targets(out, args.duration, args.jobs, args.rows)
-        print(json.dumps(report) if args.json else identification.format_targets(report))
-        return ExitCode.OK
-    if args.seeds < 1:
-        raise CliError(f'--seeds: must be >= 1 (got {args.seeds})')
-    if args.window is not None and not args.window > 0:
-        raise CliError(f'--window: must be > 0 s (got {args.window})')
-    targets = tuple(args.targets) if args.targets else TARGETS
-    if args.name == 'excitation':
-        report = identification.run_excitation(args.seeds, args.duration, args.jobs,
-                                               targets)
-        print(json.dumps(report) if args.json else identification.format_excitation(report))
-        return ExitCode.OK
-    report = identification.run_calibration(out, args.seeds, args.duration, args.jobs,
-                                            targets, noise=args.noise or 'nominal',
-                                            sensors=args.sensors,
-                                            source_sets=tuple(args.sets or SOURCE_SETS),
-                                            model=args.model, window=args.window)
-    print(json.dumps(report) if args.json else identification.format_calibration(report))
-    return ExitCode.OK
-
-
 def build_parser() -> argparse.ArgumentParser:
     epilog = 'exit status:\n' + '\n'.join(f'  {code:<4d}{meaning}'
                                            for code, _, meaning in describe())
@@ -314,44 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
     estimate.add_argument('--json', action='store_true', help='print one JSON object')
     estimate.set_defaults(func=_cmd_estimate)
 
-    experiment = sub.add_parser('experiment', help='reproduce a paper experiment')
-    experiment.add_argument('name', choices=['two-ball', 'stiffness', 'targets',
-                                             'calibration', 'envelope', 'excitation',
-                                             'navigation'])
-    experiment.add_argument('--out', help='folder for plots (PNG)')
-    experiment.add_argument('--json', action='store_true', help='print one JSON object')
-    experiment.add_argument('--duration', type=float, help='simulated seconds per case')
-    experiment.add_argument('--seeds', type=int, default=20,
-                            help='calibration, excitation: seeds per target (default 20)')
-    experiment.add_argument('--targets', nargs='+', metavar='TARGET',
-                            choices=TARGETS,
-                            help='calibration, excitation: the targets (default all three); '
-                            'navigation: the first one (default target_a)')
-    experiment.add_argument('--n', type=int,
-                            help='envelope: generated targets (default 30); navigation: '
-                            'noise draws per channel (default 16)')
-    experiment.add_argument('--seed', type=int, default=1,
-                            help='envelope: seed of the target generator; navigation: seed '
-                            'of the recorded run (default 1)')
-    experiment.add_argument('--jobs', type=int, help='worker processes (default: CPU count)')
-    experiment.add_argument('--noise', choices=['none', 'nominal', 'harsh'],
-                            help='calibration: the noise preset (default nominal)')
-    experiment.add_argument('--sensors', choices=sorted(SENSOR_PRESETS),
-                            help="calibration, navigation: a set of sensor streams instead "
-                            "of the scenarios' (realistic: navigation at 10 Hz, 100 ms "
-                            'late; navigation defaults to it; pose_only: a pose alone at '
-                            '5 Hz, 100 ms late)')
-    experiment.add_argument('--rows', choices=['all', 'contact_only'], default='all',
-                            help='targets: row selection of the estimator')
-    experiment.add_argument('--sets', nargs='+', choices=list(SOURCE_SETS),
-                            help='calibration: the row-source sets estimated (default all)')
-    experiment.add_argument('--window', type=float,
-                            help="calibration: the estimator's window, s (default 10)")
-    experiment.add_argument('--model', choices=MODEL_CHOICES,
-                            help="calibration, envelope: the estimator's model (default "
-                            'auto: the motion model for pose-only navigation, momentum rows '
-                            'otherwise)')
-    experiment.set_defaults(func=_cmd_experiment)
+    add_experiments(sub)
     return parser
 
 
@@ -360,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, CliError) as exc:
+    except (ScenarioError, CliError, CampaignError) as exc:
         print(f'space-id: error: {exc}', file=sys.stderr)
         return ExitCode.BAD_INPUT
     except ArmLimitError as exc:

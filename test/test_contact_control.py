@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from space_id_bringup.closed_loop import controller_config, run_closed_loop
-from space_id_bringup.experiments.stiffness import STIFFNESS, metrics
 from space_id_common.scenario import load_scenario
+from space_id_experiments.stiffness import STIFFNESS, metrics
 
 pytestmark = pytest.mark.slow
 # target_a is the paper cube under another name (held by the test below): its runs are the

@@ -8,7 +8,7 @@ their number); fewer than two runs give none; and the calibration summary carrie
 import numpy as np
 import pytest
 
-from space_id_bringup.experiments.identification import _group_statistics, efficiency_interval
+from space_id_experiments.identification import _group_statistics, efficiency_interval
 
 
 def _runs(n: int, seed: int = 4) -> tuple[np.ndarray, np.ndarray]:

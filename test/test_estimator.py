@@ -9,7 +9,6 @@ import pytest
 from streams import record_measurements
 
 from space_id_bringup.closed_loop import estimator_config, run_closed_loop
-from space_id_bringup.experiments.identification import SOURCE_SETS, Fanout
 from space_id_bringup.reports import estimate_report
 from space_id_common.measurements import Measurement
 from space_id_common.noise import HARSH, NOMINAL
@@ -25,6 +24,7 @@ from space_id_estimator.estimator import (
 )
 from space_id_estimator.passes import TwoPassEstimator
 from space_id_estimator.regressor import dual_actions, momentum_regressors
+from space_id_experiments.identification import SOURCE_SETS, Fanout
 from space_id_sim.sensors import perturb_attitude
 
 WRENCH = (NOMINAL.base_force, NOMINAL.base_torque)

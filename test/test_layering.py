@@ -34,8 +34,8 @@ PURE_MODULES = (
     + _modules('space_id_bringup.bags')
     + ['space_id_ros.contract', 'space_id_ros.conversions', 'space_id_ros.assembly',
        'space_id_ros.diagnostics', 'space_id_bringup.offline',
-       'space_id_bringup.closed_loop', 'space_id_bringup.cli',
-       'space_id_bringup.experiments.identification']
+       'space_id_bringup.closed_loop', 'space_id_bringup.cli']
+    + _modules('space_id_experiments')
 )
 
 

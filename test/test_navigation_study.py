@@ -4,8 +4,8 @@ a recorded run with the robot's streams noise-free."""
 import numpy as np
 import pytest
 
-from space_id_bringup.experiments import navigation
 from space_id_common.measurements import Reading
+from space_id_experiments import navigation
 
 
 def test_the_statistics_are_those_of_the_draws():

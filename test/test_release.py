@@ -8,14 +8,6 @@ import pinocchio as pin
 import pytest
 
 from space_id_bringup.closed_loop import run_closed_loop
-from space_id_bringup.experiments.envelope import (
-    COM_OFFSET,
-    DRIFT,
-    EDGE,
-    MASS,
-    SPIN,
-    generate_scenarios,
-)
 from space_id_common.paths import scenario_path
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import AccuracySpec, load_scenario
@@ -28,6 +20,14 @@ from space_id_control.workspace import (
 )
 from space_id_estimator.estimator import MomentumEstimator, identification
 from space_id_estimator.session import estimator_config
+from space_id_experiments.envelope import (
+    COM_OFFSET,
+    DRIFT,
+    EDGE,
+    MASS,
+    SPIN,
+    generate_scenarios,
+)
 
 NAMES = ('joint1', 'joint2', 'joint3', 'joint4', 'joint5', 'joint6')
 LOWER, UPPER = np.full(6, -2.8), np.full(6, 2.8)

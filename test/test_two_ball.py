@@ -10,7 +10,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from space_id_bringup.experiments.two_ball import (
+from space_id_experiments.two_ball import (
     DAMPING_SWEEP,
     SPRING_SWEEP,
     default_cases,
@@ -110,7 +110,7 @@ def test_format_table_lists_every_case(experiment: tuple[dict, pathlib.Path]) ->
 
 
 def test_no_out_dir_writes_no_plots() -> None:
-    from space_id_bringup.experiments.two_ball import TwoBallCase
+    from space_id_experiments.two_ball import TwoBallCase
 
     result = run_two_ball(None, 1.0, cases=[TwoBallCase(0.0, 100.0)], progress=False)
     assert result['plots'] == []

@@ -6,16 +6,13 @@ with a lateral part), run in closed loop with the estimator and its bound, and r
 its ending, contact figures, smallest manipulability, errors and bound.
 """
 
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from functools import partial
-from pathlib import Path
 
 import numpy as np
 
-from space_id_bringup.progress import Progress
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import Scenario, load_scenario, parse_scenario
+from space_id_experiments.campaign import Campaign, Run, failures
 
 MASS = (300.0, 2000.0)  # kg
 EDGE = (0.8, 1.5)  # m
@@ -109,31 +106,37 @@ def run_one(scenario: Scenario, model: str | None = None) -> dict:
             'sim_s': result.timing['sim_s']}
 
 
-def run_envelope(out: Path | None, n: int = 30, seed: int = 1, jobs: int | None = None,
+def generated_run(seed: int, index: int, duration: float | None = None,
+                  model: str | None = None) -> dict:
+    """run_one of the generator's `index`-th target of `seed` (a campaign's task: it is
+    drawn again on the worker, from the same seed)."""
+    from space_id_experiments.identification import _plain
+
+    return _plain(run_one(generate_scenarios(index + 1, seed, duration)[index], model))
+
+
+def run_envelope(campaign: Campaign, n: int = 30, seed: int = 1,
                  duration: float | None = None, model: str | None = None) -> dict:
-    """`n` generated targets run in worker processes; a PNG summary in `out`."""
-    scenarios = generate_scenarios(n, seed, duration)
-    jobs = jobs or os.cpu_count() or 1
-    results = []
-    with ProcessPoolExecutor(max_workers=min(jobs, n)) as pool, \
-            Progress(n, 'envelope', unit='runs') as bar:
-        futures = [pool.submit(run_one, s, model) for s in scenarios]
-        for done, future in enumerate(as_completed(futures), 1):
-            results.append(future.result())
-            bar.update(done, force=True)
-    results.sort(key=lambda r: r['name'])
+    """`n` generated targets as a campaign's runs; a PNG summary in its folder."""
+    records = campaign.run([
+        Run({'experiment': campaign.label, 'generator': f'seed{seed}', 'target': f'{i:03d}',
+             'model': model}, 'space_id_experiments.envelope:generated_run',
+            {'seed': seed, 'index': i, 'duration': duration, 'model': model})
+        for i in range(n)])
+    results = [r['result'] for r in records if r['error'] is None]  # in the generator's order
     endings = {e: sum(1 for r in results if r['ending']['ending'] == e)
                for e in ('released', 'duration', 'stopped')}
-    summary = {'runs': n, 'endings': endings,
-               'max_impacts': max(r['contact']['impacts'] for r in results),
+    summary = {'runs': n, 'endings': endings, 'failed': n - len(results),
+               'max_impacts': max((r['contact']['impacts'] for r in results), default=0),
                'separations_after_settle': sum(r['contact']['separations_after_settle']
                                                for r in results)}
     report = {'n': n, 'seed': seed, 'model': model or 'auto', 'summary': summary,
-              'cases': results, 'plot': None}
-    if out is not None:
-        from space_id_bringup.plots import plot_envelope
+              'cases': results, 'failures': failures(records), 'plot': None,
+              'timing': campaign.timing}
+    if results:
+        from space_id_experiments.plots import plot_envelope
 
-        report['plot'] = str(plot_envelope(out / 'envelope.png', results))
+        report['plot'] = plot_envelope(campaign.out / 'envelope.png', results).name
     return report
 
 

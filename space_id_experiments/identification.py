@@ -9,21 +9,18 @@ shown beside the floor the data allow, and its ratio to it, the *efficiency*.
 values, and each parameter's estimate over time with its 3-sigma band and the bound.
 `calibration`: many seeds per target under `nominal` noise: how often the truth lies inside
 the reported 3 sigma, and the RMS error over seeds against the RMS bound per group.
-Cases are independent closed-loop runs, spread over worker processes.
+Cases are independent closed-loop runs, the tasks of a campaign (campaign.py).
 """
 
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, replace
-from pathlib import Path
 
 import numpy as np
 
-from space_id_bringup.progress import Progress
 from space_id_bringup.reports import ERRORS, efficiency
 from space_id_common.parameters import KEYS, LABELS
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import ManoeuvreSpec, load_scenario, with_overrides
+from space_id_experiments.campaign import Campaign, Run, failures
 
 TARGETS = ('target_a', 'target_b', 'target_c')
 NOISES = ('none', 'nominal', 'harsh')
@@ -136,25 +133,51 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
     return {**case, 'failed': None, 'contact': result.contact, 'ending': result.ending,
             'sources': sources,
             'history': result.estimates, 'history_source': next(iter(source_sets)),
-            'truth': truth, 'wall_s': result.timing['wall_s']}
+            'truth': truth}
 
 
-def _run_all(cases: list[tuple], jobs: int | None, label: str,
-             options: dict | None = None) -> list[dict]:
-    """Run the cases in worker processes, with one progress line on a terminal; `options`
-    are run_case's keyword arguments, per case (a list) or for all."""
-    jobs = jobs or os.cpu_count() or 1
-    per_case = options if isinstance(options, list) else [options or {}] * len(cases)
-    results = []
-    with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool, \
-            Progress(len(cases), label, unit='runs') as bar:
-        futures = [pool.submit(run_case, *case, **extra)
-                   for case, extra in zip(cases, per_case, strict=True)]
-        for done, future in enumerate(as_completed(futures), 1):
-            results.append(future.result())
-            bar.update(done, force=True)
-    return sorted(results, key=lambda r: (r['target'], NOISES.index(r['noise']), r['seed'],
-                                          r.get('manoeuvre') is not None))
+def _plain(value):
+    """Arrays (and numpy scalars) as lists and numbers, for a run's JSON file."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def case_run(target: str, noise: str, seed: int, duration: float | None = None,
+             rows: str | None = None, source_sets: tuple[str, ...] = tuple(SOURCE_SETS),
+             manoeuvre: dict | None = None, sensors: str | None = None,
+             model: str | None = None, window: float | None = None,
+             history: bool = False) -> dict:
+    """run_case as plain data (a campaign's task: its arguments and its answer are JSON);
+    `history`: the estimates over time too."""
+    result = run_case(target, noise, seed, duration, rows, tuple(source_sets),
+                      manoeuvre=ManoeuvreSpec(**manoeuvre) if manoeuvre else None,
+                      sensors=sensors, model=model, window=window)
+    out = _public(result)
+    if history and 'history' in result:
+        out['history'] = result['history']
+    return _plain(out)
+
+
+def _run_all(campaign: Campaign, cases: list[dict]) -> tuple[list[dict], list[dict]]:
+    """(results of the runs that ended, failures of the ones that raised) of the cases
+    (case_run's keyword arguments) as a campaign's runs."""
+    runs = [Run({'experiment': campaign.label, 'target': c['target'], 'noise': c['noise'],
+                 'sensors': c.get('sensors'), 'seed': f"seed{c['seed']:03d}",
+                 'sets': c.get('source_sets'), 'model': c.get('model'),
+                 'manoeuvre': 'manoeuvre' if c.get('manoeuvre') else None},
+                'space_id_experiments.identification:case_run', _plain(c)) for c in cases]
+    records = campaign.run(runs)
+    results = [r['result'] for r in records if r['error'] is None]
+    results.sort(key=lambda r: (r['target'], NOISES.index(r['noise']), r['seed'],
+                                r.get('manoeuvre') is not None))
+    return results, failures(records)
 
 
 def _public(result: dict) -> dict:
@@ -162,22 +185,27 @@ def _public(result: dict) -> dict:
     return {k: v for k, v in result.items() if k not in ('history', 'truth')}
 
 
-def run_targets(out: Path | None, duration: float | None = None, jobs: int | None = None,
-                rows: str = 'all', seed: int = 1) -> dict:
-    """Targets A, B, C under none / nominal / harsh noise; plots in `out`."""
+def run_targets(campaign: Campaign, duration: float | None = None, rows: str = 'all',
+                seed: int = 1) -> dict:
+    """Targets A, B, C under none / nominal / harsh noise; plots in the campaign's folder."""
     from space_id_bringup.plots import plot_estimates
+    from space_id_common.measurements import TargetTruth
 
-    cases = [(t, n, seed, duration, rows) for t in TARGETS for n in NOISES]
-    results = _run_all(cases, jobs, 'targets')
+    cases = [{'target': t, 'noise': n, 'seed': seed, 'duration': duration, 'rows': rows,
+              'history': True} for t in TARGETS for n in NOISES]
+    results, failed = _run_all(campaign, cases)
     plots = []
-    if out is not None:
-        for r in results:
-            if r['failed'] is None:
-                name = f"{r['target']}_{r['noise']}"
-                bound = r['sources'][r['history_source']].get('bound')
-                plots.append(str(plot_estimates(out / f'estimate_{name}.png', r['history'],
-                                                r['truth'], name, bound=bound)))
-    return {'rows': rows, 'cases': [_public(r) for r in results], 'plots': plots}
+    for r in results:
+        if r['failed'] is None:
+            name = f"{r['target']}_{r['noise']}"
+            bound = r['sources'][r['history_source']].get('bound')
+            truth = TargetTruth.of(load_scenario(scenario_path(r['target'])).target)
+            history = {k: np.asarray(v) for k, v in r['history'].items()}
+            plot_estimates(campaign.out / f'estimate_{name}.png', history, truth, name,
+                           bound=bound)
+            plots.append(f'estimate_{name}.png')
+    return {'rows': rows, 'cases': [_public(r) for r in results], 'failures': failed,
+            'plots': plots, 'timing': campaign.timing}
 
 
 # resamples of the seeds for the efficiency's interval (fixed: the same runs, the same
@@ -217,18 +245,18 @@ def _group_statistics(runs: list[dict]) -> dict:
     return out
 
 
-def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = None,
-                    jobs: int | None = None, targets: tuple[str, ...] = TARGETS,
-                    noise: str = 'nominal', sensors: str | None = None,
+def run_calibration(campaign: Campaign, seeds: int = 20, duration: float | None = None,
+                    targets: tuple[str, ...] = TARGETS, noise: str = 'nominal',
+                    sensors: str | None = None,
                     source_sets: tuple[str, ...] = tuple(SOURCE_SETS),
                     model: str | None = None, window: float | None = None) -> dict:
     """`seeds` runs per target: how often the truth lies within 3 sigma of each parameter,
     and the RMS error over seeds against the RMS bound, for every row-source set; with
     `sensors`, every run with that set of sensor streams."""
-    cases = [(t, noise, s, duration) for t in targets for s in range(1, seeds + 1)]
-    results = _run_all(cases, jobs, 'calibration', {'sensors': sensors,
-                                                      'source_sets': source_sets,
-                                                      'model': model, 'window': window})
+    cases = [{'target': t, 'noise': noise, 'seed': s, 'duration': duration,
+              'sensors': sensors, 'source_sets': list(source_sets), 'model': model,
+              'window': window} for t in targets for s in range(1, seeds + 1)]
+    results, failed = _run_all(campaign, cases)
     summary = {}
     for target in targets:
         done = [r for r in results if r['target'] == target and r['failed'] is None]
@@ -255,17 +283,17 @@ def run_calibration(out: Path | None, seeds: int = 20, duration: float | None = 
                 'all_physical': all(r['all_physical'] for r in runs),
             }
     plot = None
-    if out is not None and results:
-        from space_id_bringup.plots import plot_zscores
+    if results and 'fused' in source_sets:
+        from space_id_experiments.plots import plot_zscores
 
-        plot = str(plot_zscores(out / 'calibration_z.png', {
-            f'{t} {name}': np.array([r['sources'][name]['z'] for r in results
-                                     if r['target'] == t and r['failed'] is None])
-            for t in targets for name in ('fused',) if name in SOURCE_SETS}, LABELS))
+        plot = plot_zscores(campaign.out / 'calibration_z.png', {
+            f'{t} fused': np.array([r['sources']['fused']['z'] for r in results
+                                    if r['target'] == t and r['failed'] is None])
+            for t in targets}, LABELS).name
     return {'seeds': seeds, 'noise': noise, 'sensors': sensors or 'scenario',
             'model': model or 'auto', 'window': window, 'sets': list(source_sets),
-            'summary': summary,
-            'cases': [_public(r) for r in results], 'plot': plot}
+            'summary': summary, 'cases': results, 'failures': failed, 'plot': plot,
+            'timing': campaign.timing}
 
 
 EXCITATION_SETS = ('base_wrench', 'fused')
@@ -314,26 +342,24 @@ def bound_sensitivity(target: str, seed: int = 1, duration: float | None = None)
     members = {name: _QuietNavigation(InformationBound(robot, c, truth.theta), pose, twist)
                for name, (c, pose, twist) in configs.items()}
     run_closed_loop(scenario, robot, bound=Fanout(members), progress=False)
-    return {'target': target, 'seed': seed,
-            'bounds': {name: {k: v for k, v in m.bounds().items() if k != 'std'}
-                       for name, m in members.items()}}
+    return _plain({'target': target, 'seed': seed,
+                   'bounds': {name: {k: v for k, v in m.bounds().items() if k != 'std'}
+                              for name, m in members.items()}})
 
 
-def run_excitation(seeds: int = 10, duration: float | None = None, jobs: int | None = None,
+def run_excitation(campaign: Campaign, seeds: int = 10, duration: float | None = None,
                    targets: tuple[str, ...] = TARGETS,
                    manoeuvre: ManoeuvreSpec | None = None) -> dict:
     """Targets A, B, C with and without the identification manoeuvre, `seeds` each under
     `nominal` noise: the Cramér-Rao bound of the base-wrench and the fused rows and the
     errors, as means over the seeds, and the contact figures."""
     manoeuvre = manoeuvre or ManoeuvreSpec()
-    cases, options = [], []
-    for target in targets:
-        for seed in range(1, seeds + 1):
-            for with_it in (False, True):
-                cases.append((target, 'nominal', seed, duration))
-                options.append({'source_sets': EXCITATION_SETS,
-                                'manoeuvre': manoeuvre if with_it else None})
-    results = _run_all(cases, jobs, 'excitation', options)
+    cases = [{'target': target, 'noise': 'nominal', 'seed': seed, 'duration': duration,
+              'source_sets': list(EXCITATION_SETS),
+              'manoeuvre': asdict(manoeuvre) if with_it else None}
+             for target in targets for seed in range(1, seeds + 1)
+             for with_it in (False, True)]
+    results, failed = _run_all(campaign, cases)
     summary = {}
     for target in targets:
         summary[target] = {}
@@ -357,12 +383,17 @@ def run_excitation(seeds: int = 10, duration: float | None = None, jobs: int | N
             if without and with_:
                 summary[target][f'{name}_bound_ratio'] = {
                     key: without[f'bound_{key}'] / with_[f'bound_{key}'] for key in ERRORS}
-    with ProcessPoolExecutor(max_workers=min(jobs or os.cpu_count() or 1,
-                                             len(targets))) as pool:
-        sensitivity = list(pool.map(bound_sensitivity, targets, [1] * len(targets),
-                                    [duration] * len(targets)))
+    timing = campaign.timing
+    records = campaign.run([
+        Run({'experiment': campaign.label, 'target': target, 'seed': 'seed001',
+             'part': 'sensitivity'}, 'space_id_experiments.identification:bound_sensitivity',
+            {'target': target, 'seed': 1, 'duration': duration}) for target in targets])
+    sensitivity = [r['result'] for r in records if r['error'] is None]
+    failed += failures(records)
+    timing = {'runs': timing, 'sensitivity': campaign.timing}
     return {'seeds': seeds, 'manoeuvre': asdict(manoeuvre), 'summary': summary,
-            'sensitivity': sensitivity, 'cases': [_public(r) for r in results]}
+            'sensitivity': sensitivity, 'cases': results, 'failures': failed,
+            'timing': timing}
 
 
 def format_excitation(report: dict) -> str:
