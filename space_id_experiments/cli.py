@@ -111,6 +111,20 @@ def _distributed(parser: argparse.ArgumentParser) -> None:
                        'Kubernetes) instead of a LocalCluster')
 
 
+def _campaign_parser(kinds, name: str, text: str, func, seeds: int | None = None):
+    """A campaign's sub-command: its folder, JSON, duration, where it runs; with `seeds`,
+    the seeds per target (that default) and the targets."""
+    parser = kinds.add_parser(name, help=text)
+    _common(parser, CAMPAIGN_OUT)
+    _distributed(parser)
+    if seeds is not None:
+        parser.add_argument('--seeds', type=int, default=seeds, help='seeds per target')
+        parser.add_argument('--targets', nargs='+', metavar='TARGET', choices=TARGETS,
+                            default=list(TARGETS))
+    parser.set_defaults(func=func)
+    return parser
+
+
 CAMPAIGN_OUT = ('folder of the campaign: runs/ (one result file per run; a second start '
                 'skips the runs done) and the plots (default runs/<experiment>)')
 
@@ -139,21 +153,15 @@ def add_experiments(sub) -> None:
                             help=SENSORS_HELP)
     navigation.set_defaults(func=_navigation)
 
-    targets = kinds.add_parser('targets', help='targets A, B, C under every noise preset')
-    _common(targets, CAMPAIGN_OUT)
-    _distributed(targets)
+    targets = _campaign_parser(kinds, 'targets', 'targets A, B, C under every noise preset',
+                               _targets)
     targets.add_argument('--rows', choices=['all', 'contact_only'], default='all',
                          help='row selection of the estimator')
     targets.add_argument('--seed', type=int, default=1)
-    targets.set_defaults(func=_targets)
 
-    calibration = kinds.add_parser('calibration', help='seeds per target: 3-sigma coverage '
-                                   'and efficiency (RMS error over RMS bound)')
-    _common(calibration, CAMPAIGN_OUT)
-    _distributed(calibration)
-    calibration.add_argument('--seeds', type=int, default=20, help='seeds per target')
-    calibration.add_argument('--targets', nargs='+', metavar='TARGET', choices=TARGETS,
-                             default=list(TARGETS))
+    calibration = _campaign_parser(kinds, 'calibration', 'seeds per target: 3-sigma '
+                                   'coverage and efficiency (RMS error over RMS bound)',
+                                   _calibration, seeds=20)
     calibration.add_argument('--noise', choices=['none', 'nominal', 'harsh'],
                              default='nominal')
     calibration.add_argument('--sensors', choices=sorted(SENSOR_PRESETS), help=SENSORS_HELP)
@@ -162,21 +170,12 @@ def add_experiments(sub) -> None:
     calibration.add_argument('--window', type=float, help="the estimator's window, s "
                              '(default 10)')
     calibration.add_argument('--model', choices=MODEL_CHOICES, help=MODEL_HELP)
-    calibration.set_defaults(func=_calibration)
 
-    excitation = kinds.add_parser('excitation', help='the bound with and without the '
-                                  'identification manoeuvre')
-    _common(excitation, CAMPAIGN_OUT)
-    _distributed(excitation)
-    excitation.add_argument('--seeds', type=int, default=10, help='seeds per target')
-    excitation.add_argument('--targets', nargs='+', metavar='TARGET', choices=TARGETS,
-                            default=list(TARGETS))
-    excitation.set_defaults(func=_excitation)
+    _campaign_parser(kinds, 'excitation', 'the bound with and without the identification '
+                     'manoeuvre', _excitation, seeds=10)
 
-    envelope = kinds.add_parser('envelope', help='generated targets run to their ending')
-    _common(envelope, CAMPAIGN_OUT)
-    _distributed(envelope)
+    envelope = _campaign_parser(kinds, 'envelope', 'generated targets run to their ending',
+                                _envelope)
     envelope.add_argument('--n', type=int, default=30, help='generated targets')
     envelope.add_argument('--seed', type=int, default=1, help="the generator's seed")
     envelope.add_argument('--model', choices=MODEL_CHOICES, help=MODEL_HELP)
-    envelope.set_defaults(func=_envelope)
