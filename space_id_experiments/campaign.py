@@ -170,6 +170,7 @@ class Campaign:
         bar.update(self._done, f'{self._failed} failed, {_clock(left)} left', force=True)
 
     def _distributed(self, todo: list[Run], bar: Progress) -> None:
+        import dask
         from distributed import Client, LocalCluster, as_completed
 
         for name in BLAS_THREADS:
@@ -177,7 +178,9 @@ class Campaign:
         cluster = None
         try:
             if self.scheduler is not None:
-                client = Client(self.scheduler, timeout='30s')
+                # (how long to try: Dask's connect timeout, 30 s unless configured)
+                client = Client(self.scheduler, timeout=dask.config.get(
+                    'distributed.comm.timeouts.connect'))
             else:
                 cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                        processes=True, dashboard_address=None)

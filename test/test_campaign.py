@@ -64,9 +64,10 @@ def test_a_bad_worker_count_and_an_absent_scheduler_are_refused_in_one_line(tmp_
                             timeout=120)
     assert result.returncode == 2
     assert result.stderr.strip() == 'space-id: error: --workers: must be >= 0 (got -1)'
+    quick = {**os.environ, 'DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT': '2s'}
     result = subprocess.run([str(BIN / 'space-id'), *CALIBRATION, '--scheduler',
                              'tcp://127.0.0.1:9', '--out', str(tmp_path / 'b')],
-                            capture_output=True, text=True, timeout=180)
+                            capture_output=True, text=True, timeout=180, env=quick)
     assert result.returncode == 2, result.stderr
     assert result.stderr.startswith('space-id: error: --scheduler: no Dask scheduler at '
                                     'tcp://127.0.0.1:9')
