@@ -225,3 +225,10 @@ def failures(records: list[dict]) -> list[dict]:
     """The runs that raised: their key (seed, target) and error, for the report."""
     return [{**record['key'], 'error': record['error']} for record in records
             if record['error'] is not None]
+
+
+def failure_lines(report: dict) -> list[str]:
+    """The report's failed runs, a line each (for the text reports)."""
+    return [f"run failed: {', '.join(f'{k} {v}' for k, v in f.items() if k != 'error')}: "
+            f"{f['error']}" for f in report.get('failures', [])]
+

@@ -12,7 +12,7 @@ import numpy as np
 
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import Scenario, load_scenario, parse_scenario
-from space_id_experiments.campaign import Campaign, Run, failures
+from space_id_experiments.campaign import Campaign, Run, failure_lines, failures
 
 MASS = (300.0, 2000.0)  # kg
 EDGE = (0.8, 1.5)  # m
@@ -165,6 +165,7 @@ def format_envelope(report: dict) -> str:
             f"{c['separations_after_settle']:3d} {r['time_in_contact']:9.1f} "
             f"{r['controller']['min_manipulability']:5.2f} {pair('mass_rel', 100)} "
             f"{pair('com_m', 1e3)} {pair('inertia_rel_fro', 100)}  {r['ending']['reason']}")
+    lines += failure_lines(report)
     return '\n'.join(lines)
 
 

@@ -20,7 +20,7 @@ from space_id_bringup.reports import ERRORS, efficiency
 from space_id_common.parameters import KEYS, LABELS
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import ManoeuvreSpec, load_scenario, with_overrides
-from space_id_experiments.campaign import Campaign, Run, failures
+from space_id_experiments.campaign import Campaign, Run, failure_lines, failures
 
 TARGETS = ('target_a', 'target_b', 'target_c')
 NOISES = ('none', 'nominal', 'harsh')
@@ -427,6 +427,7 @@ def format_excitation(report: dict) -> str:
     for item in report.get('sensitivity', []):
         lines.append(f"  {item['target']}: " + ', '.join(
             f"{name} {100 * b['inertia_rel_fro']:.2f} %" for name, b in item['bounds'].items()))
+    lines += failure_lines(report)
     return '\n'.join(lines)
 
 
@@ -460,6 +461,7 @@ def format_targets(report: dict) -> str:
             lines.append(f"  {name:10s} {s['true'][k]:11.4f} {s['estimated'][k]:11.4f} "
                          f"{s['estimated'][k] - s['true'][k]:11.4f} {3 * s['std'][k]:11.4f} "
                          f"{abs(s['z'][k]):6.2f}")
+    lines += failure_lines(report)
     return '\n'.join(lines)
 
 
@@ -486,4 +488,5 @@ def format_calibration(report: dict) -> str:
                 bound = '-' if g['rms_bound'] is None else f"{g['rms_bound']:.4g}"
                 lines.append(f"    {key:16s} rms {g['rms']:.4g}  bound {bound}  "
                              f"efficiency {eff}  max {g['max']:.4g}")
+    lines += failure_lines(report)
     return '\n'.join(lines)

@@ -168,3 +168,18 @@ def test_an_interrupted_campaign_started_again_runs_only_the_missing_runs(tmp_pa
     assert again['timing']['ran'] == 6 - done and again['timing']['skipped'] == done
     whole = _campaign(tmp_path / 'whole', '--workers', '0')
     assert _merged(again) == _merged(whole)
+
+
+def test_a_calibration_run_that_raises_is_shown_in_the_report_with_its_seed(tmp_path):
+    from space_id_experiments.identification import format_calibration, run_calibration
+
+    campaign = Campaign('calibration', tmp_path, workers=0, progress=False)
+    # a sensor set no scenario knows: each run raises in its task, the campaign goes on
+    report = run_calibration(campaign, seeds=2, duration=1.0, targets=('target_a',),
+                             sensors='bogus', source_sets=('fused',))
+    assert [f['seed'] for f in report['failures']] == ['seed001', 'seed002']
+    assert all('bogus' in f['error'] for f in report['failures'])
+    assert report['summary']['target_a']['runs'] == 0
+    text = format_calibration(report)
+    assert 'run failed: experiment calibration, target target_a, noise nominal, sensors ' \
+        'bogus, seed seed001' in text
