@@ -29,7 +29,7 @@ def _timed(workers: int, folder: Path) -> float:
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address=':0') as cluster, Client(cluster) as client:
         client.run(importlib.import_module, 'space_id_experiments.identification')
         campaign = Campaign('bench', folder, scheduler=cluster.scheduler_address,
                             progress=False)

@@ -182,8 +182,9 @@ class Campaign:
                 client = Client(self.scheduler, timeout=dask.config.get(
                     'distributed.comm.timeouts.connect'))
             else:
+                # (its HTTP server on a free port: two campaigns on a host never collide)
                 cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                       processes=True, dashboard_address=None)
+                                       processes=True, dashboard_address=':0')
                 client = Client(cluster)
         except OSError as exc:
             raise CampaignError(f'--scheduler: no Dask scheduler at {self.scheduler} '
