@@ -24,7 +24,8 @@ def _worker_domains() -> str | None:
     if not worker.startswith('gw') or count < 2:
         return None
     width = (DOMAINS[1] - DOMAINS[0] + 1) // count
-    lo = DOMAINS[0] + int(worker[2:]) * width
+    # (modulo: a worker xdist starts in place of a crashed one is numbered on, gw2 of 2)
+    lo = DOMAINS[0] + int(worker[2:]) % count * width
     return f'{lo}-{lo + width - 1}'
 
 
