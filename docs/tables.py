@@ -19,6 +19,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 DOCS = Path(__file__).resolve().parent
 RESULTS = DOCS / 'results'
 SPACE_ID = [sys.executable, '-m', 'space_id_bringup.cli']
@@ -47,6 +49,7 @@ MEASUREMENTS: dict[str, list[str]] = {
                                      'realistic', '--model', 'motion', '--sets', 'fused',
                                      '--targets', 'target_a', '--json'],
     'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
+    'envelope_200': [*SPACE_ID, 'experiment', 'envelope', '--n', '200', '--json'],
     'excitation': [*SPACE_ID, 'experiment', 'excitation', '--seeds', '10', '--json'],
     'navigation': [*SPACE_ID, 'experiment', 'navigation', '--json'],
     'accuracy': [sys.executable, 'benchmarks/accuracy.py', '--json'],
@@ -304,6 +307,41 @@ def envelope_table() -> str | None:
                      command_of('envelope')))
 
 
+# the generated targets' spin bands of the envelope's summary, rad/s
+SPIN_BANDS = ((0.0, 0.05), (0.05, 0.1), (0.1, 0.2))
+
+
+def envelope_200_table() -> str | None:
+    """The large envelope as a summary: per spin band, endings, contact, and how far the
+    inertia error is from its bound; then the campaign's wall time and rate."""
+    r = load('envelope_200')
+    if r is None:
+        return None
+    rows = []
+    for low, high in SPIN_BANDS:
+        group = [c for c in r['cases'] if low <= c['spin'] < high + 1e-12]
+        done = [c for c in group if c['errors']]
+        ratio = np.array([c['errors']['inertia_rel_fro'] / c['bound']['inertia_rel_fro']
+                          for c in done])
+        endings = ', '.join(f"{sum(c['ending']['ending'] == e for c in group)} {e}"
+                            for e in ('released', 'duration', 'stopped'))
+        rows.append([f'{low:.2f}–{high:.2f}', len(group), endings,
+                     max((c['contact']['impacts'] for c in group), default=0),
+                     sum(c['contact']['separations_after_settle'] for c in group),
+                     f'{np.median(ratio):.2f}' if len(ratio) else '–',
+                     f'{np.mean(ratio <= 2.0):.0%}' if len(ratio) else '–',
+                     f'{ratio.max():.1f}' if len(ratio) else '–'])
+    t = r['timing']
+    walls = np.array(list(t['runs_wall_s'].values()))
+    return (f"{r['n']} targets, {len(r['failures'])} runs failed; the campaign took "
+            f"{t['wall_s'] / 3600:.2f} h on {t['where']} ({r['n'] / (t['wall_s'] / 3600):.0f} "
+            f"runs per hour; a run {walls.mean():.0f} s on average, "
+            f"{walls.min():.0f}–{walls.max():.0f} s).\n\n"
+            + _table(['spin [rad/s]', 'targets', 'endings', 'most impacts',
+                      'separations after settling', 'inertia error / bound (median)',
+                      'within 2x the bound', 'worst'], rows, command_of('envelope_200')))
+
+
 def excitation_table() -> str | None:
     r = load('excitation')
     if r is None:
@@ -396,6 +434,10 @@ def bench_table() -> str | None:
             rows.append(['realtime graph, round trip, median / 90th percentile',
                          f"{trip['p50']:.1f} ms / {trip['p90']:.1f} ms",
                          f"< {t['control_period_ms']:g} ms (the control period)"])
+    if 'campaign' in r:  # the same runs on a 2-worker LocalCluster against 1 worker
+        rows.append(['campaign, 2 workers against 1 (LocalCluster, the same runs)',
+                     f"{r['campaign']['speedup_2_workers']:.2f}×",
+                     f"≥ {r['campaign']['target']:g}×"])
     table = _table(['benchmark', 'measured', 'target'], rows, command_of('bench'))
     if 'dds' not in r:
         return table
@@ -501,6 +543,7 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'streams': streams_table,
     'streams_more_seeds': streams_more_seeds_table,
     'envelope': envelope_table,
+    'envelope_200': envelope_200_table,
     'excitation': excitation_table,
     'sensitivity': sensitivity_table,
     'navigation': navigation_table,
