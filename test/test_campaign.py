@@ -153,9 +153,12 @@ def test_the_same_runs_merge_to_the_same_report_serially_locally_and_on_a_schedu
 @pytest.mark.slow
 def test_an_interrupted_campaign_started_again_runs_only_the_missing_runs(tmp_path):
     out = tmp_path / 'interrupted'
+    # SIGINT at its default in the child: a pytest-xdist worker ignores it, and an ignored
+    # signal stays ignored across exec (the campaign would run on to the end)
     proc = subprocess.Popen([str(BIN / 'space-id'), *CALIBRATION, '--out', str(out),
                              '--workers', '0'], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 600
     while len(list((out / 'runs').glob('*.json'))) < 2 and time.monotonic() < deadline:
         time.sleep(0.05)

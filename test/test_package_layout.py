@@ -36,6 +36,10 @@ ROS_PACKAGES = {'rclpy', 'rcl_interfaces', 'ament_index_python', 'launch', 'laun
                 'builtin_interfaces', 'std_msgs', 'std_srvs', 'sensor_msgs', 'geometry_msgs',
                 'nav_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'visualization_msgs',
                 'tf2_msgs', 'lifecycle_msgs'}
+# pip only, no rosdep key: ros/rosdistro at 8468e88ccd (rosdep/python.yaml) has neither dask
+# nor distributed. Only the campaigns import them (space_id_experiments, benchmarks), no node:
+# requirements.txt installs them, a ROS 2 install of the nodes does not need them
+PIP_ONLY = {'dask', 'distributed'}
 # not in the PyPI stack this repository is tested with (present on a full ROS 2 install);
 # `launch` would otherwise "import" as this repository's own launch/ folder
 NOT_ON_PYPI = {'launch', 'launch_ros', 'tf2_msgs'}
@@ -115,9 +119,9 @@ def _key(module: str) -> str:
 def test_every_third_party_import_has_a_package_xml_entry():
     sources = [REPO_ROOT / name for name in ('launch', 'benchmarks', 'docs')] + sorted(
         REPO_ROOT.glob('space_id_*'))
-    for module in sorted(_third_party_imports(sources)):
+    for module in sorted(_third_party_imports(sources) - PIP_ONLY):
         assert _key(module) in EXEC_DEPENDS, f'{module}: add <exec_depend>{_key(module)}'
-    for module in sorted(_third_party_imports([REPO_ROOT / 'test'])):
+    for module in sorted(_third_party_imports([REPO_ROOT / 'test']) - PIP_ONLY):
         assert _key(module) in EXEC_DEPENDS + TEST_DEPENDS, \
             f'{module} (tests): add <test_depend>{_key(module)}'
 
