@@ -43,8 +43,6 @@ MEASUREMENTS: dict[str, list[str]] = {
     'calibration_realistic_30': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
                                  'realistic', '--seeds', '30', '--targets', 'target_a',
                                  'target_c', '--json'],
-    'calibration_harsh_motion': [*SPACE_ID, 'experiment', 'calibration', '--noise', 'harsh',
-                                 '--model', 'motion', '--sets', 'fused', '--json'],
     'calibration_pose_only': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
                               'pose_only', '--sets', 'fused', '--json'],
     'calibration_realistic_motion': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
@@ -537,9 +535,6 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'calibration_errors': lambda: _calibration_errors_table('calibration'),
     'calibration_harsh': lambda: _calibration_table('calibration_harsh'),
     'calibration_harsh_errors': lambda: _calibration_errors_table('calibration_harsh'),
-    'calibration_harsh_motion': lambda: _calibration_table('calibration_harsh_motion'),
-    'calibration_harsh_motion_errors':
-        lambda: _calibration_errors_table('calibration_harsh_motion'),
     'calibration_pose_only': lambda: _calibration_table('calibration_pose_only'),
     'calibration_pose_only_errors': lambda: _calibration_errors_table('calibration_pose_only'),
     'calibration_realistic_motion': lambda: _calibration_table('calibration_realistic_motion'),
