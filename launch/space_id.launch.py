@@ -30,11 +30,11 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
 
-from space_id_bringup.graph import BLAS_THREADS
 from space_id_bringup.launch_actions import flag, managed
 from space_id_bringup.run_config import GraphOptions, node_parameters
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import load_scenario
+from space_id_common.threads import BLAS_THREADS
 
 # the nodes on the sim's clock, which take the use_sim_time argument (the sim publishes it)
 SIM_CLOCK_NODES = ('contact_controller', 'estimator', 'bag_recorder')
@@ -60,7 +60,7 @@ def _graph(context) -> list:
     for node_name in SIM_CLOCK_NODES:
         if node_name in overrides:
             overrides[node_name] = {**overrides[node_name], 'use_sim_time': sim_time}
-    # one BLAS thread per node, as `space-id demo` (graph.BLAS_THREADS); a value set outside wins
+    # one BLAS thread per node, as `space-id demo` (threads.BLAS_THREADS); a value set outside wins
     env = {name: os.environ.get(name, '1') for name in BLAS_THREADS}
     # the graph's Fast DDS profile, opted in here as the demo does (dds_profile:='' for none)
     profile = LaunchConfiguration('dds_profile').perform(context)

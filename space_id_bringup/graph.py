@@ -17,6 +17,7 @@ import yaml
 from space_id_bringup.run_config import REALTIME_PRIORITY
 from space_id_common.exit_codes import ExitCode
 from space_id_common.paths import config_dir
+from space_id_common.threads import one_blas_thread
 from space_id_ros.node_tools import use_dds_profile
 from space_id_ros.shared_memory import clear_broken_ports
 
@@ -28,11 +29,6 @@ NODES = {  # process name -> module with main()
     'bag_player': 'space_id_bringup.player_node',
 }
 
-
-# the nodes' numerical libraries on one thread each (a value set outside is kept): each node
-# is one loop, and an idle BLAS worker spinning on the other core takes it from the control
-# loop (graph.md, realtime mode)
-BLAS_THREADS = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
 
 
 __all__ = ['REALTIME_PRIORITY', 'Graph', 'GraphError', 'activate', 'graph_domain',
@@ -105,8 +101,7 @@ def private_environment(domain: int | None = None) -> dict[str, str]:
     env['ROS_DOMAIN_ID'] = str(domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.setdefault('PYTHONUNBUFFERED', '1')
-    for name in BLAS_THREADS:
-        env.setdefault(name, '1')
+    one_blas_thread(env)  # (graph.md, realtime mode)
     use_dds_profile(env)
     return env
 

@@ -22,14 +22,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from space_id_bringup.progress import Progress
+from space_id_common.threads import one_blas_thread
 
 ROOT = Path(__file__).resolve().parent.parent
 # what a run's result depends on: the sources of every package and the configuration
 VERSIONED = ('space_id_common', 'space_id_sim', 'space_id_control', 'space_id_estimator',
              'space_id_bringup', 'space_id_experiments', 'config')
-# every worker's numerical libraries on one thread (a run is one loop; set before the
-# workers start, so a LocalCluster's inherit it; a value set outside is kept)
-BLAS_THREADS = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
 
 
 class CampaignError(Exception):
@@ -173,8 +171,7 @@ class Campaign:
         import dask
         from distributed import Client, LocalCluster, as_completed
 
-        for name in BLAS_THREADS:
-            os.environ.setdefault(name, '1')
+        one_blas_thread()  # before the workers start: a LocalCluster's inherit it
         cluster = None
         try:
             if self.scheduler is not None:
