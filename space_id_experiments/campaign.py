@@ -21,6 +21,8 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from space_id_bringup.progress import Progress
 from space_id_common.threads import one_blas_thread
 
@@ -88,6 +90,19 @@ def execute(function: str, kwargs: dict) -> dict:
     record['timing'] = {'wall_s': time.perf_counter() - start,
                         'host': f'{socket.gethostname()}:{os.getpid()}'}
     return record
+
+
+def plain(value):
+    """Arrays (and numpy scalars) as lists and numbers, for a run's JSON file."""
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def _write(path: Path, record: dict) -> None:

@@ -12,7 +12,7 @@ import numpy as np
 
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import Scenario, load_scenario, parse_scenario
-from space_id_experiments.campaign import Campaign, Run, failure_lines, failures
+from space_id_experiments.campaign import Campaign, Run, failure_lines, failures, plain
 
 MASS = (300.0, 2000.0)  # kg
 EDGE = (0.8, 1.5)  # m
@@ -110,9 +110,7 @@ def generated_run(seed: int, index: int, duration: float | None = None,
                   model: str | None = None) -> dict:
     """run_one of the generator's `index`-th target of `seed` (a campaign's task: it is
     drawn again on the worker, from the same seed)."""
-    from space_id_experiments.identification import _plain
-
-    return _plain(run_one(generate_scenarios(index + 1, seed, duration)[index], model))
+    return plain(run_one(generate_scenarios(index + 1, seed, duration)[index], model))
 
 
 def run_envelope(campaign: Campaign, n: int = 30, seed: int = 1,

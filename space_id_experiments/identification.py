@@ -20,7 +20,7 @@ from space_id_bringup.reports import ERRORS, efficiency
 from space_id_common.parameters import KEYS, LABELS
 from space_id_common.paths import scenario_path
 from space_id_common.scenario import ManoeuvreSpec, load_scenario, with_overrides
-from space_id_experiments.campaign import Campaign, Run, failure_lines, failures
+from space_id_experiments.campaign import Campaign, Run, failure_lines, failures, plain
 
 TARGETS = ('target_a', 'target_b', 'target_c')
 NOISES = ('none', 'nominal', 'harsh')
@@ -136,19 +136,6 @@ def run_case(target: str, noise: str, seed: int, duration: float | None,
             'truth': truth}
 
 
-def _plain(value):
-    """Arrays (and numpy scalars) as lists and numbers, for a run's JSON file."""
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
 def case_run(target: str, noise: str, seed: int, duration: float | None = None,
              rows: str | None = None, source_sets: tuple[str, ...] = tuple(SOURCE_SETS),
              manoeuvre: dict | None = None, sensors: str | None = None,
@@ -162,7 +149,7 @@ def case_run(target: str, noise: str, seed: int, duration: float | None = None,
     out = _public(result)
     if history and 'history' in result:
         out['history'] = result['history']
-    return _plain(out)
+    return plain(out)
 
 
 def _run_all(campaign: Campaign, cases: list[dict]) -> tuple[list[dict], list[dict]]:
@@ -172,7 +159,7 @@ def _run_all(campaign: Campaign, cases: list[dict]) -> tuple[list[dict], list[di
                  'sensors': c.get('sensors'), 'seed': f"seed{c['seed']:03d}",
                  'sets': c.get('source_sets'), 'model': c.get('model'),
                  'manoeuvre': 'manoeuvre' if c.get('manoeuvre') else None},
-                'space_id_experiments.identification:case_run', _plain(c)) for c in cases]
+                'space_id_experiments.identification:case_run', plain(c)) for c in cases]
     records = campaign.run(runs)
     results = [r['result'] for r in records if r['error'] is None]
     results.sort(key=lambda r: (r['target'], NOISES.index(r['noise']), r['seed'],
@@ -342,7 +329,7 @@ def bound_sensitivity(target: str, seed: int = 1, duration: float | None = None)
     members = {name: _QuietNavigation(InformationBound(robot, c, truth.theta), pose, twist)
                for name, (c, pose, twist) in configs.items()}
     run_closed_loop(scenario, robot, bound=Fanout(members), progress=False)
-    return _plain({'target': target, 'seed': seed,
+    return plain({'target': target, 'seed': seed,
                    'bounds': {name: {k: v for k, v in m.bounds().items() if k != 'std'}
                               for name, m in members.items()}})
 
