@@ -58,6 +58,17 @@ FUSION_FLOOR = 1e-4  # N s, N m s: the least disagreement of the two sources' mo
 NOISE_FLOOR = 1e-9  # m, m/s, rad/s: the least sigma of a robot-state error
 TWIST_FLOOR = (1e-6, 1e-6)
 MAX_ITERATIONS = 40
+# where the rough body's fit is no good fit, a cold start also tries bodies of its mass and
+# CoM with isotropic inertias of these gyration radii (m), each fitted for START_ITERATIONS,
+# and keeps the least cost: from an inertia larger than the target's the fit can run off
+# towards an infinite one (where the twist no longer depends on it: a flat valley of the
+# cost), from a smaller one it comes back (docs/estimator.md, "Start"); three radii a factor
+# of three apart cover bodies of gyration radius 0.1 to 6 m
+START_RADII = (0.1, 0.3, 1.0)
+START_ITERATIONS = 8
+# a good fit's chi2 per degree of freedom is below this; a warm-started fit that is no good
+# fit is tried again from a cold start
+RESTART_CHI2 = 2.0
 SCATTER_RATIO = 4.0  # a merged cell's twists scattered this much more than their sigma
 FD_STEP = 1e-6  # of the unknowns, in their units: a forward difference
 
@@ -580,6 +591,29 @@ class MotionProblem:
         h[:] = self._constants(theta)[None]
         return z
 
+    def cold_start(self) -> np.ndarray:
+        """Unknowns to start from without a previous fit: `start`'s rough body after
+        START_ITERATIONS of the fit; where that is no good fit (chi2/dof RESTART_CHI2 or
+        more), the least-cost of it and START_RADII's isotropic bodies, each fitted as long
+        (at its own motion weights), the first good fit kept."""
+        rough = self._rough_theta()
+        mass, com = rough[0], rough[1:4] / rough[0]
+        shift = mass * (com @ com * _EYE3 - np.outer(com, com))
+        candidates = [rough] + [
+            np.concatenate([[mass], mass * com,
+                            (mass * radius**2 * _EYE3 + shift)[[0, 0, 1, 0, 1, 2],
+                                                               [0, 1, 1, 2, 2, 2]]])
+            for radius in START_RADII]
+        best, least = None, np.inf
+        for theta in candidates:
+            self.set_motion_weights(theta)
+            z, cost, _ = self.fit(self.start(theta), START_ITERATIONS)
+            if cost < least or best is None:
+                best, least = z, cost
+            if least / max(self.dof(best), 1) < RESTART_CHI2:
+                break
+        return best
+
     def _differenced_twists(self) -> np.ndarray:
         """Body twists at each sample from the neighbouring poses (central differences)."""
         r, p = self.rotation, self.position
@@ -724,9 +758,6 @@ LIVE_ITERATIONS = (8, 2)
 # between one and this many windows before it is marginalised at the fit (fewer, later
 # linearisations of the prior)
 SLIDE_AT = 1.5
-# a warm-started fit with a chi2 per degree of freedom above this (or no rigid body) is
-# tried again from a rough start
-RESTART_CHI2 = 2.0
 
 
 def _compact(rows: RowBatch) -> RowBatch:
@@ -834,7 +865,7 @@ class MotionEstimator(StreamEstimator):
         """The last fit's unknowns, the samples since it appended (their poses as
         measured, every H the last one); a rough start the first time."""
         if self._z is None:
-            return problem.start()
+            return problem.cold_start()
         old = self._z
         z = problem.start(old[:N_THETA])
         z[:problem.head] = old[:problem.head]
@@ -856,7 +887,7 @@ class MotionEstimator(StreamEstimator):
         if self._z is not None and not self._fits(problem, z, cost):
             # the last fit's basin is no longer this data's (a first fit of a few seconds
             # can wander off): a fresh rough start, kept if it fits better
-            fresh = self._passes(problem, problem.start(), MAX_ITERATIONS, passes, False)
+            fresh = self._passes(problem, problem.cold_start(), MAX_ITERATIONS, passes, False)
             if fresh[1] < cost:
                 z, cost, settled = fresh
         if not np.all(np.isfinite(z)):
@@ -878,10 +909,11 @@ class MotionEstimator(StreamEstimator):
 
     @staticmethod
     def _fits(problem: MotionProblem, z: np.ndarray, cost: float) -> bool:
-        """Whether a fit is a rigid body whose residuals are about their noise."""
+        """Whether a fit's residuals are about their noise (one that is no rigid body is
+        kept: a weakly excited target's optimum can lie outside them, and the estimate is
+        projected to the nearest; a fresh start would find the same optimum again)."""
         dof = max(problem.dof(z), 1)
-        return bool(np.all(np.isfinite(z)) and is_physical(problem.theta(z))
-                    and cost / dof < RESTART_CHI2)
+        return bool(np.all(np.isfinite(z)) and cost / dof < RESTART_CHI2)
 
     def _slide(self, problem: MotionProblem, z: np.ndarray) -> None:
         """Marginalise the samples older than the window (config.window s before the

@@ -12,8 +12,9 @@ from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario, with_overrides
 from space_id_estimator.consistency import log_cholesky_of, theta_from_log_cholesky
 from space_id_estimator.estimator import error_bounds, preset_config
-from space_id_estimator.motion import MotionBound, MotionEstimator
-from space_id_estimator.session import EstimationSession, config_from
+from space_id_estimator.motion import RESTART_CHI2, MotionBound, MotionEstimator
+from space_id_estimator.session import EstimationSession, config_from, estimator_config, with_model
+from space_id_experiments.envelope import generate_scenarios
 
 pytestmark = pytest.mark.slow
 DURATION = 16.0
@@ -128,6 +129,22 @@ def test_the_window_keeps_the_whole_runs_information(noisy):
     np.testing.assert_allclose(sd_a, sd_b, rtol=0.25)
     difference = np.abs(a.parameters - b.parameters)
     assert np.all(difference <= b.parameters_std), (difference, b.parameters_std)
+
+
+def test_a_slowly_spinning_target_is_found_from_a_cold_start():
+    """A generated target spinning at 0.004 rad/s, fitted once over 20 s: the rough start's
+    inertia is too large, and the fit from it alone runs off towards an infinite inertia
+    (chi2/dof 4.7, CoM 1.8 m off); the cold start's smaller candidates reach the optimum
+    (measured: mass 0.05 %, CoM 14 mm, inertia 1.8 % off; bounds 0.16 %, 10 mm, 6 %)."""
+    scenario = generate_scenarios(12, 1, 20.0)[11]
+    assert np.linalg.norm(scenario.target.angular_velocity) < 0.005
+    robot = load_robot_model()
+    readings, _ = record_readings(scenario, robot)
+    config = with_model(estimator_config(scenario), 'motion')
+    estimate = _feed(MotionEstimator(robot, config), readings, solve_every=None).final_fit()
+    assert estimate.chi2_dof < RESTART_CHI2
+    errors = _errors(estimate, TargetTruth.of(scenario.target))
+    assert errors[0] < 5e-3 and errors[1] < 0.03 and errors[2] < 0.18, errors
 
 
 def test_a_nominal_estimate_is_calibrated_and_near_its_bound(noisy):
