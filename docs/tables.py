@@ -50,6 +50,8 @@ MEASUREMENTS: dict[str, list[str]] = {
                                      '--targets', 'target_a', '--json'],
     'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
     'envelope_200': [*SPACE_ID, 'experiment', 'envelope', '--n', '200', '--json'],
+    'envelope_motion': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--model', 'motion',
+                        '--json'],
     'excitation': [*SPACE_ID, 'experiment', 'excitation', '--seeds', '10', '--json'],
     'navigation': [*SPACE_ID, 'experiment', 'navigation', '--json'],
     'accuracy': [sys.executable, 'benchmarks/accuracy.py', '--json'],
@@ -311,6 +313,15 @@ def envelope_table() -> str | None:
 SPIN_BANDS = ((0.0, 0.05), (0.05, 0.1), (0.1, 0.2))
 
 
+def _campaign_took(r: dict) -> str:
+    """A campaign's wall time, where it ran, its rate and its runs' wall times."""
+    t = r['timing']
+    walls = np.array(list(t['runs_wall_s'].values()))
+    return (f"the campaign took {t['wall_s'] / 3600:.2f} h on {t['where']} "
+            f"({t['ran'] / (t['wall_s'] / 3600):.0f} runs per hour; a run "
+            f"{walls.mean():.0f} s on average, {walls.min():.0f}–{walls.max():.0f} s)")
+
+
 def envelope_200_table() -> str | None:
     """The large envelope as a summary: per spin band, endings, contact, and how far the
     inertia error is from its bound; then the campaign's wall time and rate."""
@@ -331,15 +342,44 @@ def envelope_200_table() -> str | None:
                      f'{np.median(ratio):.2f}' if len(ratio) else '–',
                      f'{np.mean(ratio <= 2.0):.0%}' if len(ratio) else '–',
                      f'{ratio.max():.1f}' if len(ratio) else '–'])
-    t = r['timing']
-    walls = np.array(list(t['runs_wall_s'].values()))
-    return (f"{r['n']} targets, {len(r['failures'])} runs failed; the campaign took "
-            f"{t['wall_s'] / 3600:.2f} h on {t['where']} ({r['n'] / (t['wall_s'] / 3600):.0f} "
-            f"runs per hour; a run {walls.mean():.0f} s on average, "
-            f"{walls.min():.0f}–{walls.max():.0f} s).\n\n"
+    return (f"{r['n']} targets, {len(r['failures'])} runs failed; {_campaign_took(r)}.\n\n"
             + _table(['spin [rad/s]', 'targets', 'endings', 'most impacts',
                       'separations after settling', 'inertia error / bound (median)',
                       'within 2x the bound', 'worst'], rows, command_of('envelope_200')))
+
+
+def envelope_motion_table() -> str | None:
+    """The 30 generated targets with the motion model beside the momentum model (the first
+    30 of `envelope_200`: the same targets, drawn first from the same seed): each error over
+    its own model's bound."""
+    r, momentum = load('envelope_motion'), load('envelope_200')
+    if r is None:
+        return None
+    other = {c['name']: c for c in (momentum or {'cases': []})['cases']}
+    rows, within = [], {'motion': 0, 'momentum': 0}
+    for c in r['cases']:
+        m = other.get(c['name'])
+        cells = [c['name'], f"{c['spin']:.3f}", c['ending']['ending']]
+        for case, model in ((c, 'motion'), (m, 'momentum')):
+            if case is None or not case['errors']:
+                cells += ['–'] * 2
+                continue
+            e, b = case['errors'], case['bound']
+            ratio = e['inertia_rel_fro'] / b['inertia_rel_fro']
+            within[model] += ratio <= 2.0
+            cells += [_with_bound(e['inertia_rel_fro'], b['inertia_rel_fro'], '%'),
+                      f'{ratio:.2f}']
+        e, b = c['errors'] or {}, c['bound'] or {}
+        cells += [f"{e['mass_rel'] / b['mass_rel']:.2f}" if e else '–',
+                  f"{e['com_m'] / b['com_m']:.2f}" if e else '–']
+        rows.append(cells)
+    return (f"{len(r['cases'])} of {r['n']} targets ran, {len(r['failures'])} failed; inertia "
+            f"within 2x its bound: {within['motion']} with the motion model, "
+            f"{within['momentum']} with the momentum model; {_campaign_took(r)}.\n\n"
+            + _table(['target', 'spin [rad/s]', 'ending', 'motion: inertia [%] (bound)',
+                      'motion: error / bound', 'momentum: inertia [%] (bound)',
+                      'momentum: error / bound', 'motion: mass error / bound',
+                      'motion: CoM error / bound'], rows, command_of('envelope_motion')))
 
 
 def excitation_table() -> str | None:
@@ -544,6 +584,7 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'streams_more_seeds': streams_more_seeds_table,
     'envelope': envelope_table,
     'envelope_200': envelope_200_table,
+    'envelope_motion': envelope_motion_table,
     'excitation': excitation_table,
     'sensitivity': sensitivity_table,
     'navigation': navigation_table,
