@@ -48,6 +48,8 @@ MEASUREMENTS: dict[str, list[str]] = {
     'calibration_realistic_motion': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
                                      'realistic', '--model', 'motion', '--sets', 'fused',
                                      '--targets', 'target_a', '--json'],
+    'calibration_harsh_motion': [*SPACE_ID, 'experiment', 'calibration', '--noise', 'harsh',
+                                 '--model', 'motion', '--sets', 'fused', '--json'],
     'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
     'envelope_200': [*SPACE_ID, 'experiment', 'envelope', '--n', '200', '--json'],
     'envelope_motion': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--model', 'motion',
@@ -580,6 +582,9 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'calibration_realistic_motion': lambda: _calibration_table('calibration_realistic_motion'),
     'calibration_realistic_motion_errors':
         lambda: _calibration_errors_table('calibration_realistic_motion'),
+    'calibration_harsh_motion': lambda: _calibration_table('calibration_harsh_motion'),
+    'calibration_harsh_motion_errors':
+        lambda: _calibration_errors_table('calibration_harsh_motion'),
     'streams': streams_table,
     'streams_more_seeds': streams_more_seeds_table,
     'envelope': envelope_table,
