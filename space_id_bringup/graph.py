@@ -30,7 +30,6 @@ NODES = {  # process name -> module with main()
 }
 
 
-
 __all__ = ['REALTIME_PRIORITY', 'Graph', 'GraphError', 'activate', 'graph_domain',
            'node_command', 'private_environment', 'random_domain', 'solve_estimate',
            'wait_for_estimator']

@@ -610,9 +610,15 @@ class MotionProblem:
             z, cost, _ = self.fit(self.start(theta), START_ITERATIONS)
             if cost < least or best is None:
                 best, least = z, cost
-            if least / max(self.dof(best), 1) < RESTART_CHI2:
+            if self.is_good_fit(best, least):
                 break
         return best
+
+    def is_good_fit(self, z: np.ndarray, cost: float) -> bool:
+        """Whether a fit's residuals are about their noise (chi2/dof below RESTART_CHI2). One
+        that is no rigid body can be a good fit: a weakly excited target's optimum can lie
+        outside the rigid bodies, and the estimate is projected to the nearest."""
+        return bool(np.all(np.isfinite(z)) and cost / max(self.dof(z), 1) < RESTART_CHI2)
 
     def _differenced_twists(self) -> np.ndarray:
         """Body twists at each sample from the neighbouring poses (central differences)."""
@@ -863,7 +869,7 @@ class MotionEstimator(StreamEstimator):
 
     def _start(self, problem: 'MotionProblem') -> np.ndarray:
         """The last fit's unknowns, the samples since it appended (their poses as
-        measured, every H the last one); a rough start the first time."""
+        measured, every H the last one); a cold start the first time."""
         if self._z is None:
             return problem.cold_start()
         old = self._z
@@ -884,9 +890,10 @@ class MotionEstimator(StreamEstimator):
             return None, None, None, self._settled
         z, cost, settled = self._passes(problem, self._start(problem), budget, passes,
                                         self._settled)
-        if self._z is not None and not self._fits(problem, z, cost):
+        if self._z is not None and not problem.is_good_fit(z, cost):
             # the last fit's basin is no longer this data's (a first fit of a few seconds
-            # can wander off): a fresh rough start, kept if it fits better
+            # can wander off): a cold start, kept if it fits better (a good fit that is no
+            # rigid body is kept: a fresh start would find the same optimum again)
             fresh = self._passes(problem, problem.cold_start(), MAX_ITERATIONS, passes, False)
             if fresh[1] < cost:
                 z, cost, settled = fresh
@@ -906,14 +913,6 @@ class MotionEstimator(StreamEstimator):
             z, cost, taken = problem.fit(z, budget)
             settled = settled or taken < budget
         return z, cost, settled
-
-    @staticmethod
-    def _fits(problem: MotionProblem, z: np.ndarray, cost: float) -> bool:
-        """Whether a fit's residuals are about their noise (one that is no rigid body is
-        kept: a weakly excited target's optimum can lie outside them, and the estimate is
-        projected to the nearest; a fresh start would find the same optimum again)."""
-        dof = max(problem.dof(z), 1)
-        return bool(np.all(np.isfinite(z)) and cost / dof < RESTART_CHI2)
 
     def _slide(self, problem: MotionProblem, z: np.ndarray) -> None:
         """Marginalise the samples older than the window (config.window s before the
