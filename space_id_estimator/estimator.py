@@ -64,7 +64,7 @@ ROW_SELECTIONS = ('all', 'contact_only')
 # twist, or poses only): the momentum rows (E2, a twist needed) or the motion model
 # (E11-E13, motion.py)
 MODELS = ('momentum', 'motion')
-SNAPSHOT_VERSION = 7
+SNAPSHOT_VERSION = 8
 MIN_BLOCKS = 3  # closed blocks before a first estimate
 ROUGH_EVALUATIONS = 40  # of a projection for the weights (a published one: MAX_EVALUATIONS)
 # the largest share of the information about theta the bias correction may take in any

@@ -69,6 +69,17 @@ START_ITERATIONS = 8
 # a good fit's chi2 per degree of freedom is below this; a warm-started fit that is no good
 # fit is tried again from a cold start
 RESTART_CHI2 = 2.0
+# a warm-started fit is also compared with a cold start whenever its samples have grown this
+# many times since the last comparison: a first fit of a few seconds can find a wrong basin
+# that stays a good fit as the run goes on (docs/estimator.md, "Start"); with the window
+# sliding, the samples stop growing, and so do the comparisons
+CHECK_GROWTH = 2.0
+# the motion residuals' sigmas take the target's least principal moment as at least the largest
+# over this: at a body on the edge of the rigid bodies (a least moment near zero) the sigma of
+# the rotation would grow without bound and leave the rotation free, a fit that looks good
+# because it no longer has to explain the attitude, and the weights at its estimate keep it
+# there (docs/estimator.md, "Motion weights")
+MOMENT_SPREAD = 10.0
 SCATTER_RATIO = 4.0  # a merged cell's twists scattered this much more than their sigma
 FD_STEP = 1e-6  # of the unknowns, in their units: a forward difference
 
@@ -309,10 +320,12 @@ class MotionProblem:
 
     def set_motion_weights(self, theta: np.ndarray) -> None:
         """The motion residuals' sigmas at theta: the H walk over an interval and the
-        robot-state noise at the knots inside it, integrated to a pose error (E12)."""
+        robot-state noise at the knots inside it, integrated to a pose error (E12); the least
+        principal moment held to at least MOMENT_SPREAD's share of the largest."""
         mass = max(float(theta[0]), 1e-9)
         inertia = pin.Inertia.FromDynamicParameters(theta).inertia
-        least = max(float(np.linalg.eigvalsh(inertia)[0]), 1e-9 * mass)
+        moments = np.linalg.eigvalsh(inertia)
+        least = max(float(moments[0]), float(moments[-1]) / MOMENT_SPREAD, 1e-9 * mass)
         q = self.walk[:, 0]
         dt = self.dt
         state_cov = self.state_cov
@@ -807,6 +820,7 @@ class MotionEstimator(StreamEstimator):
         self._z: np.ndarray | None = None  # the last fit's unknowns (a warm start)
         self._fitted = 0  # the samples it covered
         self._settled = False  # a fit has converged
+        self._checked = 0  # the samples of the last fit compared with a cold start
         self.prior: Prior | None = None  # what the samples before the window left
         self.marginalised = 0  # samples folded into it
         self._cache: tuple | None = None
@@ -861,11 +875,12 @@ class MotionEstimator(StreamEstimator):
         samples older than it (their information kept in the prior)."""
         if self._cache is None or self._cache[1] is None:
             return
-        estimate, z, problem, settled = self._cache
-        self._z, self._fitted, self._settled = z, problem.n, settled
+        estimate, z, problem, settled, checked = self._cache
+        self._z, self._fitted, self._settled, self._checked = z, problem.n, settled, checked
         if settled:
             self._slide(problem, z)
-        self._cache = (estimate, None, None, settled)  # committed: solve() returns it
+        # committed: solve() returns it
+        self._cache = (estimate, None, None, settled, self._checked)
 
     def _start(self, problem: 'MotionProblem') -> np.ndarray:
         """The last fit's unknowns, the samples since it appended (their poses as
@@ -883,24 +898,29 @@ class MotionEstimator(StreamEstimator):
         return z
 
     def _fit(self, budget: int, passes: int) -> tuple:
-        """(estimate, unknowns, problem, settled) of a fit from the committed start, the
-        motion weights at the estimate before each of `passes` fits; not committed."""
+        """(estimate, unknowns, problem, settled, samples compared with a cold start) of a
+        fit from the committed start, the motion weights at the estimate before each of
+        `passes` fits; not committed."""
         problem = self.problem()
         if problem is None:
-            return None, None, None, self._settled
+            return None, None, None, self._settled, self._checked
         z, cost, settled = self._passes(problem, self._start(problem), budget, passes,
                                         self._settled)
-        if self._z is not None and not problem.is_good_fit(z, cost):
-            # the last fit's basin is no longer this data's (a first fit of a few seconds
-            # can wander off): a cold start, kept if it fits better (a good fit that is no
-            # rigid body is kept: a fresh start would find the same optimum again)
+        checked = self._checked if self._z is not None else problem.n
+        if self._z is not None and (not problem.is_good_fit(z, cost) or
+                                    problem.n >= CHECK_GROWTH * self._checked):
+            # the last fit's basin may not be this data's (a first fit of a few seconds can
+            # wander off, and stay a good fit there): a cold start, kept if it fits better
+            # (a good fit that is no rigid body is kept: a fresh start would find the same
+            # optimum again)
             fresh = self._passes(problem, problem.cold_start(), MAX_ITERATIONS, passes, False)
+            checked = problem.n
             if fresh[1] < cost:
                 z, cost, settled = fresh
         if not np.all(np.isfinite(z)):
-            return None, None, None, self._settled
+            return None, None, None, self._settled, self._checked
         estimate = _estimate(problem, z, cost, self.stamp, self.samples, self.config)
-        return estimate, z, problem, settled
+        return estimate, z, problem, settled, checked
 
     @staticmethod
     def _passes(problem: MotionProblem, z: np.ndarray, budget: int, passes: int,
@@ -936,6 +956,7 @@ class MotionEstimator(StreamEstimator):
         states = z[problem.head:].reshape(problem.n, problem.width)[drop:]
         self._z = np.concatenate([z[:problem.head], states.ravel()])
         self._fitted = problem.n - drop
+        self._checked = min(self._checked, self._fitted)
 
 
 def _estimate(problem: MotionProblem, z: np.ndarray, cost: float, stamp: float,

@@ -4,12 +4,16 @@ in-process loop."""
 
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from streams import record_readings
 
+from space_id_bringup.closed_loop import ESTIMATE_PERIOD
 from space_id_common.measurements import TargetTruth
 from space_id_common.robot import load_robot_model
 from space_id_common.scenario import load_scenario, with_overrides
+from space_id_common.timebase import to_ns
+from space_id_estimator import motion
 from space_id_estimator.consistency import log_cholesky_of, theta_from_log_cholesky
 from space_id_estimator.estimator import error_bounds, preset_config
 from space_id_estimator.motion import RESTART_CHI2, MotionBound, MotionEstimator
@@ -145,6 +149,54 @@ def test_a_slowly_spinning_target_is_found_from_a_cold_start():
     assert estimate.chi2_dof < RESTART_CHI2
     errors = _errors(estimate, TargetTruth.of(scenario.target))
     assert errors[0] < 5e-3 and errors[1] < 0.03 and errors[2] < 0.18, errors
+
+
+def test_a_wrong_basin_of_the_first_fit_is_left_when_the_samples_double(repo_root,
+                                                                         monkeypatch):
+    """Target C, `harsh`, seed 15: the first fit (2.5 s of poses) ends in a wrong basin at
+    chi2/dof 1.6, a good fit by RESTART_CHI2, and every fit warm-started from it stays there
+    (measured over the 60 s run: inertia 58 % off); the cold start tried when the samples
+    have doubled finds the right one."""
+    scenario = with_overrides(load_scenario(repo_root / 'config/scenarios/target_c.yaml'),
+                              noise='harsh', seed=15, duration=7.5)
+    robot = load_robot_model()
+    readings, _ = record_readings(scenario, robot)
+    truth = TargetTruth.of(scenario.target)
+
+    def live(growth: float):
+        monkeypatch.setattr(motion, 'CHECK_GROWTH', growth)
+        config = with_model(estimator_config(scenario), 'motion')
+        session = EstimationSession(MotionEstimator(robot, config), to_ns(ESTIMATE_PERIOD))
+        reports = [x for r, c in readings for x in session.add(r, c) if x.estimate]
+        return reports[0].estimate, reports[-1].estimate
+
+    growth = motion.CHECK_GROWTH
+    first, stuck = live(np.inf)
+    assert 1.3 < first.chi2_dof < RESTART_CHI2 and 1.3 < stuck.chi2_dof < RESTART_CHI2
+    _, found = live(growth)
+    assert found.chi2_dof < 1.1
+    wrong, right = _errors(stuck, truth)[2], _errors(found, truth)[2]
+    assert wrong > 0.35 and right < 0.15, (wrong, right)
+
+
+def test_the_motion_weights_hold_the_least_moment_to_a_share_of_the_largest(noisy):
+    """A body on the edge of the rigid bodies (least moment near zero) would leave the
+    rotation free; its weights are those of a body whose least moment is the largest over
+    MOMENT_SPREAD."""
+    robot, readings, truth = noisy
+    estimator = _feed(MotionEstimator(robot, _config('nominal')), readings, None, until=4.0)
+    problem = estimator.problem()
+
+    def weights(moments):
+        body = pin.Inertia(truth.theta[0], truth.theta[1:4] / truth.theta[0],
+                           np.diag(moments))
+        problem.set_motion_weights(body.toDynamicParameters())
+        return problem.motion_weight.copy()
+
+    flat = weights([200.0, 100.0, 1e-6])
+    edge = weights([200.0, 100.0, 200.0 / motion.MOMENT_SPREAD])
+    np.testing.assert_allclose(flat, edge)
+    assert np.all(weights([200.0, 100.0, 100.0])[:, 3:] > edge[:, 3:])
 
 
 def test_a_nominal_estimate_is_calibrated_and_near_its_bound(noisy):
