@@ -48,6 +48,9 @@ MEASUREMENTS: dict[str, list[str]] = {
     'calibration_realistic_motion': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
                                      'realistic', '--model', 'motion', '--sets', 'fused',
                                      '--targets', 'target_a', '--json'],
+    'calibration_realistic_motion_40': [*SPACE_ID, 'experiment', 'calibration', '--sensors',
+                                        'realistic', '--model', 'motion', '--sets', 'fused',
+                                        '--targets', 'target_a', '--seeds', '40', '--json'],
     'calibration_harsh_motion': [*SPACE_ID, 'experiment', 'calibration', '--noise', 'harsh',
                                  '--model', 'motion', '--sets', 'fused', '--json'],
     'envelope': [*SPACE_ID, 'experiment', 'envelope', '--n', '30', '--json'],
@@ -582,6 +585,8 @@ TABLES: dict[str, Callable[[], str | None]] = {
     'calibration_realistic_motion': lambda: _calibration_table('calibration_realistic_motion'),
     'calibration_realistic_motion_errors':
         lambda: _calibration_errors_table('calibration_realistic_motion'),
+    'calibration_realistic_motion_40_errors':
+        lambda: _calibration_errors_table('calibration_realistic_motion_40'),
     'calibration_harsh_motion': lambda: _calibration_table('calibration_harsh_motion'),
     'calibration_harsh_motion_errors':
         lambda: _calibration_errors_table('calibration_harsh_motion'),
