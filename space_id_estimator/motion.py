@@ -906,9 +906,10 @@ class MotionEstimator(StreamEstimator):
             return None, None, None, self._settled, self._checked
         z, cost, settled = self._passes(problem, self._start(problem), budget, passes,
                                         self._settled)
-        checked = self._checked if self._z is not None else problem.n
-        if self._z is not None and (not problem.is_good_fit(z, cost) or
-                                    problem.n >= CHECK_GROWTH * self._checked):
+        checked = self._checked
+        if self._z is None:  # the start was cold
+            checked = problem.n
+        elif not problem.is_good_fit(z, cost) or problem.n >= CHECK_GROWTH * checked:
             # the last fit's basin may not be this data's (a first fit of a few seconds can
             # wander off, and stay a good fit there): a cold start, kept if it fits better
             # (a good fit that is no rigid body is kept: a fresh start would find the same
