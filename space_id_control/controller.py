@@ -8,6 +8,7 @@ slowly, and holding the base to it is what produces the base control wrench. The
 margins or the estimator's progress end the contact with a release (workspace.py).
 """
 
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,7 +17,7 @@ import pinocchio as pin
 from space_id_common.measurements import Command, Measurement
 from space_id_common.robot import RobotModel
 from space_id_common.scenario import ManoeuvreSpec, Scenario
-from space_id_common.timebase import to_seconds
+from space_id_common.timebase import to_ns, to_seconds
 from space_id_control.admittance import AdmittanceLaw
 from space_id_control.computed_torque import computed_torque
 from space_id_control.gap import FaceGap
@@ -38,6 +39,7 @@ from space_id_control.workspace import (
 
 # release: preload off, the tip backs away from the face; released: the run is over
 PHASES = ('approach', 'contact', 'maintain', 'release', 'released')
+TIP_TRACK = 2.0  # s of fingertip positions kept, for a navigation pose's own instant
 
 
 @dataclass(frozen=True)
@@ -62,6 +64,9 @@ class ControllerConfig:
     # meanwhile; the preload holds the contact)
     gap_delay: float = 2.0
     gap_settle: float = 1.0
+    # N of the preload kept on a face the tip chases, with poses alone: a margin of
+    # 5 mm/s on D_e, three times the noise of the speed fitted to the poses
+    pose_chase_force: float = 0.5
     align_phases: tuple[str, ...] = ('approach', 'contact', 'maintain')
     align_rate: float = 0.3  # 1/s, turn of the approach axis toward the facing face normal
     soft_hold: bool = True  # hold the start pose with the admittance itself (yields at once)
@@ -153,6 +158,12 @@ class ContactController:
         self.gap = FaceGap(self.period, config.gap_filter, config.gap_settle,
                            config.gap_delay)
         self._tips = np.zeros((0, 3))  # fingertip positions, world, at the latest update
+        # (stamp ns, fingertips) of the recent updates: the gap from poses alone compares
+        # each pose with the fingertips at its own stamp (gap.py)
+        self._tip_track: deque[tuple[int, np.ndarray]] = deque(
+            maxlen=max(2, round(TIP_TRACK / self.period)))
+        self._pose_sample: tuple[int, pin.SE3] | None = None  # this update's (pose only)
+        self._gap_sample_ns = -1  # the stamp of the last pose the gap took
         frames = self.model.frames
         tip_joints = {frames[f].parentJoint for f in robot.fingertip_frames}
         if tip_joints != {frames[robot.tool_frame].parentJoint}:
@@ -275,9 +286,13 @@ class ContactController:
         # low-pass: rectifying the noisy measurement would turn its noise into a steady
         # outward chase). Releasing: the tip backs away from the face instead.
         releasing = phase in ('release', 'released')
-        gap = self.gap.update(target, self._tips)
+        gap = self._measure_gap(target)
         closing = 0.0 if releasing else cfg.gap_gain * max(0.0, gap - cfg.gap_deadband)
-        receding = at_tool[0] - cfg.preload / cfg.damping
+        # chasing, the contact force is D_e times the error of the face's speed: with poses
+        # alone that speed is fitted (lag and noise), and part of the preload is kept
+        kept = cfg.pose_chase_force if self._pose_sample is not None and not releasing \
+            else 0.0
+        receding = at_tool[0] - (cfg.preload - kept) / cfg.damping
         at_tool[0] = receding if phase in cfg.follow_phases or releasing else 0.0
         at_tool[3] = 0.0
         gain = min(1.0, self.period / cfg.follow_filter)
@@ -290,6 +305,31 @@ class ContactController:
             self._reference[0] = max(0.0, self._filtered[0]) + closing
         return self._reference
 
+    def _tips_at(self, stamp_ns: int) -> np.ndarray | None:
+        """The fingertips at `stamp_ns`, interpolated between the updates around it; None
+        outside the track (before the first contact, or older than TIP_TRACK)."""
+        track = self._tip_track
+        if not track or not track[0][0] <= stamp_ns <= track[-1][0]:
+            return None
+        later = next(i for i, (ns, _) in enumerate(track) if ns >= stamp_ns)
+        if later == 0:
+            return track[0][1]
+        (ns0, tips0), (ns1, tips1) = track[later - 1], track[later]
+        return tips0 + (stamp_ns - ns0) / (ns1 - ns0) * (tips1 - tips0)
+
+    def _measure_gap(self, target: pin.SE3) -> float:
+        """The gap: with odometry from the pose brought forward to this step; with poses
+        alone from each new pose and the fingertips at its stamp (gap.py)."""
+        sample = self._pose_sample
+        if sample is None:
+            return self.gap.update(target, self._tips)
+        stamp_ns, pose = sample
+        tips = None if stamp_ns <= self._gap_sample_ns else self._tips_at(stamp_ns)
+        if tips is None:  # no new pose, or one from before the touch
+            return self.gap.gap
+        self._gap_sample_ns = stamp_ns
+        return self.gap.update_sample(pose, tips, to_seconds(stamp_ns))
+
     # ------------------------------------------------------------------ update
     def command_at(self, inputs: ControllerInputs, step: int, stamp_ns: int) -> Command:
         """Command for control step `step` (stamped `stamp_ns`) from the latest of every
@@ -299,10 +339,12 @@ class ContactController:
         if m is None:
             return Command(step, to_seconds(stamp_ns), np.zeros(len(self.robot.arm_v_index)),
                            np.zeros(6))
-        return self.update(m)
+        return self.update(m, inputs.pose_sample())
 
-    def update(self, m: Measurement) -> Command:
-        """Command for the period that starts at the measurement's stamp."""
+    def update(self, m: Measurement, pose_sample: tuple[int, pin.SE3] | None = None) -> Command:
+        """Command for the period that starts at the measurement's stamp; `pose_sample`
+        (stamp ns, placement): the latest target pose as measured, where the navigation
+        has poses alone (ControllerInputs.pose_sample)."""
         model, data, cfg, robot = self.model, self.data, self.config, self.robot
         q, v = m.robot_q, m.robot_v
         pin.forwardKinematics(model, data, q, v)
@@ -328,10 +370,12 @@ class ContactController:
         self._update_phase(twist, m.stamp)
         phase = self.status.phase
         seen = m.target_position is not None  # the target, once navigation has spoken
+        self._pose_sample = pose_sample
         if phase != 'approach':  # the gap's input, from the first contact on
             self._tips = self._tips_in_tool @ tool.rotation.T + tool.translation
+            self._tip_track.append((to_ns(m.stamp), self._tips))
         if phase == 'contact' and not self.gap.touched and seen:
-            self.gap.touch(m.target_pose, tool, self._tips)
+            self.gap.touch(m.target_pose, tool, self._tips, m.stamp)
 
         q_des = self._hold.copy()
         v_des = np.zeros(model.nv)

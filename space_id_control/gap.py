@@ -12,6 +12,13 @@ has relaxed to 0.3 mm by 2 s: measured on A and B). The fingertips, not the tool
 first contact is often made tilted, on one fingertip, and the tool then turns flat onto
 the face; its origin, 0.21 m from the fingertips' corners, comes 5-10 mm nearer the face
 on the way (measured), which read as a gap that could never open.
+
+With odometry the gap is measured at every control step, on the pose brought forward along
+the measured twist. With poses alone the twist is fitted (pose_twist.py) and lags a changing
+motion: brought forward, the pose was 10-16 mm off along the normal after the impact, still
+4 mm at the level's mean and under 1 mm only after 8 s (B, `none`), which set the level
+7.7 mm low, a false gap for the rest of the run. There each pose is compared, at its own
+stamp, with the fingertips at that instant instead (`update_sample`): no prediction.
 """
 
 import numpy as np
@@ -27,6 +34,9 @@ class FaceGap:
         self._delay_steps = round(delay / period)  # updates after the touch left out
         self._settle_steps = max(1, round(settle / period))  # then averaged for the level
         self._count = 0  # updates since the touch
+        self._delay, self._settle, self._filter_time = delay, settle, filter_time
+        self._touch_time = 0.0  # s, the touch's stamp
+        self._sample_time = 0.0  # s, the last pose fed to `update_sample`
         self._point: np.ndarray | None = None  # the tool origin at the touch, target coords
         self._normal: np.ndarray | None = None  # outward, target coordinates
         self._level = 0.0  # the face's height along the normal (the settling mean)
@@ -42,8 +52,10 @@ class FaceGap:
         local = (tips - target.translation) @ target.rotation  # target coordinates
         return float((local @ self._normal).min())
 
-    def touch(self, target: pin.SE3, tool: pin.SE3, tips: np.ndarray) -> None:
-        """The first contact: the lowest fingertip is on the face that faces the tool."""
+    def touch(self, target: pin.SE3, tool: pin.SE3, tips: np.ndarray,
+              stamp: float = 0.0) -> None:
+        """The first contact (at `stamp` s): the lowest fingertip is on the face that faces
+        the tool."""
         self._point = target.actInv(tool.translation)
         approach = target.rotation.T @ tool.rotation[:, 0]  # tool x axis, target coordinates
         axis = int(np.argmax(np.abs(approach)))
@@ -51,6 +63,7 @@ class FaceGap:
         self._normal[axis] = -np.sign(approach[axis])  # the face's normal points at the tool
         self._level = self._lowest(target, tips)
         self._count = 0
+        self._touch_time = self._sample_time = float(stamp)
         # the face's two axes: the tool's y and z at the touch, in the face plane
         axes = target.rotation.T @ tool.rotation[:, 1:]
         axes -= np.outer(self._normal, self._normal @ axes)
@@ -75,4 +88,23 @@ class FaceGap:
                 self._level += (lowest - self._level) / averaged
             return self.gap
         self.gap += self.gain * (lowest - self._level - self.gap)
+        return self.gap
+
+    def update_sample(self, target: pin.SE3, tips: np.ndarray, stamp: float) -> float:
+        """The filtered gap from one navigation pose `target` and the fingertips `tips` at
+        its own stamp (s, after the last one's): the delay, the level's mean and the
+        low-pass in time, since poses come at their own rate."""
+        if self._point is None:
+            return 0.0
+        since = stamp - self._touch_time
+        if since < self._delay:
+            return self.gap
+        lowest = self._lowest(target, tips)
+        if since < self._delay + self._settle or self._count == 0:  # the level's mean
+            self._count += 1
+            self._level += (lowest - self._level) / self._count
+        else:
+            gain = min(1.0, (stamp - self._sample_time) / self._filter_time)
+            self.gap += gain * (lowest - self._level - self.gap)
+        self._sample_time = stamp
         return self.gap

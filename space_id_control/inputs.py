@@ -76,6 +76,15 @@ class ControllerInputs:
         return (pose.stamp_ns, fit.position, fit.orientation, fit.twist,
                 pose.target_pose_sigma, None)
 
+    def pose_sample(self) -> tuple[int, pin.SE3] | None:
+        """The latest target pose as measured (stamp ns, placement) where the target's
+        motion comes from poses alone; None with odometry (its pose is brought forward
+        along a measured twist) and before the twist is fitted."""
+        pose = self.latest.get('target_pose')
+        if 'target_odom' in self.latest or pose is None or self.poses.twist is None:
+            return None
+        return self.poses.latest
+
     def measurement(self, step: int, stamp_ns: int) -> Measurement | None:
         """Every sensor's latest, predicted to `stamp_ns`; None before the robot's own
         sensors have spoken once, the target fields None before the first navigation

@@ -19,15 +19,14 @@ latest stamp sigma sqrt(1 / N + 3 (N - 1) / (N (N + 1))): 1.4 s of 5 Hz poses (N
 is lag: the fit is the window's mean twist, half a window behind a twist that changes (the
 3 N preload on a 1000 kg target changes its speed by 3 mm/s per second: 2 mm/s short).
 
-The window was measured on A, B and C, pose_only, nominal noise, seeds 1-5 (60 s; contact
-kept = 1 impact and no separation after settling): 1.0 s with the latest pose 9 of 15 runs
-(too noisy: the chase follows the fit's error into 1-2 mm gaps), with the fitted pose 13,
-1.4 s with the fitted pose 15 of 15 (and 15 of 15 on seeds 6-10); a quadratic fit (no lag)
-over 2-3 s none (noisier still). Longer windows keep contact too but push the target away
-faster (the lag opens gaps that the gap loop closes by pushing), so the wrist's travel runs
-out sooner: 2.0 s released at 23-26 s on seeds 6-10, 1.4 s at 26-33 s on seeds 1-10 (with
-odometry at 10 Hz: 48-54 s on seed 1; docs/graph.md). The rotation over
-one window must stay below pi (log6's range): 1.4 s at the targets' 0.2 rad/s is 0.3 rad.
+The window sets the twist's noise against its lag: 1.4 s (N = 8) gives the 1.5 mm/s above,
+1.0 s (N = 6) 2.4 mm/s. Both kept contact on A, B and C, pose_only, nominal noise, seeds
+1-5 (60 s, 15 of 15 runs: 1 impact, no separation after settling); 1.4 s is kept for its
+lower noise, which the chase's margin is set against (controller.py, `pose_chase_force`).
+The lag is why the controller keeps part of its preload while it chases a face with poses
+alone, and why its gap loop reads each pose at its own stamp instead of this fit brought
+forward (gap.py, docs/control.md). The rotation over one window must stay below
+pi (log6's range): 1.4 s at the targets' 0.2 rad/s is 0.3 rad.
 """
 
 from collections import deque

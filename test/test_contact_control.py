@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from space_id_bringup.closed_loop import controller_config, run_closed_loop
-from space_id_common.scenario import load_scenario
+from space_id_common.scenario import load_scenario, with_overrides
 from space_id_experiments.stiffness import STIFFNESS, metrics
 
 pytestmark = pytest.mark.slow
@@ -39,6 +39,21 @@ def test_damping_law_makes_soft_contact_and_keeps_it(repo_root, name, noise):
     v = result.history['target_com_velocity']
     assert v[0, 0] < -0.05
     assert v[-1, 0] > 0.5 * v[0, 0]
+
+
+def test_poses_alone_keep_the_contact_while_the_face_is_chased(repo_root):
+    """Poses alone (5 Hz, 100 ms late, `nominal`): target B's face recedes faster than the
+    preload's terminal speed and is chased on the fitted twist. With none of the preload
+    kept while chasing, the tip only kisses the face: each of the 46 runs of A, B and C
+    measured lost it (1-3 mm gaps); with `pose_chase_force` it stays on. Seed 16 lost it at
+    32.5 s when the gap was read on the fitted pose brought forward."""
+    scenario = with_overrides(_scenario(repo_root, 'target_b'), seed=16, duration=36.0,
+                              sensors='pose_only')
+    kept = run_closed_loop(scenario, progress=False).contact
+    assert kept['impacts'] == 1 and kept['separations_after_settle'] == 0, kept
+    config = replace(controller_config(scenario), pose_chase_force=0.0)
+    kissed = run_closed_loop(scenario, config=config, progress=False).contact
+    assert kissed['separations_after_settle'] > 0, kissed
 
 
 def test_target_a_is_the_paper_cube_under_another_name(repo_root):

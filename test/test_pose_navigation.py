@@ -425,6 +425,7 @@ def test_the_controller_inputs_take_the_target_motion_from_the_poses():
     inputs.add(pose(0))
     held = inputs.measurement(20, 100 * MS)
     assert held.target_position is None and held.target_twist is None  # the arm is held
+    assert inputs.pose_sample() is None  # no twist fitted yet
     inputs.add(pose(1))
     m = inputs.measurement(60, 300 * MS)  # 0.1 s after the latest pose
     np.testing.assert_allclose(m.target_twist, XI, rtol=0, atol=1e-12)
@@ -433,7 +434,17 @@ def test_the_controller_inputs_take_the_target_motion_from_the_poses():
     np.testing.assert_allclose(m.target_orientation, orientation, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(m.target_pose_sigma, np.full(6, 2e-3))
     assert m.target_twist_sigma is None
+    # the gap's input: the latest pose as measured, at its own stamp, not brought forward
+    stamp, sample = inputs.poses.latest
+    assert inputs.pose_sample() == (stamp, sample) and stamp == 200 * MS
+    np.testing.assert_allclose(pin.SE3ToXYZQUAT(sample), np.concatenate(_pose_at(0.2)),
+                               rtol=0, atol=1e-12)
     assert inputs.add(pose(1)) == 'duplicate'
+    inputs.add(Reading('target_odom', 400 * MS, {
+        'target_position': np.zeros(3), 'target_orientation': np.array([0, 0, 0, 1.0]),
+        'target_twist': np.zeros(6), 'target_pose_sigma': np.full(6, 2e-3),
+        'target_twist_sigma': np.full(6, 2e-3)}))
+    assert inputs.pose_sample() is None  # odometry: its pose is brought forward instead
 
 
 def test_a_bags_navigation_is_target_pose_where_it_holds_poses_and_no_odometry():

@@ -10,7 +10,8 @@ import pytest
 from space_id_bringup.closed_loop import run_closed_loop
 from space_id_common.paths import scenario_path
 from space_id_common.robot import load_robot_model
-from space_id_common.scenario import AccuracySpec, load_scenario
+from space_id_common.scenario import AccuracySpec, load_scenario, with_overrides
+from space_id_control.controller import ContactController
 from space_id_control.gap import FaceGap
 from space_id_control.workspace import (
     BaseFollower,
@@ -130,6 +131,53 @@ def test_face_gap_takes_the_face_level_from_the_mean_of_its_settling_samples():
     assert abs(gap.update(exact, _tips(tool))) < 3 * 2e-3 / np.sqrt(200)
 
 
+def test_face_gap_from_poses_at_their_own_stamps_counts_time_not_updates():
+    """Poses alone come at 5 Hz: each is taken once, at its stamp; the delay and the level's
+    mean are in seconds from the touch, and the low-pass gain is the time since the last
+    pose over the filter time."""
+    gap = FaceGap(0.005, filter_time=0.5, settle=1.0, delay=2.0)
+    tool = pin.SE3(np.eye(3), np.array([2.7, 0.0, 0.0]))
+    target = pin.SE3(np.eye(3), np.array([3.0, -0.5, -0.5]))
+    gap.touch(target, tool, _tips(tool), stamp=0.5)
+    high = pin.SE3(np.eye(3), np.array([3.01, -0.5, -0.5]))  # the face 1 cm on
+    assert gap.update_sample(high, _tips(tool), 2.3) == 0.0  # within the delay: not kept
+    for k, stamp in enumerate(np.arange(2.5, 3.5, 0.2)):  # the level: alternately 0, +2 mm
+        face = pin.SE3(np.eye(3), target.translation + [2e-3 * (k % 2), 0.0, 0.0])
+        assert gap.update_sample(face, _tips(tool), stamp) == 0.0
+    # the level is their mean, 0.8 mm (two of five at 2 mm); one pose 0.2 s later with the
+    # face 4.8 mm on moves the gap 0.2 / 0.5 of the way to 4 mm
+    receded = pin.SE3(np.eye(3), target.translation + [4.8e-3, 0.0, 0.0])
+    assert gap.update_sample(receded, _tips(tool), 3.5) == pytest.approx(0.4 * 4e-3)
+
+
+@pytest.mark.slow
+def test_the_gap_from_poses_alone_reads_the_true_distance_after_the_impact(monkeypatch):
+    """Poses alone (5 Hz, 100 ms late), no noise: the twist fitted to them lags the motion
+    the impact changes, and a pose brought forward along it was 4 mm off along the face
+    normal when the face's level was taken, a 7.7 mm gap read for the rest of the run that
+    the gap loop answered by pushing the target away. Each pose compared with the
+    fingertips at its own stamp reads the gap within a millimetre of the truth (the
+    contact's compression when the level was taken, 0.4 mm, included)."""
+    scenario = with_overrides(load_scenario(scenario_path('target_b')), noise='none',
+                              sensors='pose_only', duration=8.0)
+    gaps = []
+    original = ContactController.update
+
+    def update(controller, m, *sample):
+        command = original(controller, m, *sample)
+        gaps.append((m.stamp, controller.gap.gap))
+        return command
+
+    monkeypatch.setattr(ContactController, 'update', update)
+    result = run_closed_loop(scenario, load_robot_model(), progress=False)
+    t, distance = result.history['t'], result.history['distance']
+    late = [(stamp, gap) for stamp, gap in gaps if stamp > 5.0]
+    assert len(late) > 400
+    for stamp, gap in late:
+        true = distance[min(np.searchsorted(t, stamp), len(t) - 1)]
+        assert abs(gap - true) < 1e-3, (stamp, gap, true)
+
+
 def test_generated_targets_are_seeded_valid_and_within_the_envelope():
     first, again = generate_scenarios(12, 7), generate_scenarios(12, 7)
     assert [s.target.mass for s in first] == [s.target.mass for s in again]
@@ -211,9 +259,8 @@ def test_sweep_starts_and_ends_at_the_touched_point_smoothly():
                                atol=2e-4)
 
 
-def test_the_sweep_moves_the_tip_over_the_face_and_keeps_contact():
+def test_the_sweep_moves_the_tip_over_the_face_and_keeps_contact(monkeypatch):
     from space_id_common.scenario import ManoeuvreSpec
-    from space_id_control.controller import ContactController
 
     scenario = load_scenario(scenario_path('target_a'))
     spec = ManoeuvreSpec(amplitude=0.15, period=10.0, start=1.0, cycles=1.0, ramp=2.0)
@@ -222,16 +269,13 @@ def test_the_sweep_moves_the_tip_over_the_face_and_keeps_contact():
     offsets = []
     update = ContactController.update
 
-    def spy(self, m):
-        command = update(self, m)
+    def spy(self, m, *sample):
+        command = update(self, m, *sample)
         offsets.append(self.gap.offset(m.target_pose, self.data.oMf[self.robot.tool_frame]))
         return command
 
-    ContactController.update = spy
-    try:
-        result = run_closed_loop(scenario, progress=False)
-    finally:
-        ContactController.update = update
+    monkeypatch.setattr(ContactController, 'update', spy)
+    result = run_closed_loop(scenario, progress=False)
     reach = np.abs(np.array(offsets)).max(axis=0)
     assert reach[0] > 0.1 and reach[1] > 0.04  # it went where the figure-eight goes
     assert result.contact['impacts'] == 1
