@@ -373,7 +373,8 @@ class ContactController:
         self._pose_sample = pose_sample
         if phase != 'approach':  # the gap's input, from the first contact on
             self._tips = self._tips_in_tool @ tool.rotation.T + tool.translation
-            self._tip_track.append((to_ns(m.stamp), self._tips))
+            if pose_sample is not None:  # kept only where the gap reads poses (gap.py)
+                self._tip_track.append((to_ns(m.stamp), self._tips))
         if phase == 'contact' and not self.gap.touched and seen:
             self.gap.touch(m.target_pose, tool, self._tips, m.stamp)
 

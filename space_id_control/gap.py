@@ -33,7 +33,7 @@ class FaceGap:
         self.gain = min(1.0, period / filter_time)
         self._delay_steps = round(delay / period)  # updates after the touch left out
         self._settle_steps = max(1, round(settle / period))  # then averaged for the level
-        self._count = 0  # updates since the touch
+        self._count = 0  # updates since the touch (update_sample: poses in the level)
         self._delay, self._settle, self._filter_time = delay, settle, filter_time
         self._touch_time = 0.0  # s, the touch's stamp
         self._sample_time = 0.0  # s, the last pose fed to `update_sample`
