@@ -8,8 +8,10 @@ slowly, and holding the base to it is what produces the base control wrench. The
 margins or the estimator's progress end the contact with a release (workspace.py).
 """
 
+import bisect
 from collections import deque
 from dataclasses import dataclass, field
+from operator import itemgetter
 
 import numpy as np
 import pinocchio as pin
@@ -311,7 +313,7 @@ class ContactController:
         track = self._tip_track
         if not track or not track[0][0] <= stamp_ns <= track[-1][0]:
             return None
-        later = next(i for i, (ns, _) in enumerate(track) if ns >= stamp_ns)
+        later = bisect.bisect_left(track, stamp_ns, key=itemgetter(0))  # first at or after
         if later == 0:
             return track[0][1]
         (ns0, tips0), (ns1, tips1) = track[later - 1], track[later]
